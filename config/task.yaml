@@ -1,0 +1,8 @@
+# Costs and success criteria of a rearrangement (paper Section V, Definitions 1-2).
+costs:
+  push: 1.0
+  pick_place: 3.0
+  ungraspable_no_direct_path: 3.0   # several pushes around an obstacle
+success:
+  tau_m: 0.03                       # every object within 3 cm of its goal
+  step_limit_factor: 2              # at most 2N steps for N objects

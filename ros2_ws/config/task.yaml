@@ -1,0 +1,1 @@
+/work/main/ros2_ws/src/rearrange_common/../../config/task.yaml

@@ -1,0 +1,1 @@
+"""Pinocchio IK, Ruckig trajectories, grasping with a stability predictor, pushing."""

@@ -1,0 +1,1 @@
+"""HetGNN coordinator, baselines, the episode loop and the /rearrange service."""

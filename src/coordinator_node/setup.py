@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'coordinator_node'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/models', sorted(glob('models/*'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Rearrangement team',
+    maintainer_email='robotics@example.com',
+    description='HetGNN coordinator, baselines, the episode loop and the /rearrange service.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'coordinator = coordinator_node.coordinator_node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""RGB-D segmentation, object matching, voxel shape codes, and the perception node."""

@@ -1,0 +1,1 @@
+"""PyBullet stand-in for the Franka Panda cell and RealSense D415, and its bridge node."""
