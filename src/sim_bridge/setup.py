@@ -17,10 +17,11 @@ setup(
     zip_safe=True,
     maintainer='Rearrangement team',
     maintainer_email='robotics@example.com',
-    description='PyBullet stand-in for the Franka Panda cell and RealSense D415, and its bridge node.',
+    description='PyBullet stand-in for the Panda cell and RealSense D415, and its bridge node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'sim_bridge = sim_bridge.sim_bridge_node:main',
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""The coordinator node (/rearrange). Its core is the open issue 6; until then it says so and exits."""
+"""The coordinator node (/rearrange): open issue 6; until then it says so and exits."""
 
 from rearrange_common.unavailable import exit_not_available
 

@@ -84,7 +84,7 @@ class Robot:
     home: Joint7 = bounded(-3.2, 3.8, length=7)
 
     def check(self, where: str) -> None:
-        for i, (lo, hi) in enumerate(zip(self.position_lower, self.position_upper)):
+        for i, (lo, hi) in enumerate(zip(self.position_lower, self.position_upper, strict=True)):
             if lo >= hi:
                 raise ConfigError(f"{where}.position_lower[{i}]: {lo} is not below upper {hi}")
             if not lo <= self.home[i] <= hi:
