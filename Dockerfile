@@ -12,6 +12,9 @@ SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 RUN apt-get update && apt-get install -y --no-install-recommends \
         build-essential \
         cmake \
+        libegl1 \
+        libegl-mesa0 \
+        libgl1-mesa-dri \
         libusb-1.0-0 \
         python3-colcon-common-extensions \
         python3-pip \
@@ -29,7 +32,8 @@ COPY requirements/python.txt requirements/python.txt
 # A venv that still sees the apt ROS Python packages (rclpy, ament_index_python, ...).
 RUN python3 -m venv --system-site-packages /opt/venv \
     && /opt/venv/bin/pip install --no-cache-dir -r requirements/python.txt
-ENV PATH=/opt/venv/bin:$PATH
+ENV PATH=/opt/venv/bin:$PATH \
+    FASTRTPS_DEFAULT_PROFILES_FILE=/ws/config/fastdds.xml
 
 COPY . .
 WORKDIR /ws/ros2_ws

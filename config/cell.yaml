@@ -53,3 +53,16 @@ gripper:
   grasp_force: 40.0
   finger_friction: 1.0
   speed: 0.1
+
+ros:
+  # Names of the contract (realsense2_camera defaults, franka_ros2 controllers).
+  color_topic: /camera/camera/color/image_raw
+  depth_topic: /camera/camera/aligned_depth_to_color/image_raw
+  camera_info_topic: /camera/camera/color/camera_info
+  joint_states_topic: /joint_states
+  joint_states_rate_hz: 50.0
+  trajectory_action: /panda_arm_controller/follow_joint_trajectory
+  grasp_action: /panda_gripper/grasp
+  move_action: /panda_gripper/move
+  load_task_service: /sim/load_task
+  ground_truth_service: /sim/ground_truth

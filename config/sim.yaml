@@ -12,6 +12,41 @@ friction:
 gripper:
   gear_erp: 0.1
   gear_max_force: 50.0
+  move_tolerance_m: 0.002            # a Move succeeds when the width ends this close to the target
+  extra_time_s: 0.5                  # allowed beyond |width change| / speed before giving up
+  stopped_speed_m_s: 0.002           # finger speed below which a Grasp counts as stopped
 settle:
   max_seconds: 3.0
   velocity_threshold: 0.001          # m/s below which an object counts as at rest
+  angular_threshold: 0.01            # rad/s, so that a rocking object is not taken as at rest
+  hold_seconds: 0.1                  # both must hold this long (not just at a bounce's apex)
+arm:
+  # PyBullet POSITION_CONTROL gains (its own defaults): with target velocities a 1 s
+  # min-jerk move of all joints tracks within 8 mrad, ending within 0.2 mrad.
+  position_gain: 0.1
+  velocity_gain: 1.0
+  start_tolerance_rad: 0.05          # a trajectory must start at the current joint state
+  path_tolerance_rad: 0.1            # tracking error that aborts (e.g. the arm is blocked)
+  goal_tolerance_rad: 0.01           # final error within which the goal counts as reached
+  goal_time_s: 0.5                   # time after the last point to settle into the goal
+  feedback_period_s: 0.1             # how often execute_trajectory reports progress
+  # Observation pose: arm leaned back and folded, every link behind x = 0.13 m, so no robot
+  # pixel covers the workspace or anything standing on it (checked with the camera).
+  # Joints at least 0.36 rad inside the official limits.
+  park: [0.0, -1.4, 0.0, -2.2, 0.0, 1.0, 0.785]
+render:
+  # ER_TINY_RENDERER settings; the projection is built from the camera intrinsics.
+  near_m: 0.05                       # below the D415's depth_min so nothing close is clipped
+  far_m: 5.0                         # beyond depth_max; the far plane is "no return"
+  light_direction: [0.4, -0.3, 1.0]  # towards the light, in panda_link0
+  # tiny: ER_TINY_RENDERER, always available, ~90 ms per 640x480 frame on 2 cores.
+  # egl: hardware OpenGL through pybullet's eglRenderer plugin (Mesa llvmpipe without a
+  # GPU), ~25 ms per frame; needs libEGL, and is loaded before any body is created.
+  renderer: tiny
+  # The sim_bridge node renders on its own sim thread while the arm moves: with egl it keeps
+  # ~14 Hz on the camera topics, with tiny ~9 Hz (python -m sim_bridge.bench_topics).
+  bridge_renderer: egl
+depth_noise:
+  # Shape of the D415 dropout model (its size is in cell.yaml camera.noise).
+  edge_jump_m: 0.01                  # depth step between neighbours that marks an edge pixel
+  edge_share: 0.7                    # share of the dropped pixels taken from edge pixels

@@ -10,8 +10,9 @@ VENV="$ROOT/.venv"
 STAMP="$VENV/.requirements.sha256"
 say() { printf '[setup] %s\n' "$*"; }
 
-# 1. Debian packages: libusb for Open3D, cmake and compilers for the interface build.
-DEBS="libusb-1.0-0 cmake g++ make"
+# 1. Debian packages: libusb for Open3D, cmake and compilers for the interface build, EGL with
+#    Mesa's software OpenGL for the simulated camera.
+DEBS="libusb-1.0-0 cmake g++ make libegl1 libegl-mesa0 libgl1-mesa-dri"
 missing=$(for p in $DEBS; do dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || echo "$p"; done)
 if [ -n "$missing" ]; then
   say "installing Debian packages: $missing"
@@ -76,6 +77,7 @@ export PYTHONPATH="$ws_PYTHONPATH\${PYTHONPATH:+:\$PYTHONPATH}"
 export LD_LIBRARY_PATH="${ws_LD_LIBRARY_PATH%:}:$VENV/lib\${LD_LIBRARY_PATH:+:\$LD_LIBRARY_PATH}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+export FASTRTPS_DEFAULT_PROFILES_FILE="$ROOT/config/fastdds.xml"
 export REARRANGE_ROOT="$ROOT"
 ENV
 say "wrote env.sh; done"
