@@ -44,4 +44,4 @@ test:
   - {name: plate, kind: plate, dims: [0.10, 0.012, 0.012], color: [0.70, 0.80, 0.92, 1.0], mass: 0.28}
   - {name: mug, kind: mug, dims: [0.032, 0.085, 0.006, 0.028], color: [0.58, 0.42, 0.70, 1.0], mass: 0.12}
   - {name: banana, kind: banana, dims: [0.12, 1.4, 0.035], color: [0.97, 0.90, 0.50, 1.0], mass: 0.12}
-  - {name: tray, kind: tray, dims: [0.20, 0.14, 0.03, 0.008], color: [0.25, 0.27, 0.30, 1.0], mass: 0.25}
+  - {name: tray, kind: tray, dims: [0.20, 0.14, 0.03, 0.008], color: [0.36, 0.47, 0.47, 1.0], mass: 0.25}

@@ -39,8 +39,8 @@ bins:                       # open shallow bins standing on the table, side by s
   gap: 0.06                 # least gap between neighbouring bins
 
 pantry:                     # two raised levels side by side at the back, table in front, walls
-  low_height: {default: 0.07, low: 0.05, high: 0.09}    # level on the +y side
-  high_height: {default: 0.14, low: 0.11, high: 0.17}   # level on the -y side
+  low_height: {default: 0.06, low: 0.05, high: 0.08}    # level on the +y side
+  high_height: {default: 0.12, low: 0.10, high: 0.14}   # level on the -y side (tall objects on it stay in view)
   back_x: {default: 0.18, low: 0.16, high: 0.20}        # back edge of both levels
   front_x: {default: 0.50, low: 0.46, high: 0.54}       # front edge, facing the camera
   split_y: {default: 0.0, low: -0.08, high: 0.08}       # where the two levels meet
@@ -74,4 +74,4 @@ sampler:                    # sim_bridge.sampler: random tasks the way the paper
   level_tolerance: 0.01     # its bottom must stay this close to its surface's height
   min_visible_pixels: 150   # at the camera's full resolution, in both start and goal
   visibility_scale: 0.5     # the visibility check renders at this fraction of the resolution
-  min_displacement: 0.03    # a start this close to its goal is redrawn (tau: not already solved)
+  min_displacement: 0.04    # a start this close to its goal is redrawn (> tau: not solved)

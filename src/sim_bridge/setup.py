@@ -22,6 +22,8 @@ setup(
     entry_points={
         'console_scripts': [
             'sim_bridge = sim_bridge.sim_bridge_node:main',
+            'render_scenes = sim_bridge.render_scenes:main',
+            'sample_tasks = sim_bridge.sample_tasks:main',
         ],
     },
 )

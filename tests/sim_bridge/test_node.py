@@ -97,7 +97,8 @@ def test_joint_states(bridge):
     assert len(msg.position) == 9 and all(np.isfinite(msg.position))
 
 
-def _trajectory(start: np.ndarray, delta: np.ndarray, duration: float) -> FollowJointTrajectory.Goal:
+def _trajectory(start: np.ndarray, delta: np.ndarray,
+                duration: float) -> FollowJointTrajectory.Goal:
     goal = FollowJointTrajectory.Goal()
     goal.trajectory.joint_names = list(CELL.robot.joint_names)
     for s in np.linspace(0.0, 1.0, 11)[1:]:

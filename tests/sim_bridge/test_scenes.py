@@ -8,12 +8,16 @@ graspability follows the gripper, and mesh/URDF objects load by path.
 from __future__ import annotations
 
 import functools
+import shutil
 
 import numpy as np
+import open3d as o3d
 import pybullet as p
 import pytest
+import yaml
 
 from rearrange_common import config
+from rearrange_common.schema import ConfigError
 from sim_bridge import geometry2d as g2
 from sim_bridge import objects as ob
 from sim_bridge import scenes
@@ -156,11 +160,14 @@ def test_train_set_has_push_only_objects():
 def test_all_test_objects_rest_on_the_table(client):
     scenes.build_scene(client, "tabletop")
     bodies = []
-    for i, spec in enumerate(ob.test_objects()):
-        x, y = 0.3 + 0.15 * (i % 4), -0.3 + 0.2 * (i // 4)
+    for i, spec in enumerate(ob.test_objects()):  # a grid wide enough for the plate
+        x, y = 0.30 + 0.24 * (i // 4), -0.33 + 0.22 * (i % 4)
         bodies.append(ob.spawn_object(client, spec, (x, y, ob.bottom_offset(spec) + 0.002)))
     assert settle(client, bodies)
     assert _max_drift(client, bodies) < MM
+    for body in bodies:  # upright: the compounds' centroid frames rest as built
+        quat = p.getBasePositionAndOrientation(body, physicsClientId=client)[1]
+        assert p.getMatrixFromQuaternion(quat)[8] > np.cos(np.radians(1.0))
 
 
 @pytest.mark.parametrize("scene,object_set", [*((s, "test") for s in scenes.SCENES),
@@ -211,6 +218,24 @@ def test_mesh_and_urdf_load_by_path(client, tmp_path):
     settle(client, [ball])
     rim = p.getAABB(body, physicsClientId=client)[1][2]
     assert p.getBasePositionAndOrientation(ball, physicsClientId=client)[0][2] < rim
+    stl = tmp_path / "trough.stl"  # the same trough as STL (vhacd reads OBJ: converted)
+    tri = o3d.io.read_triangle_mesh(str(mesh))
+    tri.compute_triangle_normals()
+    o3d.io.write_triangle_mesh(str(stl), tri)
+    stl_spec = ob.ObjectSpec("trough_stl", "mesh", color=(0.6, 0.2, 0.3, 1.0), mass=0.1,
+                             path=str(stl))
+    other = ob.spawn_object(client, stl_spec, (0.6, -0.2, ob.bottom_offset(stl_spec) + 0.002))
+    assert settle(client, [other]) and _max_drift(client, [other]) < MM
+
+
+def test_bad_scenes_config_names_the_key(tmp_path):
+    folder = tmp_path / "config"
+    shutil.copytree(config.config_dir(), folder)
+    data = yaml.safe_load((folder / "scenes.yaml").read_text())
+    data["shelf"]["height"]["default"] = 0.5
+    (folder / "scenes.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"scenes\.yaml: shelf\.height: need low <= default"):
+        config.load_file(folder / "scenes.yaml")
 
 
 def test_bad_object_specs_name_the_field():

@@ -77,8 +77,7 @@ def test_sampled_tasks_are_feasible(scene, client):
             bottom = pose[2] - ob.bottom_offset(o.spec, pose[3:])
             assert bottom == pytest.approx(s.z, abs=SAMPLER.level_tolerance)
             assert np.linalg.norm([*pose[:2], s.z + ob.height(o.spec)]) <= reach
-        assert np.linalg.norm(np.subtract(o.start[:3], o.goal[:3])) >= SAMPLER.min_displacement \
-            - SAMPLER.max_shift
+        assert np.linalg.norm(np.subtract(o.start[:3], o.goal[:3])) >= SAMPLER.min_displacement
     camera = SimCamera()
     bodies = load_task(client, task, "goal")
     need = SAMPLER.min_visible_pixels
@@ -102,10 +101,24 @@ def test_load_task_errors_and_success(client):
     assert task_success(client, task, bodies)
     set_state(client, task, bodies, "start")
     errors = object_errors(client, task, bodies)
-    assert min(errors.values()) > task.tau - 1e-6
+    assert min(errors.values()) > task.tau
     assert not task_success(client, task, bodies)
     unload_task(client, bodies)
     assert p.getNumBodies(physicsClientId=client) == 0
+
+
+def test_reloading_a_world_replaces_the_previous_task(client):
+    class World:  # a stand-in with the one attribute load_task needs from a SimWorld
+        pass
+
+    world = World()
+    world.client = client
+    first = load_task(world, _task("tabletop", 5, 3), "goal")
+    n_bodies = p.getNumBodies(physicsClientId=client)
+    second = load_task(world, _task("tabletop", 5, 3), "start")
+    assert not first and p.getNumBodies(physicsClientId=client) == n_bodies
+    errors = object_errors(world, second.task, second)
+    assert task_success(errors) is False and task_success({k: 0.0 for k in errors})
 
 
 def test_train_objects_in_random_scenes():
@@ -145,7 +158,7 @@ def _mutations():
         ("negative mass", obj("mass", -1.0), "task.objects[1].mass"),
         ("colour size", obj("color", [1, 0, 0]), "task.objects[1].color"),
         ("unknown key", obj("weight", 1.0), "task.objects[1].weight"),
-        ("duplicate id", obj("id", None), "task.objects[1].id"),
+        ("duplicate id", None, "task.objects[1].id"),
         ("unknown scene", top("scene", {"name": "kitchen"}), "task.scene.name"),
         ("scene out of range", scene_params, "task.scene.params"),
         ("version", top("version", 2), "task.version"),

@@ -422,6 +422,231 @@ class ObjectsConfig:
 SCHEMAS.update({"scenes.yaml": ScenesConfig, "objects.yaml": ObjectsConfig})
 
 
+# --- actors.yaml (actor_node: kinematics, trajectories, collision, grasping, pushing) -----
+
+@dataclass(frozen=True)
+class ActorKinematics:
+    grasp_frame: str = bounded()
+    damping: float = bounded(0.0, 1.0, lo_open=True)
+    max_iterations: int = bounded(1, 10000)
+    step: float = bounded(0.0, 1.0, lo_open=True)
+    restarts: int = bounded(1, 100)
+    position_tolerance: float = bounded(0.0, 0.01, lo_open=True)
+    orientation_tolerance_deg: float = bounded(0.0, 5.0, lo_open=True)
+    joint_margin_rad: float = bounded(0.0, 0.2)
+    reach_m: float = bounded(0.1, 1.2)
+
+
+@dataclass(frozen=True)
+class ActorTrajectory:
+    sample_period_s: float = bounded(0.0, 0.1, lo_open=True)
+    cartesian_tolerance: float = bounded(0.0, 0.1, lo_open=True)
+    max_subdivisions: int = bounded(0, 10)
+
+
+@dataclass(frozen=True)
+class ActorCollision:
+    link_padding: float = bounded(0.0, 0.05)
+    check_step_rad: float = bounded(0.0, 0.5, lo_open=True)
+    heightmap_cell: float = bounded(0.0, 0.1, lo_open=True)
+    heightmap_min_points: int = bounded(1, 1000)
+    floor_depth: float = bounded(0.0, 1.0, lo_open=True)
+    support_step: float = bounded(0.0, 0.1, lo_open=True)
+
+
+@dataclass(frozen=True)
+class ActorGrasp:
+    candidates: int = bounded(1, 10000)
+    max_tilt_deg: float = bounded(0.0, 90.0)
+    depth: tuple[float, ...] = bounded(0.0, 0.1, length=2)
+    yaw_jitter_deg: float = bounded(0.0, 90.0)
+    random_yaw_fraction: float = bounded(0.0, 1.0)
+    finger_below_target: float = bounded(0.0, 0.05)
+    palm_above_target: float = bounded(0.0, 0.1)
+    support_clearance: float = bounded(0.0, 0.05)
+    approach_distance: float = bounded(0.0, 0.3, lo_open=True)
+    lift_height: float = bounded(0.0, 0.4, lo_open=True)
+    transfer_clearance: float = bounded(0.0, 0.3)
+    release_height: float = bounded(0.0, 0.05)
+    retreat_distance: float = bounded(0.0, 0.3, lo_open=True)
+    min_held_width: float = bounded(0.0, 0.08)
+    grasp_epsilon: float = bounded(0.0, 0.08)
+    open_margin: float = bounded(0.0, 0.08)
+    completion: str = bounded(choices=("mirror", "extrude", "none"))
+
+
+@dataclass(frozen=True)
+class ActorGsp:
+    grid: int = bounded(8, 64)
+    extent: float = bounded(0.02, 0.5)
+    channels: tuple[int, ...] = bounded(1, 256, length=3)
+    hidden: int = bounded(1, 1024)
+
+
+@dataclass(frozen=True)
+class ActorPush:
+    segment_length: float = bounded(0.0, 0.1, lo_open=True)
+    speed: float = bounded(0.0, 0.5, lo_open=True)
+    reposition_angle_deg: float = bounded(0.0, 90.0, lo_open=True)
+    backoff: float = bounded(0.0, 0.2)
+    lift: float = bounded(0.0, 0.3)
+    start_gap: float = bounded(0.0, 0.1)
+    pusher_half_thickness: float = bounded(0.0, 0.05, lo_open=True)
+    pusher_half_width: float = bounded(0.0, 0.05, lo_open=True)
+    min_tip_clearance: float = bounded(0.0, 0.05)
+    palm_clearance: float = bounded(0.0, 0.05)
+    goal_tolerance: float = bounded(0.0, 0.1, lo_open=True)
+    max_pushes: int = bounded(1, 100)
+    max_segments: int = bounded(1, 10000)
+    mpc_angles_deg: tuple[float, ...] = bounded(-90.0, 90.0)
+    voxel: float = bounded(0.0, 0.1, lo_open=True)
+    min_visible_fraction: float = bounded(0.0, 1.0)
+    max_distance_from_base: float = bounded(0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class ActorTrain:
+    val_fraction: float = bounded(0.0, 0.9, lo_open=True)
+    batch_size: int = bounded(1, 65536)
+    learning_rate: float = bounded(0.0, 1.0, lo_open=True)
+    weight_decay: float = bounded(0.0, 1.0)
+    max_epochs: int = bounded(1, 10000)
+    patience: int = bounded(1, 1000)
+    augment_flip: bool = bounded()
+
+
+@dataclass(frozen=True)
+class ActorsConfig:
+    kinematics: ActorKinematics
+    trajectory: ActorTrajectory
+    collision: ActorCollision
+    grasp: ActorGrasp
+    gsp: ActorGsp
+    push: ActorPush
+    train: ActorTrain
+
+    def check(self, where: str) -> None:
+        lo, hi = self.grasp.depth
+        if lo > hi:
+            raise ConfigError(f"{where or 'actors'}.grasp.depth: {lo} is above {hi}")
+
+
+SCHEMAS["actors.yaml"] = ActorsConfig
+
+
+# --- perception.yaml (perception_node: segmentation, matching, voxels, shape codes) -------
+
+@dataclass(frozen=True)
+class PerceptionBackground:
+    captures: int = bounded(1, 100)
+    depth_sigma_m_at_1m: float = bounded(0.0, 0.05)
+    threshold_sigmas: float = bounded(0.0, 20.0)
+    min_threshold_m: float = bounded(0.0, 0.1, lo_open=True)
+
+
+@dataclass(frozen=True)
+class PerceptionSegmentation:
+    median_kernel: int = bounded(1, 5)
+    depth_edge_m: float = bounded(0.0, 0.2, lo_open=True)
+    depth_edge_relative: float = bounded(0.0, 0.2)
+    color_edge: float = bounded(0.0, 2.0, lo_open=True)
+    color_min_value: int = bounded(0, 255)
+    min_pixels: int = bounded(1, 100000)
+    fragment_pixels: int = bounded(1, 100000)
+    merge_chroma: float = bounded(0.0, 2.0)
+    merge_continuity: float = bounded(0.0, 1.0)
+    occluded_merge_rms_m: float = bounded(0.0, 0.1)
+    fallback_plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
+    fallback_min_plane_points: int = bounded(10, 1000000)
+
+    def check(self, where: str) -> None:
+        if self.median_kernel not in (1, 3, 5):
+            raise ConfigError(f"{where}.median_kernel: must be 1, 3 or 5 (OpenCV float median)")
+
+
+@dataclass(frozen=True)
+class PerceptionConstraints:
+    voxel_m: float = bounded(0.0, 0.1, lo_open=True)
+    plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
+    ransac_iterations: int = bounded(10, 100000)
+    max_planes: int = bounded(1, 100)
+    min_plane_points: int = bounded(3, 1000000)
+    horizontal_tolerance_deg: float = bounded(0.0, 45.0, lo_open=True)
+    cluster_eps_m: float = bounded(0.0, 0.5, lo_open=True)
+    min_cluster_points: int = bounded(1, 1000000)
+    grid_side_m: float = bounded(0.0, 5.0, lo_open=True)
+    max_points: int = bounded(10, 1000000)
+
+
+@dataclass(frozen=True)
+class PerceptionGeometry:
+    grid: int = bounded(32, 32)
+    object_grid_side_m: float = bounded(0.0, 2.0, lo_open=True)
+    support_tolerance_m: float = bounded(0.0, 0.1)
+    max_points: int = bounded(10, 1000000)
+
+
+@dataclass(frozen=True)
+class PerceptionMatching:
+    crop: int = bounded(16, 256)
+    crop_margin: float = bounded(1.0, 3.0)
+    depth_range_m: float = bounded(0.0, 1.0, lo_open=True)
+    embedding: int = bounded(10, 10)
+    margin: float = bounded(0.0, 2.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class PerceptionShape:
+    code: int = bounded(12, 12)
+
+
+@dataclass(frozen=True)
+class PerceptionTraining:
+    seed: int = bounded(0, 2 ** 31 - 1)
+    train_objects: int = bounded(0, 100000)
+    procedural_objects: int = bounded(0, 100000)
+    group_size: int = bounded(1, 16)
+    views: int = bounded(2, 100)
+    val_fraction: float = bounded(0.0, 0.5)
+    epochs: int = bounded(1, 10000)
+    lr: float = bounded(0.0, 1.0, lo_open=True)
+    weight_decay: float = bounded(0.0, 1.0)
+    batch_objects: int = bounded(2, 4096, default=32)
+    batch: int = bounded(1, 4096, default=32)
+    pos_weight: float = bounded(0.0, 100.0, lo_open=True, default=1.0)
+
+
+@dataclass(frozen=True)
+class PerceptionSceneCounts:
+    tabletop: int = bounded(1, 16)
+    shelf: int = bounded(1, 16)
+    bins: int = bounded(1, 16)
+    pantry: int = bounded(1, 16)
+    novel: int = bounded(1, 16)
+
+
+@dataclass(frozen=True)
+class PerceptionEvaluation:
+    objects: PerceptionSceneCounts = bounded()
+    latency_objects: int = bounded(1, 16)
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    background: PerceptionBackground
+    segmentation: PerceptionSegmentation
+    constraints: PerceptionConstraints
+    geometry: PerceptionGeometry
+    matching: PerceptionMatching
+    shape: PerceptionShape
+    train_matching: PerceptionTraining
+    train_autoencoder: PerceptionTraining
+    evaluation: PerceptionEvaluation
+
+
+SCHEMAS["perception.yaml"] = PerceptionConfig
+
+
 def config_dir() -> Path:
     """Where the config files are: $REARRANGE_CONFIG_DIR, the installed share, or the repo."""
     env = os.environ.get("REARRANGE_CONFIG_DIR")
@@ -488,3 +713,13 @@ def scenes(folder: str | Path | None = None) -> ScenesConfig:
 def objects(folder: str | Path | None = None) -> ObjectsConfig:
     """Training object ranges, the everyday test set and object physics."""
     return _load_cached(str(Path(folder or config_dir()) / "objects.yaml"))
+
+
+def actors(folder: str | Path | None = None) -> ActorsConfig:
+    """Actor settings: IK, trajectories, collision checks, grasping, GSP, pushing."""
+    return _load_cached(str(Path(folder or config_dir()) / "actors.yaml"))
+
+
+def perception(folder: str | Path | None = None) -> PerceptionConfig:
+    """Segmentation, matching, voxel and shape-code settings, training and evaluation."""
+    return _load_cached(str(Path(folder or config_dir()) / "perception.yaml"))

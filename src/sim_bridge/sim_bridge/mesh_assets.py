@@ -57,8 +57,10 @@ def visual_file(path: str) -> str:
 
 
 def _cache_target(source: Path, digest: str) -> Path:
+    """Next to the source, unless that folder is read-only or an installed package's."""
     name = f"{source.stem}.vhacd-{digest}.obj"
-    if os.access(source.parent, os.W_OK):
+    installed = Path(pybullet_data.getDataPath()) in source.parents
+    if os.access(source.parent, os.W_OK) and not installed:
         return source.parent / name
     folder = Path.home() / ".cache" / "rearrange_vhacd"
     folder.mkdir(parents=True, exist_ok=True)

@@ -74,15 +74,17 @@ def _open_cell():
     return world, SimCamera()
 
 
-def render_all(out: Path, seed: int, n_objects: int, scene_names: list[str]) -> dict:
+def render_all(out: Path, seed: int, n_objects: int, scene_names: list[str],
+               object_set: str = "test", random_scene: bool = False) -> dict:
     """Sample, load, render and write everything for the given scenes; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     world, camera = _open_cell()
-    rows, summary = [], {"seed": seed, "objects": n_objects, "scenes": {}}
+    rows, summary = [], {"seed": seed, "objects": n_objects, "object_set": object_set,
+                         "random_scene": random_scene, "scenes": {}}
     try:
         for name in tqdm(scene_names, desc="scenes", file=sys.stderr):
             t0 = time.perf_counter()
-            task = sample_task(name, n_objects, "test", seed)
+            task = sample_task(name, n_objects, object_set, seed, random_scene=random_scene)
             t_sample = time.perf_counter() - t0
             task.save(out / f"{name}_task.json")
             loaded = load_task(world, task, "goal")
@@ -112,7 +114,7 @@ def render_all(out: Path, seed: int, n_objects: int, scene_names: list[str]) -> 
         world.close()
     sheet = np.vstack(rows)
     header = np.zeros((30, sheet.shape[1], 3), np.uint8)
-    cv2.putText(header, f"render_scenes seed {seed}: {n_objects} test objects per scene; "
+    cv2.putText(header, f"render_scenes seed {seed}: {n_objects} {object_set} objects per scene; "
                         f"columns: goal colour/depth/mask, start colour/depth/mask",
                 (8, 21), _FONT, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
     sheet_path = out / "contact_sheet.png"
@@ -129,9 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", type=int, default=6, help="objects per scene")
     parser.add_argument("--scenes", nargs="+", default=list(scenes.SCENES),
                         choices=list(scenes.SCENES), help="scenes to render (default: all)")
+    parser.add_argument("--object-set", choices=("test", "train"), default="test")
+    parser.add_argument("--random-scene", action="store_true",
+                        help="random scene variants (as in training) instead of the fixed ones")
     args = parser.parse_args(argv)
     config.cell()  # fail early on a bad config
-    summary = render_all(args.out, args.seed, args.objects, args.scenes)
+    summary = render_all(args.out, args.seed, args.objects, args.scenes, args.object_set,
+                         args.random_scene)
     brief = {k: v for k, v in summary.items() if k != "scenes"}
     brief["scenes"] = {k: {"sample_s": v["sample_s"], "render_ms": v["render_ms"]}
                        for k, v in summary["scenes"].items()}

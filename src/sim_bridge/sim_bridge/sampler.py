@@ -146,6 +146,9 @@ class _Sampler:
         result = []
         for i in range(len(self.specs)):
             reason, final = self._check(i, drawn[i])
+            if reason is None and goal is not None and np.linalg.norm(
+                    np.subtract(final.pos, goal[i].pos)) < self.cfg.min_displacement:
+                reason = "at_goal"  # settled back into its goal's neighbourhood
             if reason:
                 self.stats.configurations[reason] += 1
                 return None

@@ -46,6 +46,14 @@ class TaskObject:
     start_surface: str | None = None
     goal_surface: str | None = None
 
+    @property
+    def start_pose(self) -> tuple[float, ...]:
+        return self.start
+
+    @property
+    def goal_pose(self) -> tuple[float, ...]:
+        return self.goal
+
     def pose(self, state: str) -> tuple[float, ...]:
         if state not in STATES:
             raise ValueError(f"state: {state!r} is not one of {list(STATES)}")
@@ -282,9 +290,13 @@ def load_task(world_or_client: Any, task: Task, state: str = "start",
 
     A SimWorld's own floor plane would be coplanar with the table top (z-fighting in the
     images), so it is lowered to the table's underside, where it still catches a dropped
-    object.
+    object. A task loaded before into the same world object is unloaded first, so objects
+    and scenes never pile up.
     """
     client = _client_of(world_or_client)
+    previous = getattr(world_or_client, "loaded_task", None)
+    if isinstance(previous, LoadedTask):
+        unload_task(world_or_client, previous)
     plane = getattr(world_or_client, "plane", None)
     if plane is not None:
         below = config.cell().workspace.table_height - config.scenes().table.thickness
@@ -298,6 +310,8 @@ def load_task(world_or_client: Any, task: Task, state: str = "start",
         loaded[o.id] = spawn_object(client, o.spec, pose[:3], pose[3:])
     if do_settle:
         _settle_any(world_or_client, list(loaded.values()))
+    if hasattr(world_or_client, "client"):
+        world_or_client.loaded_task = loaded
     return loaded
 
 
@@ -321,6 +335,8 @@ def unload_task(world_or_client: Any, loaded: LoadedTask) -> None:
         p.removeBody(body, physicsClientId=client)
     loaded.clear()
     loaded.scene.remove()
+    if getattr(world_or_client, "loaded_task", None) is loaded:
+        world_or_client.loaded_task = None
 
 
 def object_errors(world_or_client: Any, task: Task, bodies: dict[str, int]) -> dict[str, float]:
@@ -333,8 +349,18 @@ def object_errors(world_or_client: Any, task: Task, bodies: dict[str, int]) -> d
     return out
 
 
-def task_success(world_or_client: Any, task: Task, bodies: dict[str, int],
-                 tau: float | None = None) -> bool:
-    """Paper Definition 1: every object within tau of its goal (the task's, else config's)."""
-    tau = tau or task.tau or config.task().success.tau_m
-    return all(e <= tau for e in object_errors(world_or_client, task, bodies).values())
+def task_success(world_or_errors: Any, task: Task | None = None,
+                 bodies: dict[str, int] | None = None, tau: float | None = None) -> bool:
+    """Paper Definition 1: every object within tau of its goal.
+
+    Either (world or client, task, bodies) or the dict that object_errors returned; tau
+    defaults to the task's, else config/task.yaml's.
+    """
+    if isinstance(world_or_errors, dict):
+        errors = world_or_errors
+    else:
+        if task is None or bodies is None:
+            raise ValueError("task_success: give (world, task, bodies) or an errors dict")
+        errors = object_errors(world_or_errors, task, bodies)
+    tau = tau or (task.tau if task is not None else None) or config.task().success.tau_m
+    return all(e <= tau for e in errors.values())

@@ -1,0 +1,81 @@
+# Low-level actors (paper Sec. IV-D): kinematics, trajectories, collision checks, grasping
+# with the grasp stability predictor (GSP), pushing with a simple MPC.
+# Read by actor_node. Lengths in metres, angles in degrees unless named _rad, times in seconds.
+# Grasp and push numbers follow shared/reference/pybullet-panda-facts.md.
+
+kinematics:
+  grasp_frame: panda_grasptarget
+  damping: 1.0e-4            # damped least squares lambda (facts: 1e-4 gave < 0.01 mm)
+  max_iterations: 60         # per restart
+  step: 1.0                  # fraction of the DLS step taken per iteration
+  restarts: 6                # seed from the current state first, then home, then random
+  position_tolerance: 0.0005  # converged below 0.5 mm ...
+  orientation_tolerance_deg: 0.3  # ... and 0.3 degree (targets: 1 mm / 1 degree)
+  joint_margin_rad: 0.01     # solutions keep this far inside the official position limits
+  reach_m: 0.95               # shoulder-to-grasp-frame distance beyond which a pose is refused
+
+trajectory:
+  sample_period_s: 0.004166666666666667   # the simulator's step (1/240 s)
+  cartesian_tolerance: 0.004  # a straight Cartesian segment may deviate this much ...
+  max_subdivisions: 4         # ... else it is split at IK midpoints, this many times at most
+
+collision:
+  link_padding: 0.004        # robot link boxes grown by this (contact margin for the sim)
+  check_step_rad: 0.03       # joint-space resolution of trajectory collision checks
+  heightmap_cell: 0.01       # constraint point cloud -> columns of this footprint
+  heightmap_min_points: 2    # points a cell needs to count (drops isolated noise)
+  floor_depth: 0.05          # the table slab reaches this far below its top
+  support_step: 0.006        # height change along a push path that counts as a discontinuity
+
+grasp:
+  candidates: 96             # sampled per object before scoring
+  max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
+  depth: [0.008, 0.03]       # grasp frame this far below the sampled surface point
+  yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
+  random_yaw_fraction: 0.25  # candidates with an arbitrary closing axis
+  finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
+  palm_above_target: 0.031   # palm bottom above the grasp frame
+  support_clearance: 0.004   # fingertips stay this far above the support surface
+  approach_distance: 0.10    # pre-grasp: back along the approach axis
+  lift_height: 0.10          # straight up after closing
+  transfer_clearance: 0.05   # carried object's bottom clears constraints by this
+  release_height: 0.004      # object bottom this far above the surface when released
+  retreat_distance: 0.08     # back along the approach axis after releasing
+  min_held_width: 0.004      # a closed gripper wider than this holds something
+  grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
+  open_margin: 0.015         # open this much wider than the object before approaching
+  completion: mirror         # shape completion: mirror | extrude | none
+
+gsp:
+  grid: 24                   # voxels per side of the GSP input
+  extent: 0.12               # metres per side, centred on the grasp frame
+  channels: [16, 32, 64]     # 3-D conv widths
+  hidden: 64
+
+push:
+  segment_length: 0.015      # facts: 1.5 cm segments
+  speed: 0.05                # m/s along a segment
+  reposition_angle_deg: 25.0  # pusher-to-object angle that triggers a re-position
+  backoff: 0.03              # re-position: back this far, then up and around
+  lift: 0.06                 # ... this high above the object's top
+  start_gap: 0.02            # pusher starts this far behind the object
+  pusher_half_thickness: 0.010  # closed fingers along the push direction
+  pusher_half_width: 0.018      # ... and across it
+  min_tip_clearance: 0.006   # fingertips this far above the support when pushing low objects
+  palm_clearance: 0.006      # palm bottom this far above the object's top where possible
+  goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
+  max_pushes: 4              # straight pushes (each re-planned from a fresh observation)
+  max_segments: 60           # segments over all pushes
+  mpc_angles_deg: [-30.0, -15.0, 0.0, 15.0, 30.0]  # candidate corrections per segment
+  voxel: 0.01                # voxel size of the MSE between the object and its goal
+  min_visible_fraction: 0.4  # fewer points than this share of the first view: not trusted
+  max_distance_from_base: 0.65  # facts: a wide box flipped at 0.70 m
+
+train:
+  val_fraction: 0.15
+  batch_size: 128
+  learning_rate: 0.001
+  weight_decay: 0.0001
+  max_epochs: 40
+  patience: 6                # epochs without a better validation loss before stopping
+  augment_flip: true         # mirror across the closing axis (a parallel grasp is symmetric)

@@ -1,0 +1,364 @@
+"""Collision checks with python-fcl: the Panda's links against the environmental constraints.
+
+The robot is a set of boxes, one per link, fitted to the URDF's collision meshes in the link
+frames (padded by ``collision.link_padding``) and placed by Pinocchio forward kinematics;
+the two finger boxes follow the commanded opening, and a grasped object rides along as a box
+in the grasp frame. Boxes rather than meshes: the check runs for every grasp candidate and
+every few centiradians of every trajectory, and a box per link costs ~40 us per
+configuration while erring on the safe side.
+
+Constraints come either as oriented boxes (a scene layout's geometry) or, as on the real
+cell, as a point cloud of the constraint pixels, turned into a 2.5-D height map of columns
+standing on the table slab. The scenes are made so the camera sees every level from above
+(no board hides another), so a column under each observed top is the right solid model, and
+it also answers "how high is the support here" for placing and for push-path checks.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import fcl
+import numpy as np
+import pybullet_data
+
+from rearrange_common import config
+
+from actor_node.kinematics import PANDA_URDF, PandaKinematics
+
+LINKS = ("panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
+         "panda_link6", "panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger")
+HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+FINGER_SIDE = {"panda_leftfinger": 1.0, "panda_rightfinger": -1.0}
+
+
+@dataclass(frozen=True)
+class Box:
+    """An oriented box: 4x4 pose of its centre and half extents (m)."""
+
+    name: str
+    pose: np.ndarray
+    half: np.ndarray
+
+
+def _tf(T: np.ndarray) -> fcl.Transform:
+    return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
+
+
+class _Named:
+    """FCL objects whose contacts can be named: FCL reports the colliding *geometries*."""
+
+    def __init__(self) -> None:
+        self.names: dict[int, str] = {}
+        self._keep: list[fcl.Box] = []  # the geometries (and so their ids) stay alive
+
+    def make(self, name: str, half: np.ndarray, pose: np.ndarray | None = None
+             ) -> fcl.CollisionObject:
+        geom = fcl.Box(*(2.0 * np.asarray(half, dtype=float)))
+        self.names[id(geom)] = name
+        obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
+        self._keep.append(geom)
+        return obj
+
+
+def yaw_box(name: str, centre: Sequence[float], half: Sequence[float], yaw: float = 0.0) -> Box:
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    T[:3, 3] = centre
+    return Box(name, T, np.asarray(half, dtype=float))
+
+
+# --- the robot ----------------------------------------------------------------------------
+
+def _obj_vertices(path: str) -> np.ndarray:
+    """Vertices of a Wavefront OBJ file (the URDF's collision meshes), via Open3D."""
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    mesh = o3d.io.read_triangle_mesh(path)
+    return np.asarray(mesh.vertices)
+
+
+@functools.cache
+def link_boxes(urdf: str | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per link: (centre, half extents) of its collision mesh's box in the link frame."""
+    path = urdf or os.path.join(pybullet_data.getDataPath(), PANDA_URDF)
+    root = ET.parse(path).getroot()
+    out = {}
+    for link in root.findall("link"):
+        name = link.get("name")
+        if name not in LINKS:
+            continue
+        pts = []
+        for col in link.findall("collision"):
+            mesh = col.find("geometry/mesh")
+            if mesh is None:
+                continue
+            file = os.path.join(os.path.dirname(path), mesh.get("filename").replace(
+                "package://", ""))
+            v = _obj_vertices(file)
+            origin = col.find("origin")
+            if origin is not None:
+                xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
+                rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
+                from scipy.spatial.transform import Rotation
+
+                v = Rotation.from_euler("xyz", rpy).apply(v) + xyz
+            pts.append(v)
+        if pts:
+            v = np.concatenate(pts)
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            out[name] = ((lo + hi) / 2.0, (hi - lo) / 2.0)
+    missing = set(LINKS) - set(out)
+    if missing:
+        raise RuntimeError(f"{path}: no collision mesh for {sorted(missing)}")
+    return out
+
+
+class RobotCollisionModel:
+    """The Panda as FCL boxes at a configuration, with an optional attached object box."""
+
+    def __init__(self, kinematics: PandaKinematics,
+                 settings: config.ActorCollision | None = None,
+                 grasp: config.ActorGrasp | None = None) -> None:
+        self.kin = kinematics
+        self.cfg = settings or config.actors().collision
+        grasp = grasp or config.actors().grasp
+        pad = self.cfg.link_padding
+        self.frame_ids = {n: kinematics.model.getFrameId(n) for n in LINKS}
+        self.local: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        hand_to_target = kinematics.model.frames[kinematics.frame_id].placement
+        target_z = float(hand_to_target.translation[2])
+        for name, (centre, half) in link_boxes().items():
+            centre, half = centre.copy(), half + pad
+            if name in FINGER_SIDE:
+                # The measured fingertip reach below the grasp frame (facts), not the mesh's.
+                finger_origin = float(kinematics.model.frames[self.frame_ids[name]]
+                                      .placement.translation[2])
+                tip = target_z - finger_origin + grasp.finger_below_target + pad
+                lo, hi = centre[2] - half[2], max(centre[2] + half[2], tip)
+                centre[2], half[2] = (lo + hi) / 2.0, (hi - lo) / 2.0
+            self.local[name] = (centre, half)
+        self.named = _Named()
+        self.objects = {n: self.named.make(n, h) for n, (_, h) in self.local.items()}
+        self.manager = fcl.DynamicAABBTreeCollisionManager()
+        self.manager.registerObjects(list(self.objects.values()))
+        self.manager.setup()
+        self._attached: fcl.CollisionObject | None = None
+        self._attached_local: np.ndarray | None = None
+
+    def attach(self, box_in_grasp_frame: Box | None) -> None:
+        """Carry a box (pose relative to the grasp frame) or drop it (None)."""
+        if self._attached is not None:
+            self.manager.unregisterObject(self._attached)
+            self._attached = None
+        if box_in_grasp_frame is not None:
+            self._attached = self.named.make("grasped object", box_in_grasp_frame.half)
+            self._attached_local = box_in_grasp_frame.pose
+            self.manager.registerObject(self._attached)
+        self.manager.setup()
+
+    def place(self, q, width: float) -> None:
+        """Move every box to configuration ``q`` with the fingers ``width`` apart."""
+        frames = self.kin.frame_placements(q)
+        for name, (centre, _) in self.local.items():
+            T = frames[self.frame_ids[name]].homogeneous
+            offset = centre.copy()
+            if name in FINGER_SIDE:
+                offset[1] += FINGER_SIDE[name] * width / 2.0 if name == "panda_leftfinger" \
+                    else -FINGER_SIDE[name] * width / 2.0
+            pose = T.copy()
+            pose[:3, 3] = T[:3, :3] @ offset + T[:3, 3]
+            self.objects[name].setTransform(_tf(pose))
+        if self._attached is not None:
+            T = frames[self.kin.frame_id].homogeneous @ self._attached_local
+            self._attached.setTransform(_tf(T))
+        self.manager.update()
+
+    def link_poses(self) -> dict[str, Box]:
+        """The current boxes (for debugging and plots)."""
+        out = {}
+        for name, obj in self.objects.items():
+            T = np.eye(4)
+            T[:3, :3] = obj.getRotation()
+            T[:3, 3] = obj.getTranslation()
+            out[name] = Box(name, T, self.local[name][1])
+        return out
+
+    def collision(self, scene: ConstraintScene, q, width: float) -> str | None:
+        """'<link> hits <constraint>' at ``q``, or None when clear."""
+        self.place(q, width)
+        return scene.collide_manager(self.manager, self.named.names)
+
+    def path_collision(self, scene: ConstraintScene, qs: Sequence, width: float) -> str | None:
+        """First collision along joint-space lines through ``qs`` (every check_step_rad)."""
+        qs = [np.asarray(q, dtype=float) for q in qs]
+        step = self.cfg.check_step_rad
+        for i, q in enumerate(qs):
+            if i == 0:
+                hit = self.collision(scene, q, width)
+                if hit:
+                    return f"{hit} at waypoint 0"
+                continue
+            prev = qs[i - 1]
+            n = max(1, int(np.ceil(np.abs(q - prev).max() / step)))
+            for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+                hit = self.collision(scene, prev + s * (q - prev), width)
+                if hit:
+                    return f"{hit} between waypoints {i - 1} and {i}"
+        return None
+
+    def trajectory_collision(self, scene: ConstraintScene, q: np.ndarray,
+                             width: float) -> str | None:
+        """First collision along a sampled trajectory (samples thinned to check_step_rad)."""
+        keep = [0]
+        for i in range(1, len(q)):
+            if np.abs(q[i] - q[keep[-1]]).max() >= self.cfg.check_step_rad or i == len(q) - 1:
+                keep.append(i)
+        for i in keep:
+            hit = self.collision(scene, q[i], width)
+            if hit:
+                return f"{hit} at sample {i}"
+        return None
+
+
+# --- the constraints ----------------------------------------------------------------------
+
+class ConstraintScene:
+    """Constraint solids for FCL plus a support-height query.
+
+    ``boxes`` are named solids; ``heights(xy)`` is the top of the highest solid at each point
+    (the table top where there is none).
+    """
+
+    def __init__(self, boxes: Iterable[Box], table_height: float | None = None) -> None:
+        self.boxes = list(boxes)
+        self.table_height = config.cell().workspace.table_height \
+            if table_height is None else table_height
+        self.named = _Named()
+        self.objects = [self.named.make(b.name, b.half, b.pose) for b in self.boxes]
+        self.manager = fcl.DynamicAABBTreeCollisionManager()
+        if self.objects:
+            self.manager.registerObjects(self.objects)
+        self.manager.setup()
+        self._grid: tuple[np.ndarray, float, np.ndarray] | None = None
+
+    # ---- construction -----------------------------------------------------------------------
+    @classmethod
+    def from_scene_boxes(cls, boxes: Iterable) -> ConstraintScene:
+        """From oriented boxes with name, centre, half_extents and yaw (a scene layout)."""
+        return cls([yaw_box(b.name, b.centre, b.half_extents, b.yaw) for b in boxes])
+
+    @classmethod
+    def from_points(cls, points: np.ndarray, settings: config.ActorCollision | None = None,
+                    table_height: float | None = None) -> ConstraintScene:
+        """From a constraint point cloud (base frame): the table slab plus a height map.
+
+        Cells of ``heightmap_cell`` with at least ``heightmap_min_points`` points above the
+        table become columns from the slab up to their highest point; neighbouring cells of a
+        row with nearly the same height are merged into one box to keep FCL fast.
+        """
+        cfg = settings or config.actors().collision
+        top = config.cell().workspace.table_height if table_height is None else table_height
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        cell = cfg.heightmap_cell
+        slab = _table_slab(top, cfg.floor_depth)
+        raised = pts[pts[:, 2] > top + 0.003]
+        boxes = [slab]
+        grid = None
+        if len(raised):
+            ij = np.floor(raised[:, :2] / cell).astype(int)
+            origin = ij.min(axis=0)
+            ij -= origin
+            shape = ij.max(axis=0) + 1
+            count = np.zeros(shape, dtype=int)
+            np.add.at(count, (ij[:, 0], ij[:, 1]), 1)
+            height = np.full(shape, -np.inf)
+            np.maximum.at(height, (ij[:, 0], ij[:, 1]), raised[:, 2])
+            height[count < cfg.heightmap_min_points] = -np.inf
+            grid = (height, cell, origin)
+            bottom = top - cfg.floor_depth
+            for i in range(shape[0]):
+                j = 0
+                while j < shape[1]:
+                    if not np.isfinite(height[i, j]):
+                        j += 1
+                        continue
+                    k, h = j, height[i, j]
+                    while k + 1 < shape[1] and np.isfinite(height[i, k + 1]) \
+                            and abs(height[i, k + 1] - h) < 0.004:
+                        k += 1
+                    zmax = float(height[i, j:k + 1].max())
+                    x0, y0 = (origin[0] + i) * cell, (origin[1] + j) * cell
+                    y1 = (origin[1] + k + 1) * cell
+                    boxes.append(yaw_box(f"column_{i}_{j}", (x0 + cell / 2, (y0 + y1) / 2,
+                                                             (bottom + zmax) / 2),
+                                         (cell / 2, (y1 - y0) / 2, (zmax - bottom) / 2)))
+                    j = k + 1
+        scene = cls(boxes, top)
+        scene._grid = grid
+        return scene
+
+    # ---- queries ----------------------------------------------------------------------------
+    def heights(self, xy: np.ndarray) -> np.ndarray:
+        """Top of the constraints at each (x, y): support height for placing and pushing."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        out = np.full(len(xy), self.table_height)
+        if self._grid is not None:
+            height, cell, origin = self._grid
+            ij = np.floor(xy / cell).astype(int) - origin
+            ok = np.all((ij >= 0) & (ij < height.shape), axis=1)
+            vals = np.full(len(xy), -np.inf)
+            vals[ok] = height[ij[ok, 0], ij[ok, 1]]
+            return np.maximum(out, vals)
+        for b in self.boxes:
+            local = (xy - b.pose[:2, 3]) @ b.pose[:2, :2]
+            inside = np.all(np.abs(local) <= b.half[:2], axis=1)
+            out[inside] = np.maximum(out[inside], b.pose[2, 3] + b.half[2])
+        return out
+
+    def collide_manager(self, manager: fcl.DynamicAABBTreeCollisionManager,
+                        names: dict[int, str]) -> str | None:
+        """'<theirs> hits <ours>' for the first contact between ``manager``'s objects (named
+        by ``names``, geometry id -> name) and the constraints; None when clear."""
+        if not self.objects:
+            return None
+        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
+                                                              enable_contact=True))
+        self.manager.collide(manager, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        return self._describe(data, names)
+
+    def collide_box(self, box: Box) -> str | None:
+        """'<box> hits <constraint>' if the box overlaps a constraint, else None."""
+        if not self.objects:
+            return None
+        named = _Named()
+        obj = named.make(box.name, box.half, box.pose)
+        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
+                                                              enable_contact=True))
+        self.manager.collide(obj, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        return self._describe(data, named.names)
+
+    def _describe(self, data: fcl.CollisionData, names: dict[int, str]) -> str:
+        if not data.result.contacts:
+            return "collision"
+        c = data.result.contacts[0]
+        ids = (id(c.o1), id(c.o2))
+        theirs = next((names[i] for i in ids if i in names), "?")
+        ours = next((self.named.names[i] for i in ids if i in self.named.names), "?")
+        return f"{theirs} hits {ours}"
+
+
+def _table_slab(top: float, depth: float) -> Box:
+    """The table as one wide slab whose top is the table plane."""
+    return yaw_box("table", (0.3, 0.0, top - depth / 2.0), (2.0, 2.0, depth / 2.0))

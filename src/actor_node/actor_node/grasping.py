@@ -1,0 +1,190 @@
+"""Grasp candidates sampled on an object's shape-completed points (paper Sec. IV-D, after
+Lou et al. 2022), and the voxel grids the Grasp Stability Predictor scores them on.
+
+A candidate is a pose of the grasp frame (panda_grasptarget: z the approach, y the closing
+axis, x the palm normal) and the opening it needs. Each one starts at a completed surface
+point: the approach runs against the outward normal there, tilted towards vertical to at
+most ``grasp.max_tilt_deg`` (top-down on a top face, tilted on rims and curved sides); the
+frame goes ``grasp.depth`` into the object; the closing axis is the footprint's narrow side
+give or take ``yaw_jitter_deg`` (a share of candidates take any yaw); and the frame is
+centred between the points the fingers would meet, because the Panda's coupled fingers close
+symmetrically and an off-centre grasp would shove the object. Candidates whose object slice
+is wider than the usable opening, or that hold nothing between the fingers, are dropped.
+What remains varies in how central, deep, tilted and aligned it is: the GSP tells good from
+bad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rearrange_common import config
+
+from actor_node import pointcloud as pc
+
+FINGER_HALF_DEPTH = 0.01
+"""Half the fingers' pad size along the palm normal (x): the slice a grasp closes on."""
+FINGER_LENGTH = 0.045
+"""Reach of the finger pads along the approach, from the fingertips back towards the palm."""
+
+
+@dataclass(frozen=True)
+class GraspCandidate:
+    """A grasp: 4x4 pose of the grasp frame in the base frame, the object's width between
+    the fingers, and how it was made (for the model card and debugging)."""
+
+    pose: np.ndarray
+    width: float
+    depth: float
+    tilt: float  # rad from vertical
+    score: float = math.nan
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.pose[:3, 3]
+
+    @property
+    def approach(self) -> np.ndarray:
+        return self.pose[:3, 2]
+
+    @property
+    def closing(self) -> np.ndarray:
+        return self.pose[:3, 1]
+
+    def flipped(self) -> GraspCandidate:
+        """The same grasp with the hand turned by pi about the approach (fingers swap)."""
+        T = self.pose.copy()
+        T[:3, 0] *= -1.0
+        T[:3, 1] *= -1.0
+        return GraspCandidate(T, self.width, self.depth, self.tilt, self.score)
+
+    def with_score(self, score: float) -> GraspCandidate:
+        return GraspCandidate(self.pose, self.width, self.depth, self.tilt, float(score))
+
+
+def frame_from(approach: np.ndarray, closing_hint: np.ndarray, origin: np.ndarray
+               ) -> np.ndarray | None:
+    """Grasp frame with z = approach and y as close to ``closing_hint`` as z allows; the
+    palm normal x points away from the robot base where the choice is free (the hand's
+    comfortable side), None if the hint is parallel to the approach."""
+    z = approach / np.linalg.norm(approach)
+    y = closing_hint - (closing_hint @ z) * z
+    norm = np.linalg.norm(y)
+    if norm < 1e-6:
+        return None
+    y /= norm
+    x = np.cross(y, z)
+    radial = np.array([origin[0], origin[1], 0.0])
+    if x @ radial < 0:
+        x, y = -x, -y
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, origin
+    return T
+
+
+def _tilted(direction: np.ndarray, max_tilt: float) -> tuple[np.ndarray, float]:
+    """The approach (pointing into the object) tilted at most ``max_tilt`` from straight
+    down, keeping its azimuth; returns (unit approach, tilt)."""
+    d = direction / np.linalg.norm(direction)
+    tilt = math.acos(float(np.clip(-d[2], -1.0, 1.0)))
+    if tilt <= max_tilt:
+        return d, tilt
+    horizontal = d[:2]
+    norm = np.linalg.norm(horizontal)
+    h = horizontal / norm if norm > 1e-9 else np.array([1.0, 0.0])
+    t = max_tilt
+    return np.array([h[0] * math.sin(t), h[1] * math.sin(t), -math.cos(t)]), t
+
+
+def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
+                      rng: np.random.Generator, n: int | None = None,
+                      settings: config.ActorGrasp | None = None,
+                      gripper: config.Gripper | None = None) -> list[GraspCandidate]:
+    """Up to ``n`` candidates on the completed points of one object (see module doc)."""
+    cfg = settings or config.actors().grasp
+    grip = gripper or config.cell().gripper
+    n = n or cfg.candidates
+    max_width = grip.usable_width - grip.grasp_margin
+    max_tilt = math.radians(cfg.max_tilt_deg)
+    jitter = math.radians(cfg.yaw_jitter_deg)
+    nrm = pc.normals(completed, est.centre)
+    # Sample surface points that face up at least somewhat (the hand comes from above).
+    upward = np.flatnonzero(nrm[:, 2] > -0.2)
+    if len(upward) == 0:
+        return []
+    out: list[GraspCandidate] = []
+    tries = 0
+    while len(out) < n and tries < 6 * n:
+        tries += 1
+        i = int(upward[rng.integers(len(upward))])
+        approach, tilt = _tilted(-nrm[i], max_tilt)
+        if rng.random() < cfg.random_yaw_fraction:
+            yaw = rng.uniform(-math.pi, math.pi)
+        else:
+            yaw = est.narrow_yaw + rng.uniform(-jitter, jitter)
+        hint = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        depth = float(rng.uniform(*cfg.depth))
+        origin = completed[i] + approach * depth
+        T = frame_from(approach, hint, origin)
+        if T is None:
+            continue
+        centred = _centre_on_slice(T, completed, max_width)
+        if centred is None:
+            continue
+        T, width = centred
+        # Fingertips must stay above the support: do not waste a candidate on it.
+        tips = T[:3, 3] + T[:3, 2] * cfg.finger_below_target
+        if tips[2] < est.bottom + cfg.support_clearance:
+            continue
+        out.append(GraspCandidate(T, width, depth, tilt))
+    return out
+
+
+def _centre_on_slice(T: np.ndarray, points: np.ndarray, max_width: float
+                     ) -> tuple[np.ndarray, float] | None:
+    """Shift the frame along its closing axis to the middle of the points the finger pads
+    would meet; (new pose, width) or None if nothing is between them or it is too wide."""
+    local = (points - T[:3, 3]) @ T[:3, :3]
+    grasp_tip = 0.0125
+    inside = (np.abs(local[:, 0]) <= FINGER_HALF_DEPTH) \
+        & (local[:, 2] <= grasp_tip) & (local[:, 2] >= grasp_tip - FINGER_LENGTH) \
+        & (np.abs(local[:, 1]) <= 0.06)
+    if inside.sum() < 5:
+        return None
+    ys = local[inside, 1]
+    lo, hi = float(ys.min()), float(ys.max())
+    width = hi - lo
+    if width > max_width or width < 0.005:
+        return None
+    shifted = T.copy()
+    shifted[:3, 3] = T[:3, 3] + T[:3, 1] * (lo + hi) / 2.0
+    return shifted, width
+
+
+def gsp_input(candidate_pose: np.ndarray, observed: np.ndarray, completed: np.ndarray,
+              grid: int, extent: float) -> np.ndarray:
+    """(2, grid, grid, grid) float32: occupancy of the observed and of the completed points
+    in the candidate's grasp frame (the GSP's view of the grasp)."""
+    R, t = candidate_pose[:3, :3], candidate_pose[:3, 3]
+    return np.stack([pc.voxelize((observed - t) @ R, grid, extent),
+                     pc.voxelize((completed - t) @ R, grid, extent)])
+
+
+def object_box_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,
+                        pad: float = 0.005):
+    """The object's footprint box (rectangle x height) in the grasp frame, for collision
+    checks while it is carried."""
+    from actor_node.collision import Box
+
+    T = np.eye(4)
+    T[:3, :3] = np.eye(3)
+    T[:2, :2] = est.axes
+    if np.linalg.det(T[:3, :3]) < 0:
+        T[:2, 1] *= -1.0
+    T[:3, 3] = est.centre
+    half = np.array([est.half[0] + pad, est.half[1] + pad, est.height / 2.0 + pad])
+    local = np.linalg.inv(candidate_pose) @ T
+    return Box("grasped object", local, half)

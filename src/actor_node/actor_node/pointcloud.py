@@ -1,0 +1,179 @@
+"""What the actors read from an object's points: its footprint, location, height, a shape
+completion, surface normals and voxel grids.
+
+The camera sees an object from one side, so its raw points are a shell: their mean lies off
+the object's centre towards the camera, by a different amount at every yaw. Placing and
+pushing compare the current object with its goal, so both are summarised the same way, by the
+centre of the minimum-area rectangle around the points projected on the table, which the
+visible top and sides pin down for the prismatic and round objects of the cell. The shape
+completion mirrors the visible points through the vertical axis at that centre (the unseen
+back of a box or can is the mirror image of its front) and extrudes the outline down to the
+support, so grasp candidates and the GSP see a closed object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import ConvexHull, QhullError
+
+
+@dataclass(frozen=True)
+class ObjectEstimate:
+    """An object's summary from its points (base frame, m)."""
+
+    centre: np.ndarray  # (3,) footprint-rectangle centre at mid-height
+    bottom: float  # lowest z (the support under it)
+    top: float  # highest z
+    axes: np.ndarray  # (2, 2) columns: long and short axis of the footprint rectangle
+    half: np.ndarray  # (2,) half lengths along them
+    points: np.ndarray  # (N, 3) the cleaned points
+
+    @property
+    def height(self) -> float:
+        return self.top - self.bottom
+
+    @property
+    def xy(self) -> np.ndarray:
+        return self.centre[:2]
+
+    @property
+    def narrow_yaw(self) -> float:
+        """Angle of the footprint's short axis: a parallel grasp closes along it."""
+        return float(np.arctan2(self.axes[1, 1], self.axes[0, 1]))
+
+    def extent_along(self, direction: np.ndarray) -> float:
+        """Half extent of the footprint rectangle along a horizontal unit direction."""
+        d = np.asarray(direction, dtype=float)[:2]
+        return float(np.abs(self.axes.T @ d) @ self.half)
+
+    def corners(self) -> np.ndarray:
+        """(4, 2) corners of the footprint rectangle."""
+        signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)
+        return self.xy + (signs * self.half) @ self.axes.T
+
+
+def clean(points: np.ndarray, voxel: float = 0.003) -> np.ndarray:
+    """Finite points, thinned to one per ``voxel`` (Open3D) so dense views cost no more."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0 or voxel <= 0:
+        return pts
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    return np.asarray(cloud.voxel_down_sample(voxel).points)
+
+
+def min_area_rect(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centre (2,), axes (2, 2) with the long axis first, half lengths (2,)) of the
+    smallest rectangle around planar points: one of its sides lies on a hull edge."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) == 0:
+        raise ValueError("no points")
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        hull = xy  # degenerate (a line or a point): any orientation will do
+    edges = np.diff(np.vstack([hull, hull[:1]]), axis=0)
+    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
+    if len(angles) == 0:
+        angles = np.array([0.0])
+    best = None
+    for a in angles:
+        u = np.array([np.cos(a), np.sin(a)])
+        v = np.array([-u[1], u[0]])
+        pu, pv = hull @ u, hull @ v
+        area = (pu.max() - pu.min()) * (pv.max() - pv.min())
+        if best is None or area < best[0]:
+            best = (area, u, v, pu, pv)
+    _, u, v, pu, pv = best
+    half = np.array([(pu.max() - pu.min()) / 2, (pv.max() - pv.min()) / 2])
+    centre = u * (pu.max() + pu.min()) / 2 + v * (pv.max() + pv.min()) / 2
+    axes = np.stack([u, v], axis=1)
+    if half[1] > half[0]:
+        axes, half = axes[:, ::-1].copy(), half[::-1].copy()
+    return centre, axes, half
+
+
+def estimate(points: np.ndarray, bottom: float | None = None) -> ObjectEstimate:
+    """Summarise an object's points; ``bottom`` (the support height, when known) replaces
+    the lowest observed point, which the camera may not see."""
+    pts = clean(points)
+    if len(pts) < 5:
+        raise ValueError(f"only {len(pts)} valid object points: cannot locate the object")
+    centre_xy, axes, half = min_area_rect(pts[:, :2])
+    low = float(pts[:, 2].min()) if bottom is None else float(bottom)
+    top = float(pts[:, 2].max())
+    centre = np.array([centre_xy[0], centre_xy[1], (low + top) / 2.0])
+    return ObjectEstimate(centre, low, top, axes, half, pts)
+
+
+def complete(est: ObjectEstimate, mode: str = "mirror", step: float = 0.004) -> np.ndarray:
+    """The visible points plus a completion of the unseen side (see module doc).
+
+    mirror: reflect through the vertical axis at the footprint centre, and extrude the
+    projected outline down to the bottom; extrude: the latter only; none: visible only.
+    """
+    pts = est.points
+    if mode == "none":
+        return pts
+    parts = [pts]
+    if mode == "mirror":
+        mirrored = pts.copy()
+        mirrored[:, :2] = 2.0 * est.xy - pts[:, :2]
+        parts.append(mirrored)
+    if mode not in ("mirror", "extrude"):
+        raise ValueError(f"completion mode {mode!r} is not mirror, extrude or none")
+    both = np.concatenate(parts)
+    try:
+        ring = both[ConvexHull(both[:, :2]).vertices, :2]
+    except (QhullError, ValueError):
+        ring = both[:, :2]
+    closed = np.vstack([ring, ring[:1]])
+    walls = []
+    for a, b in zip(closed[:-1], closed[1:], strict=True):
+        n = max(1, int(np.linalg.norm(b - a) / step))
+        walls.append(a + np.linspace(0, 1, n, endpoint=False)[:, None] * (b - a))
+    outline = np.concatenate(walls)
+    zs = np.arange(est.bottom, est.top, step)
+    if len(zs):
+        extruded = np.concatenate([np.column_stack([outline, np.full(len(outline), z)])
+                                   for z in zs])
+        both = np.concatenate([both, extruded])
+    return clean(both, step * 0.75)
+
+
+def normals(points: np.ndarray, centre: np.ndarray, k: int = 16) -> np.ndarray:
+    """Outward unit normals (Open3D PCA over k neighbours, turned away from the object's
+    vertical axis through ``centre``, or up on the top face)."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, float)))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k))
+    n = np.asarray(cloud.normals).copy()
+    out = np.asarray(points) - centre
+    out[:, 2] = 0.0
+    top = np.abs(n[:, 2]) > 0.7
+    ref = np.where(top[:, None], np.array([0.0, 0.0, 1.0]), out)
+    flip = np.einsum("ij,ij->i", n, ref) < 0
+    n[flip] *= -1.0
+    return n
+
+
+def voxelize(points_local: np.ndarray, grid: int, extent: float) -> np.ndarray:
+    """Occupancy (grid, grid, grid) float32 of points in a cube of side ``extent`` centred
+    on the origin of their frame."""
+    occ = np.zeros((grid, grid, grid), dtype=np.float32)
+    if len(points_local) == 0:
+        return occ
+    idx = np.floor((np.asarray(points_local) / extent + 0.5) * grid).astype(int)
+    ok = np.all((idx >= 0) & (idx < grid), axis=1)
+    idx = idx[ok]
+    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = 1.0
+    return occ
+
+
+def world_voxels(points: np.ndarray, centre: np.ndarray, voxel: float,
+                 size: int = 32) -> np.ndarray:
+    """Occupancy of points in a world-aligned cube of ``size`` voxels around ``centre``: the
+    grids whose MSE the push MPC compares (paper Sec. IV-D)."""
+    return voxelize(np.asarray(points) - np.asarray(centre), size, voxel * size)

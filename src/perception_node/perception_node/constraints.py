@@ -1,0 +1,156 @@
+"""Environmental constraints from an empty-scene capture (or, failing that, from the frame).
+
+The paper's constraint nodes (Sec. IV-B) are the static structure objects interact with:
+the table, shelf levels, bins, walls. A real cell can look at its empty workspace once, so the
+constraints are taken from that capture: the dominant horizontal plane (Open3D RANSAC) is the
+table, and the rest of the structure splits into connected elements (Open3D DBSCAN) - a bin,
+a shelf, a divider - each kept as its own point set. Horizontal planes found in each element
+are the support heights objects stand on (used to fill voxel columns down to the right level).
+Novel constraints need nothing learned: any static geometry in the workspace becomes an element.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import open3d as o3d
+
+from perception_node.geometry import subsample
+from rearrange_common import config
+
+KINDS = ("table", "support", "bin", "wall", "structure")
+
+
+@dataclass
+class Constraint:
+    """One constraint element in the base frame; ``supports`` are its horizontal planes as
+    (z, [xmin, ymin, xmax, ymax])."""
+
+    id: str
+    kind: str
+    points: np.ndarray  # (N, 3) base frame, subsampled
+    supports: list[tuple[float, np.ndarray]] = field(default_factory=list)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self.points.mean(axis=0)
+
+    @property
+    def extents(self) -> np.ndarray:
+        return self.points.max(axis=0) - self.points.min(axis=0)
+
+
+def workspace_box(margin_xy: float = 0.12, margin_z: float = 0.05) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """The region objects and constraints are looked for in: the workspace, grown by a margin
+    (objects near its edge reach past it; shelf boards overhang it)."""
+    ws = config.cell().workspace
+    lo = np.array([ws.x[0] - margin_xy, ws.y[0] - margin_xy, ws.z[0] - margin_z])
+    hi = np.array([ws.x[1] + margin_xy, ws.y[1] + margin_xy, ws.z[1] + margin_z])
+    return lo, hi
+
+
+def _cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+
+
+def _horizontal(normal: np.ndarray, tol_deg: float) -> bool:
+    return abs(normal[2]) >= np.cos(np.radians(tol_deg))
+
+
+def _vertical(normal: np.ndarray, tol_deg: float) -> bool:
+    return abs(normal[2]) <= np.sin(np.radians(tol_deg))
+
+
+def _bounds(points: np.ndarray) -> np.ndarray:
+    return np.array([*points[:, :2].min(axis=0), *points[:, :2].max(axis=0)])
+
+
+def _planes(pts: np.ndarray, cfg: config.PerceptionConstraints, max_planes: int,
+            min_points: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Up to ``max_planes`` (unit normal, inlier points) found by repeated RANSAC."""
+    out = []
+    rest = _cloud(pts)
+    for _ in range(max_planes):
+        if len(rest.points) < max(3, min_points):
+            break
+        model, inliers = rest.segment_plane(cfg.plane_distance_m, 3, cfg.ransac_iterations)
+        if len(inliers) < min_points:
+            break
+        normal = np.asarray(model[:3], dtype=float)
+        normal /= np.linalg.norm(normal)
+        out.append((normal, np.asarray(rest.points)[inliers]))
+        rest = rest.select_by_index(inliers, invert=True)
+    return out
+
+
+def _kind(pts: np.ndarray, planes: list[tuple[np.ndarray, np.ndarray]], table_z: float,
+          tol_deg: float) -> tuple[str, list[tuple[float, np.ndarray]]]:
+    """Classify an element by its planes: a floor low between higher walls is a bin, a raised
+    horizontal top a support, only vertical faces a wall."""
+    supports = [(float(np.median(p[:, 2])), _bounds(p)) for n, p in planes
+                if _horizontal(n, tol_deg)]
+    top = float(np.percentile(pts[:, 2], 99))
+    walls = [p for n, p in planes if _vertical(n, tol_deg)]
+    if supports:
+        lowest = min(z for z, _ in supports)
+        if lowest - table_z < 0.03 and top - lowest > 0.02 and walls:
+            return "bin", supports
+        return "support", supports
+    return ("wall" if walls else "structure"), supports
+
+
+def extract_constraints(points: np.ndarray, cfg: config.PerceptionConstraints | None = None,
+                        seed: int = 0) -> list[Constraint]:
+    """Constraint elements of an empty-scene cloud (base frame, already cropped to the
+    workspace box): the table first, then the connected elements ordered by position."""
+    cfg = cfg or config.perception().constraints
+    o3d.utility.random.seed(seed)
+    pcd = _cloud(points[np.all(np.isfinite(points), axis=1)]).voxel_down_sample(cfg.voxel_m)
+    pts = np.asarray(pcd.points)
+    if len(pts) < cfg.min_plane_points:
+        return []
+    table_z, table_pts = None, None
+    rest = pcd
+    for _ in range(cfg.max_planes):
+        if len(rest.points) < cfg.min_plane_points:
+            break
+        model, inliers = rest.segment_plane(cfg.plane_distance_m, 3, cfg.ransac_iterations)
+        normal = np.asarray(model[:3]) / np.linalg.norm(model[:3])
+        if len(inliers) < cfg.min_plane_points:
+            break
+        if _horizontal(normal, cfg.horizontal_tolerance_deg):
+            table_pts = np.asarray(rest.points)[inliers]
+            table_z = float(np.median(table_pts[:, 2]))
+            break
+        # A large wall can win the first round: keep looking for the table below it.
+        rest = rest.select_by_index(inliers, invert=True)
+    out: list[Constraint] = []
+    if table_pts is None:
+        table_z = float(np.percentile(pts[:, 2], 5))
+        others = pts
+    else:
+        out.append(Constraint("table", "table", subsample(table_pts, cfg.max_points),
+                              [(table_z, _bounds(table_pts))]))
+        others = pts[np.abs(pts[:, 2] - table_z) > cfg.plane_distance_m]
+    if len(others) >= cfg.min_cluster_points:
+        labels = np.asarray(_cloud(others).cluster_dbscan(cfg.cluster_eps_m,
+                                                          max(3, cfg.min_cluster_points // 8)))
+        groups = [others[labels == k] for k in range(labels.max() + 1)]
+        groups = [g for g in groups if len(g) >= cfg.min_cluster_points]
+        groups.sort(key=lambda g: (round(float(g[:, 0].mean()), 3), round(float(g[:, 1].mean()),
+                                                                          3)))
+        counts: dict[str, int] = {}
+        for g in groups:
+            planes = _planes(g, cfg, 6, max(10, cfg.min_cluster_points // 2))
+            kind, supports = _kind(g, planes, table_z, cfg.horizontal_tolerance_deg)
+            counts[kind] = counts.get(kind, 0) + 1
+            out.append(Constraint(f"{kind}_{counts[kind] - 1}", kind,
+                                  subsample(g, cfg.max_points), supports))
+    return out
+
+
+def supports_of(constraints: list[Constraint]) -> list[tuple[float, np.ndarray]]:
+    """Every support plane of the constraints, for voxel column filling."""
+    return [s for c in constraints for s in c.supports]

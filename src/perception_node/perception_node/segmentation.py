@@ -1,0 +1,347 @@
+"""Object instances and constraints of an RGB-D frame, with nothing learned about objects.
+
+The paper used a learned interactive segmentation (SAG); we have none, and anything learned
+on our training blocks would have to generalise to everyday objects and unseen constraints.
+What generalises is geometry: the cell is captured once empty (``Background``: a per-pixel
+median of a few depth frames, and the constraint elements fitted to it), and an object is
+whatever stands in front of that empty scene by more than the D415's noise allows. Objects are
+then told apart by depth discontinuities and chromaticity edges (shading-invariant, so one
+box's lit and shaded faces stay one object), the pieces are connected components (OpenCV),
+and a region-adjacency pass merges pieces that belong together: small fragments into their
+depth-continuous neighbour, and larger pieces whose common border is depth-continuous and whose
+colours agree. Constraints are never objects: they are part of the empty scene.
+
+Without an empty-scene capture (``Background`` None) the frame's own large planes are taken as
+constraints (Open3D RANSAC + DBSCAN) and the rest of the workspace as objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from perception_node.constraints import (
+    Constraint,
+    extract_constraints,
+    supports_of,
+    workspace_box,
+)
+from perception_node.frames import CameraModel, PerceptionError, check_depth
+from perception_node.geometry import organised_cloud, subsample
+from rearrange_common import config
+
+
+@dataclass
+class Background:
+    """The empty cell seen by the camera: depth, and the constraints fitted to it."""
+
+    depth: np.ndarray  # (H, W) float32 metres, 0 = no return
+    camera: CameraModel
+    constraints: list[Constraint]
+
+    @property
+    def supports(self) -> list[tuple[float, np.ndarray]]:
+        return supports_of(self.constraints)
+
+    @classmethod
+    def from_captures(cls, depths: Sequence[np.ndarray], camera: CameraModel,
+                      cfg: config.PerceptionConfig | None = None,
+                      seed: int = 0) -> Background:
+        """Combine empty-scene depth frames (per-pixel median of the valid returns) and fit
+        the constraints to the result."""
+        cfg = cfg or config.perception()
+        if len(depths) == 0:
+            raise PerceptionError("background: need at least one empty-scene depth frame")
+        stack = np.stack([check_depth(d, camera) for d in depths]).astype(np.float32)
+        stack[stack <= 0] = np.nan
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(stack, axis=0)
+        depth = np.nan_to_num(med, nan=0.0).astype(np.float32)
+        cloud = organised_cloud(depth, camera).reshape(-1, 3)
+        lo, hi = workspace_box()
+        inside = np.all((cloud >= lo) & (cloud <= hi), axis=1)
+        constraints = extract_constraints(cloud[inside], cfg.constraints, seed)
+        return cls(depth, camera, constraints)
+
+
+@dataclass
+class Segmentation:
+    """Instance labels (-1 none, 0..n-1 objects) and the constraint elements of a frame."""
+
+    labels: np.ndarray  # (H, W) int32
+    constraints: list[Constraint]
+    depth: np.ndarray  # (H, W) float32 filtered depth the labels were computed on
+
+    @property
+    def count(self) -> int:
+        return int(self.labels.max()) + 1 if self.labels.size else 0
+
+    def masks(self) -> list[np.ndarray]:
+        return [self.labels == k for k in range(self.count)]
+
+
+def _filtered(depth: np.ndarray, kernel: int) -> np.ndarray:
+    """Median-filtered depth: D415 speckle and single dropped pixels gone, edges kept."""
+    if kernel <= 1:
+        return depth
+    out = cv2.medianBlur(depth, kernel)
+    # A dropped pixel whose window is mostly valid takes the median; keep valid ones valid.
+    hole = (out <= 0) & (depth > 0)
+    out[hole] = depth[hole]
+    return out
+
+
+def _in_workspace(depth: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """Pixels whose base-frame point lies in the workspace box (robot, floor, walls out)."""
+    cloud = organised_cloud(depth, camera)
+    lo, hi = workspace_box()
+    with np.errstate(invalid="ignore"):
+        return np.all((cloud >= lo) & (cloud <= hi), axis=-1)
+
+
+def foreground(depth: np.ndarray, background: Background,
+               cfg: config.PerceptionBackground) -> np.ndarray:
+    """Pixels significantly in front of the empty scene (or where it had no return)."""
+    bg = background.depth
+    thr = np.maximum(cfg.min_threshold_m,
+                     cfg.threshold_sigmas * cfg.depth_sigma_m_at_1m * np.square(depth))
+    return (depth > 0) & ((bg <= 0) | (bg - depth > thr))
+
+
+def _fallback(depth: np.ndarray, camera: CameraModel, cfg: config.PerceptionConfig,
+              seed: int) -> tuple[np.ndarray, list[Constraint]]:
+    """No empty scene: large planar pieces of this frame are constraints, the rest of the
+    workspace is foreground."""
+    seg, ccfg = cfg.segmentation, cfg.constraints
+    cloud = organised_cloud(depth, camera)
+    inside = _in_workspace(depth, camera)
+    pts = cloud[inside]
+    o3d.utility.random.seed(seed)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(
+        ccfg.voxel_m)
+    planar = np.zeros(depth.shape, dtype=bool)
+    constraint_pts = []
+    rest = pcd
+    min_voxels = max(ccfg.min_plane_points, seg.fallback_min_plane_points // 8)
+    for _ in range(ccfg.max_planes):
+        if len(rest.points) < min_voxels:
+            break
+        model, inliers = rest.segment_plane(seg.fallback_plane_distance_m, 3,
+                                            ccfg.ransac_iterations)
+        if len(inliers) < min_voxels:
+            break
+        plane_pts = np.asarray(rest.points)[inliers]
+        rest = rest.select_by_index(inliers, invert=True)
+        sub = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(plane_pts))
+        labels = np.asarray(sub.cluster_dbscan(ccfg.cluster_eps_m, 5))
+        normal = np.asarray(model[:3]) / np.linalg.norm(model[:3])
+        for k in range(labels.max() + 1):
+            piece = plane_pts[labels == k]
+            extent = piece.max(axis=0) - piece.min(axis=0)
+            if len(piece) < ccfg.min_cluster_points or extent.max() < 0.3:
+                continue  # an object's face, not structure
+            constraint_pts.append(piece)
+            lo_b, hi_b = piece.min(axis=0) - 0.01, piece.max(axis=0) + 0.01
+            dist = np.abs(cloud @ normal + model[3])
+            with np.errstate(invalid="ignore"):
+                planar |= (dist < seg.fallback_plane_distance_m) & np.all(
+                    (cloud >= lo_b) & (cloud <= hi_b), axis=-1)
+    fg = inside & ~planar & (depth > 0)
+    constraints = []
+    if constraint_pts:
+        constraints = extract_constraints(np.concatenate(constraint_pts), ccfg, seed)
+    return fg, constraints
+
+
+# --- splitting foreground into instances ----------------------------------------------------
+
+def _chromaticity(color: np.ndarray) -> np.ndarray:
+    c = color.astype(np.float32)
+    return c / (c.sum(axis=-1, keepdims=True) + 1.0)
+
+
+def _edge_mask(depth: np.ndarray, chroma: np.ndarray, bright: np.ndarray, fg: np.ndarray,
+               cfg: config.PerceptionSegmentation) -> np.ndarray:
+    """Foreground pixels on a depth discontinuity or a chromaticity edge (both sides)."""
+    thr = cfg.depth_edge_m + cfg.depth_edge_relative * depth
+    edge = np.zeros(fg.shape, dtype=bool)
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(1, None), slice(None, -1)
+        a, b = tuple(a), tuple(b)
+        jump = np.abs(depth[a] - depth[b]) > np.minimum(thr[a], thr[b])
+        col = (np.abs(chroma[a] - chroma[b]).sum(axis=-1) > cfg.color_edge) & bright[a] \
+            & bright[b]
+        e = (jump | col) & fg[a] & fg[b]
+        edge[a] |= e
+        edge[b] |= e
+    return edge
+
+
+def _grow(labels: np.ndarray, depth: np.ndarray, fg: np.ndarray, iterations: int = 12) -> None:
+    """Give unlabelled foreground pixels the label of the 4-neighbour closest in depth."""
+    h, w = labels.shape
+    for _ in range(iterations):
+        todo = fg & (labels == 0)
+        if not todo.any():
+            return
+        best = np.full(labels.shape, np.inf, dtype=np.float32)
+        pick = np.zeros_like(labels)
+        for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            nl = np.zeros_like(labels)
+            nd = np.zeros_like(depth)
+            ys = slice(max(dy, 0), h + min(dy, 0))
+            yd = slice(max(-dy, 0), h + min(-dy, 0))
+            xs = slice(max(dx, 0), w + min(dx, 0))
+            xd = slice(max(-dx, 0), w + min(-dx, 0))
+            nl[yd, xd] = labels[ys, xs]
+            nd[yd, xd] = depth[ys, xs]
+            diff = np.where(nl > 0, np.abs(nd - depth), np.inf)
+            better = todo & (diff < best)
+            best[better] = diff[better]
+            pick[better] = nl[better]
+        grow = todo & (pick > 0)
+        if not grow.any():
+            return
+        labels[grow] = pick[grow]
+
+
+class _UnionFind:
+    def __init__(self, n: int) -> None:
+        self.parent = np.arange(n)
+
+    def find(self, i: int) -> int:
+        while self.parent[i] != i:
+            self.parent[i] = self.parent[self.parent[i]]
+            i = self.parent[i]
+        return int(i)
+
+    def union(self, i: int, j: int) -> None:
+        ri, rj = self.find(i), self.find(j)
+        if ri != rj:
+            self.parent[max(ri, rj)] = min(ri, rj)
+
+
+def _borders(labels: np.ndarray, depth: np.ndarray, cfg: config.PerceptionSegmentation,
+             n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Label pairs (a < b) that touch, with their border length and depth-continuous share."""
+    keys, cont = [], []
+    thr = cfg.depth_edge_m + cfg.depth_edge_relative * depth
+    for a, b in (((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
+                 ((slice(1, None), slice(None)), (slice(None, -1), slice(None)))):
+        la, lb = labels[a], labels[b]
+        sel = (la > 0) & (lb > 0) & (la != lb)
+        lo = np.minimum(la[sel], lb[sel]).astype(np.int64)
+        hi = np.maximum(la[sel], lb[sel]).astype(np.int64)
+        keys.append(lo * (n + 1) + hi)
+        cont.append(np.abs(depth[a][sel] - depth[b][sel]) <= np.minimum(thr[a][sel],
+                                                                         thr[b][sel]))
+    key = np.concatenate(keys)
+    ok = np.concatenate(cont)
+    uniq, inv = np.unique(key, return_inverse=True)
+    total = np.bincount(inv)
+    contin = np.bincount(inv, weights=ok.astype(np.float64))
+    return np.stack([uniq // (n + 1), uniq % (n + 1)], axis=1), total, contin
+
+
+def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
+                    cfg: config.PerceptionSegmentation) -> np.ndarray:
+    """Instance labels (-1 none, 0..n-1) of the foreground pixels."""
+    out = np.full(fg.shape, -1, dtype=np.int32)
+    ys, xs = np.nonzero(fg)
+    if len(ys) == 0:
+        return out
+    # Work in the foreground's bounding box (plus a pixel): most of the frame is empty.
+    y0, y1 = max(ys.min() - 1, 0), min(ys.max() + 2, fg.shape[0])
+    x0, x1 = max(xs.min() - 1, 0), min(xs.max() + 2, fg.shape[1])
+    fg_c, d_c, col_c = fg[y0:y1, x0:x1], depth[y0:y1, x0:x1], color[y0:y1, x0:x1]
+    chroma = _chromaticity(col_c)
+    bright = col_c.max(axis=-1) >= cfg.color_min_value
+    edge = _edge_mask(d_c, chroma, bright, fg_c, cfg)
+    n, labels = cv2.connectedComponents((fg_c & ~edge).astype(np.uint8), connectivity=4)
+    labels = labels.astype(np.int32)
+    _grow(labels, d_c, fg_c)
+    if n <= 1:
+        return out
+    size = np.bincount(labels.ravel(), minlength=n).astype(np.float64)
+    flat = labels.ravel()
+    csum = np.stack([np.bincount(flat, weights=chroma[..., i].ravel(), minlength=n)
+                     for i in range(3)], axis=1)
+    pairs, total, contin = _borders(labels, d_c, cfg, n)
+    uf = _UnionFind(n)
+    # 1. Fragments join the neighbour they are most depth-continuous with.
+    for i in np.argsort(size):
+        if i == 0 or size[i] >= cfg.fragment_pixels or size[i] == 0:
+            continue
+        touching = (pairs[:, 0] == i) | (pairs[:, 1] == i)
+        if not touching.any():
+            continue
+        j = int(np.argmax(np.where(touching, contin, -1.0)))
+        if contin[j] < 1:
+            continue
+        other = int(pairs[j, 1] if pairs[j, 0] == i else pairs[j, 0])
+        uf.union(int(i), other)
+    # 2. Pieces with a depth-continuous common border and agreeing colour are one object.
+    roots = np.array([uf.find(i) for i in range(n)])
+    rsize = np.bincount(roots, weights=size, minlength=n)
+    rchroma = np.stack([np.bincount(roots, weights=csum[:, i], minlength=n)
+                        for i in range(3)], axis=1) / np.maximum(rsize, 1)[:, None]
+    for (a, b), t, c in zip(pairs, total, contin, strict=True):
+        ra, rb = uf.find(int(a)), uf.find(int(b))
+        if ra == rb:
+            continue
+        if c / t >= cfg.merge_continuity and c >= 5 and \
+                np.abs(rchroma[roots[a]] - rchroma[roots[b]]).sum() <= cfg.merge_chroma:
+            uf.union(ra, rb)
+    final = np.array([uf.find(i) for i in range(n)])
+    merged = final[labels]
+    merged[labels == 0] = 0
+    fsize = np.bincount(merged.ravel(), minlength=n)
+    keep = [r for r in range(1, n) if fsize[r] >= cfg.min_pixels]
+    # Deterministic order: by the piece's top-left-most pixel (raster order).
+    first = {r: int(np.flatnonzero(merged.ravel() == r)[0]) for r in keep}
+    remap = np.full(n, -1, dtype=np.int32)
+    for new, r in enumerate(sorted(keep, key=first.get)):
+        remap[r] = new
+    out[y0:y1, x0:x1] = remap[merged]
+    return out
+
+
+def segment(color: np.ndarray, depth: np.ndarray, camera: CameraModel,
+            background: Background | None = None, cfg: config.PerceptionConfig | None = None,
+            seed: int = 0) -> Segmentation:
+    """Instances and constraints of a checked frame (colour uint8 RGB, depth metres)."""
+    cfg = cfg or config.perception()
+    d = _filtered(depth, cfg.segmentation.median_kernel)
+    if background is not None:
+        if background.depth.shape != d.shape:
+            raise PerceptionError(f"background is {background.depth.shape[1]}x"
+                                  f"{background.depth.shape[0]}, frame {d.shape[1]}x"
+                                  f"{d.shape[0]}")
+        fg = foreground(d, background, cfg.background) & _in_workspace(d, camera)
+        constraints = background.constraints
+    else:
+        fg, constraints = _fallback(d, camera, cfg, seed)
+    fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN,
+                          np.ones((3, 3), np.uint8)).astype(bool)
+    labels = split_instances(color, d, fg, cfg.segmentation)
+    return Segmentation(labels, constraints, d)
+
+
+def object_points(seg: Segmentation, camera: CameraModel, k: int,
+                  max_points: int | None = None) -> np.ndarray:
+    """Base-frame points of instance k (subsampled to ``max_points``)."""
+    from perception_node.geometry import backproject, to_base
+
+    pts, _ = backproject(seg.depth, camera, seg.labels == k)
+    pts = to_base(pts, camera)
+    return subsample(pts, max_points) if max_points else pts
