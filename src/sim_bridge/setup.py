@@ -24,6 +24,8 @@ setup(
             'sim_bridge = sim_bridge.sim_bridge_node:main',
             'render_scenes = sim_bridge.render_scenes:main',
             'sample_tasks = sim_bridge.sample_tasks:main',
+            'bench_sim = sim_bridge.bench:main',
+            'bench_topics = sim_bridge.bench_topics:main',
         ],
     },
 )

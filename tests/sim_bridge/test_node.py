@@ -141,3 +141,42 @@ def test_gripper_move_action(bridge):
     assert wait_for(lambda: abs(sum(got["joints"][-1].position[7:]) - 0.04) < 0.003, 5.0)
     box = send_goal(client, Move.Goal(width=0.5, speed=0.1))
     assert not box["result"].success and box["result"].error
+
+
+def _call(node, srv_type, name: str, request, timeout: float = 60.0):
+    client = node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=20.0), f"{name} not available"
+    future = client.call_async(request)
+    assert wait_for(future.done, timeout), f"{name} did not answer in {timeout} s"
+    return future.result()
+
+
+def test_load_task_and_ground_truth(bridge, tmp_path):
+    from rearrange_interfaces.srv import GetGroundTruth, LoadTask
+    from sim_bridge.sampler import sample_task
+
+    node, got, _ = bridge
+    task = sample_task("tabletop", 3, "test", seed=3)
+    path = tmp_path / "task.json"
+    task.save(path)
+    reply = _call(node, LoadTask, CELL.ros.load_task_service,
+                  LoadTask.Request(task_file=str(path), state="goal"))
+    assert reply.success, reply.message
+    assert sorted(reply.object_ids) == sorted(o.id for o in task.objects)
+    truth = _call(node, GetGroundTruth, CELL.ros.ground_truth_service, GetGroundTruth.Request())
+    assert truth.success and truth.task_success and max(truth.errors) < 0.03
+
+    reply = _call(node, LoadTask, CELL.ros.load_task_service,
+                  LoadTask.Request(task_json=task.to_json(), state="start"))
+    assert reply.success, reply.message
+    truth = _call(node, GetGroundTruth, CELL.ros.ground_truth_service, GetGroundTruth.Request())
+    assert not truth.task_success and max(truth.errors) > 0.03
+    n = len(got["color"])
+    assert wait_for(lambda: len(got["color"]) > n + 2, 5.0), "camera stopped after a task load"
+
+    bad = _call(node, LoadTask, CELL.ros.load_task_service,
+                LoadTask.Request(task_file=str(tmp_path / "missing.json"), state="start"))
+    assert not bad.success and "not found" in bad.message
+    bad = _call(node, LoadTask, CELL.ros.load_task_service,
+                LoadTask.Request(task_json='{"version": 1}', state="start"))
+    assert not bad.success and bad.message
