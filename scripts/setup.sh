@@ -79,5 +79,6 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 export FASTRTPS_DEFAULT_PROFILES_FILE="$ROOT/config/fastdds.xml"
 export REARRANGE_ROOT="$ROOT"
+export REARRANGE_CONFIG_DIR="$ROOT/config"   # the working tree's config, edits apply at once
 ENV
 say "wrote env.sh; done"

@@ -469,6 +469,7 @@ class ActorGrasp:
     transfer_clearance: float = bounded(0.0, 0.3)
     release_height: float = bounded(0.0, 0.05)
     retreat_distance: float = bounded(0.0, 0.3, lo_open=True)
+    approach_speed: float = bounded(0.0, 1.0, lo_open=True)
     min_held_width: float = bounded(0.0, 0.08)
     grasp_epsilon: float = bounded(0.0, 0.08)
     open_margin: float = bounded(0.0, 0.08)
@@ -555,7 +556,7 @@ class PerceptionSegmentation:
     fragment_pixels: int = bounded(1, 100000)
     merge_chroma: float = bounded(0.0, 2.0)
     merge_continuity: float = bounded(0.0, 1.0)
-    occluded_merge_rms_m: float = bounded(0.0, 0.1)
+    attach_distance_m: float = bounded(0.0, 0.1)
     fallback_plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
     fallback_min_plane_points: int = bounded(10, 1000000)
 
@@ -601,19 +602,32 @@ class PerceptionShape:
 
 
 @dataclass(frozen=True)
-class PerceptionTraining:
+class PerceptionData:
     seed: int = bounded(0, 2 ** 31 - 1)
     train_objects: int = bounded(0, 100000)
     procedural_objects: int = bounded(0, 100000)
     group_size: int = bounded(1, 16)
     views: int = bounded(2, 100)
     val_fraction: float = bounded(0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class PerceptionMatchTraining:
+    seed: int = bounded(0, 2 ** 31 - 1)
     epochs: int = bounded(1, 10000)
+    batch_objects: int = bounded(2, 4096)
     lr: float = bounded(0.0, 1.0, lo_open=True)
     weight_decay: float = bounded(0.0, 1.0)
-    batch_objects: int = bounded(2, 4096, default=32)
-    batch: int = bounded(1, 4096, default=32)
-    pos_weight: float = bounded(0.0, 100.0, lo_open=True, default=1.0)
+
+
+@dataclass(frozen=True)
+class PerceptionAETraining:
+    seed: int = bounded(0, 2 ** 31 - 1)
+    epochs: int = bounded(1, 10000)
+    batch: int = bounded(1, 4096)
+    lr: float = bounded(0.0, 1.0, lo_open=True)
+    weight_decay: float = bounded(0.0, 1.0)
+    pos_weight: float = bounded(0.0, 100.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -639,12 +653,129 @@ class PerceptionConfig:
     geometry: PerceptionGeometry
     matching: PerceptionMatching
     shape: PerceptionShape
-    train_matching: PerceptionTraining
-    train_autoencoder: PerceptionTraining
+    data: PerceptionData
+    train_matching: PerceptionMatchTraining
+    train_autoencoder: PerceptionAETraining
     evaluation: PerceptionEvaluation
 
 
 SCHEMAS["perception.yaml"] = PerceptionConfig
+
+
+# --- expert.yaml (sim_bridge: expert planner, training dataset, contact sheet) -------------
+
+@dataclass(frozen=True)
+class ExpertPlanner:
+    path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
+    path_lift: float = bounded(0.0, 0.05)
+    block_clearance: float = bounded(0.0, 0.1)
+    buffer_grid: float = bounded(0.005, 0.2)
+    buffer_clearance: float = bounded(0.0, 0.1)
+    buffer_candidates: int = bounded(1, 100000)
+    max_expansions: int = bounded(1, 100000000)
+    enumerate_ties: bool = True
+
+
+@dataclass(frozen=True)
+class ExpertCount:
+    low: int = bounded(1, 16)
+    high: int = bounded(1, 16)
+
+    def check(self, where: str) -> None:
+        if self.low > self.high:
+            raise ConfigError(f"{where}: low {self.low} is above high {self.high}")
+
+
+@dataclass(frozen=True)
+class ExpertDataset:
+    images_per_group: int = bounded(2, 1000)
+    objects: ExpertCount = bounded()
+    scenes: tuple[str, ...] = bounded(choices=("tabletop", "shelf", "bins", "pantry", "novel"))
+    group_tries: int = bounded(1, 1000)
+    config_tries: int = bounded(1, 100000)
+    constraint_points: int = bounded(16, 1000000)
+    png_compression: int = bounded(0, 9)
+
+
+@dataclass(frozen=True)
+class ExpertSheet:
+    fraction: float = bounded(0.0, 1.0, lo_open=True)
+    pairs_per_page: int = bounded(1, 1000)
+    tile_width: int = bounded(64, 1280)
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    planner: ExpertPlanner
+    dataset: ExpertDataset
+    sheet: ExpertSheet
+
+
+SCHEMAS["expert.yaml"] = ExpertConfig
+
+
+# --- coordinator.yaml (HetGNN coordinator and learned baselines) -------------------------
+
+
+@dataclass(frozen=True)
+class GraphDims:
+    shape_code_dim: int = bounded(1, 1024)
+    location_dim: int = bounded(1, 16)
+
+
+@dataclass(frozen=True)
+class CoordinatorModel:
+    hidden: int = bounded(1, 4096)
+    heads: int = bounded(1, 16)
+    layers: int = bounded(1, 16)
+    head_hidden: int = bounded(1, 4096)
+    dropout: float = bounded(0.0, 0.9)
+
+
+@dataclass(frozen=True)
+class CoordinatorLoss:
+    huber_delta: float = bounded(0.0, 100.0, lo_open=True)
+    action_weight: float = bounded(0.0, 100.0)
+
+
+@dataclass(frozen=True)
+class CoordinatorTrain:
+    epochs: int = bounded(1, 10000)
+    batch_size: int = bounded(1, 100000)
+    lr: float = bounded(0.0, 1.0, lo_open=True)
+    weight_decay: float = bounded(0.0, 1.0)
+    patience: int = bounded(1, 1000)
+    val_fraction: float = bounded(0.0, 0.9, lo_open=True)
+    seed: int = bounded(0, 2**31)
+
+
+@dataclass(frozen=True)
+class CoordinatorDecision:
+    push_threshold: float = bounded(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class NerpBaseline:
+    k_neighbours: int = bounded(1, 64)
+    push_mask_pixels: int = bounded(1, 640 * 480)
+
+
+@dataclass(frozen=True)
+class CoordinatorConfig:
+    graph: GraphDims
+    model: CoordinatorModel
+    loss: CoordinatorLoss
+    train: CoordinatorTrain
+    decision: CoordinatorDecision
+    nerp: NerpBaseline
+
+
+SCHEMAS["coordinator.yaml"] = CoordinatorConfig
+
+
+def coordinator(folder: str | Path | None = None) -> CoordinatorConfig:
+    """HetGNN and baseline hyper-parameters, losses and decision rule."""
+    return _load_cached(str(Path(folder or config_dir()) / "coordinator.yaml"))
 
 
 def config_dir() -> Path:
@@ -723,3 +854,8 @@ def actors(folder: str | Path | None = None) -> ActorsConfig:
 def perception(folder: str | Path | None = None) -> PerceptionConfig:
     """Segmentation, matching, voxel and shape-code settings, training and evaluation."""
     return _load_cached(str(Path(folder or config_dir()) / "perception.yaml"))
+
+
+def expert(folder: str | Path | None = None) -> ExpertConfig:
+    """Expert planner, training-dataset generation and contact-sheet settings."""
+    return _load_cached(str(Path(folder or config_dir()) / "expert.yaml"))

@@ -1,0 +1,26 @@
+# The HetGNN coordinator and its learned baselines (paper Sections IV-B, IV-C, IV-E).
+graph:
+  shape_code_dim: 12          # E_phi(V)
+  location_dim: 3             # z, robot base frame (metres)
+model:
+  hidden: 64
+  heads: 2
+  layers: 3                   # three graph-attention layers (paper)
+  head_hidden: 64             # the two MLP heads on the current nodes
+  dropout: 0.0
+loss:
+  huber_delta: 1.15           # object-selection head
+  action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)
+train:
+  epochs: 60
+  batch_size: 64
+  lr: 0.001
+  weight_decay: 0.0001
+  patience: 8                 # early stopping on validation loss
+  val_fraction: 0.1
+  seed: 0
+decision:
+  push_threshold: 0.5         # push if p_a > 0.5
+nerp:
+  k_neighbours: 3             # k-GNN over object centres
+  push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place)

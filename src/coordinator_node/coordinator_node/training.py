@@ -1,0 +1,142 @@
+"""Training and scoring of the coordinator networks on labelled task graphs.
+
+Loss (paper Sec. IV-E): Huber(delta = 1.15) between the object head and the object label (1
+for an optimal first object) + lambda = 0.65 x BCE between the action head and the push label.
+NeRP+Push learns only the object head; its action is a fixed rule. Early stopping keeps the
+weights of the best validation loss. Scores are per graph: the object with the highest p_o must
+be one of the expert's optimal first moves; the push decision (p_a > 0.5) must match the
+expert's action label, on the selected object and over all current objects.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+from torch_geometric.data import HeteroData
+from torch_geometric.loader import DataLoader
+from torch_geometric.utils import scatter
+from tqdm import tqdm
+
+from coordinator_node.graph import CURRENT
+from rearrange_common import config
+
+
+@dataclass
+class TrainResult:
+    arch: str
+    epochs_run: int
+    best_epoch: int
+    best_val_loss: float
+    seconds: float
+    history: list[dict] = field(default_factory=list)
+
+
+def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
+               cfg: config.CoordinatorLoss) -> torch.Tensor:
+    cur = batch[CURRENT]
+    loss = nn.functional.huber_loss(p_o, cur.y_object, delta=cfg.huber_delta)
+    if arch != "nerp":
+        loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
+            p_a, cur.y_action)
+    return loss
+
+
+def _graph_index(batch) -> torch.Tensor:
+    b = getattr(batch[CURRENT], "batch", None)
+    return b if b is not None else torch.zeros(batch[CURRENT].num_nodes, dtype=torch.long)
+
+
+def score_batch(p_o: torch.Tensor, p_a: torch.Tensor, batch,
+                push_threshold: float = 0.5) -> dict[str, np.ndarray]:
+    """Per-graph correctness of the object choice and of its action, and per-node actions."""
+    cur = batch[CURRENT]
+    g = _graph_index(batch)
+    n_graphs = int(g.max()) + 1 if len(g) else 0
+    best = scatter(p_o, g, dim=0, dim_size=n_graphs, reduce="max")
+    # the first node reaching its graph's maximum is the choice (argmax per graph)
+    is_best = p_o >= best[g]
+    order = torch.arange(len(p_o))
+    first = scatter(torch.where(is_best, order, len(p_o)), g, dim=0, dim_size=n_graphs,
+                    reduce="min")
+    chosen_ok = cur.y_object[first] > 0.5
+    push = torch.sigmoid(p_a) > push_threshold
+    action_ok_node = push == (cur.y_action > 0.5)
+    return {"object_ok": chosen_ok.numpy(), "chosen_action_ok": action_ok_node[first].numpy(),
+            "action_ok": action_ok_node.numpy()}
+
+
+def evaluate(model: nn.Module, arch: str, graphs: Sequence[HeteroData],
+             cfg: config.CoordinatorConfig, batch_size: int = 256) -> dict:
+    """object_selection_accuracy, action_accuracy (all current objects) and the chosen
+    object's action accuracy, plus the mean loss, over ``graphs``."""
+    model.eval()
+    parts: dict[str, list[np.ndarray]] = {"object_ok": [], "chosen_action_ok": [],
+                                          "action_ok": []}
+    losses, count = 0.0, 0
+    with torch.no_grad():
+        for batch in DataLoader(list(graphs), batch_size=batch_size):
+            p_o, p_a = model(batch)
+            losses += float(loss_terms(arch, p_o, p_a, batch, cfg.loss)) * batch.num_graphs
+            count += batch.num_graphs
+            for key, value in score_batch(p_o, p_a, batch, cfg.decision.push_threshold).items():
+                parts[key].append(value)
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+    return {
+        "graphs": count,
+        "loss": losses / max(1, count),
+        "object_selection_accuracy": float(cat["object_ok"].mean()) if count else 0.0,
+        "action_accuracy": float(cat["action_ok"].mean()) if count else 0.0,
+        "chosen_action_accuracy": float(cat["chosen_action_ok"].mean()) if count else 0.0,
+    }
+
+
+def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
+          val_graphs: Sequence[HeteroData], cfg: config.CoordinatorConfig | None = None,
+          progress: bool = True) -> TrainResult:
+    """Adam with early stopping on the validation loss; leaves the best weights in ``model``."""
+    cfg = cfg or config.coordinator()
+    t = cfg.train
+    torch.manual_seed(t.seed)
+    optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+    loader = DataLoader(list(train_graphs), batch_size=t.batch_size, shuffle=True,
+                        generator=torch.Generator().manual_seed(t.seed))
+    best_loss, best_state, best_epoch, stale = float("inf"), None, 0, 0
+    result = TrainResult(arch, 0, 0, float("inf"), 0.0)
+    start = time.monotonic()
+    bar = tqdm(range(1, t.epochs + 1), desc=f"train {arch}", disable=not progress)
+    for epoch in bar:
+        model.train()
+        total, seen = 0.0, 0
+        for batch in loader:
+            optimiser.zero_grad()
+            p_o, p_a = model(batch)
+            loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
+            loss.backward()
+            optimiser.step()
+            total += float(loss) * batch.num_graphs
+            seen += batch.num_graphs
+        val = evaluate(model, arch, val_graphs, cfg)
+        row = {"epoch": epoch, "train_loss": total / max(1, seen), **{
+            f"val_{k}": v for k, v in val.items() if k != "graphs"}}
+        result.history.append(row)
+        bar.set_postfix(loss=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}",
+                        obj=f"{val['object_selection_accuracy']:.3f}")
+        if val["loss"] < best_loss - 1e-6:
+            best_loss, best_state, best_epoch, stale = val["loss"], copy.deepcopy(
+                model.state_dict()), epoch, 0
+        else:
+            stale += 1
+            if stale >= t.patience:
+                break
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    result.epochs_run = len(result.history)
+    result.best_epoch, result.best_val_loss = best_epoch, best_loss
+    result.seconds = time.monotonic() - start
+    return result

@@ -1,0 +1,107 @@
+"""The task graph and the coordinator networks: edge sets of a known scene, overfitting a tiny
+dataset, and decisions that do not depend on the order the objects are listed in."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from coordinator_node.graph import (
+    CONSTRAINT,
+    CURRENT,
+    EDGE_TYPES,
+    GOAL,
+    GraphError,
+    GraphInputs,
+    attach_labels,
+    build_graph,
+)
+from coordinator_node.models import ARCHS, decide, make_model
+from coordinator_node.training import evaluate, train
+from rearrange_common import config
+
+
+torch.set_num_threads(1)  # graphs of a few nodes: one thread is fastest and leaves a core
+
+
+def _edges(data, et):
+    return sorted(map(tuple, data[et].edge_index.t().tolist()))
+
+
+def test_known_scene_edges():
+    rng = np.random.default_rng(0)
+    inputs = GraphInputs(rng.normal(size=(3, 15)), rng.normal(size=(3, 15)),
+                         rng.normal(size=(2, 15)), correspondence=[2, 0, -1])
+    data = build_graph(inputs)
+    assert data[CURRENT].x.shape == (3, 15) and data[CONSTRAINT].x.shape == (2, 15)
+    assert _edges(data, (CURRENT, "near", CURRENT)) == [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0),
+                                                        (2, 1)]
+    assert _edges(data, (CURRENT, "to", GOAL)) == [(0, 2), (1, 0)]
+    assert _edges(data, (GOAL, "from", CURRENT)) == [(0, 1), (2, 0)]
+    assert len(_edges(data, (CONSTRAINT, "holds", CURRENT))) == 6
+    assert len(_edges(data, (GOAL, "in", CONSTRAINT))) == 6
+    assert set(data.edge_types) == set(EDGE_TYPES)
+
+
+def test_graph_rejects_bad_inputs():
+    x = np.zeros((2, 15))
+    with pytest.raises(GraphError, match="claim one goal"):
+        build_graph(GraphInputs(x, x, np.zeros((0, 15)), [1, 1]))
+    with pytest.raises(GraphError, match="no current objects"):
+        build_graph(GraphInputs(np.zeros((0, 15)), x, np.zeros((0, 15)), []))
+    with pytest.raises(GraphError, match="NaN"):
+        build_graph(GraphInputs(np.full((2, 15), np.nan), x, np.zeros((0, 15)), [0, 1]))
+    with pytest.raises(GraphError, match="one goal index per current"):
+        build_graph(GraphInputs(x, x, np.zeros((0, 15)), [0]))
+
+
+def _toy(rng, n=None):
+    """A toy rule the networks can learn: move the object farthest from its goal, push it if
+    it is low (z < 0.05)."""
+    n = n or int(rng.integers(3, 7))
+    cur = rng.normal(size=(n, 15)).astype(np.float32)
+    goal = cur + rng.normal(scale=0.3, size=(n, 15)).astype(np.float32)
+    dist = np.linalg.norm(cur[:, 12:] - goal[:, 12:], axis=1)
+    data = build_graph(GraphInputs(cur, goal, rng.normal(size=(1, 15)), np.arange(n)))
+    data[CURRENT].pixels = torch.tensor(rng.integers(100, 9000, n))
+    return attach_labels(data, (dist == dist.max()).astype(float), (cur[:, 14] < 0.05))
+
+
+@pytest.mark.parametrize("arch", ["hetgnn", "gnn"])
+def test_overfits_tiny_dataset(arch):
+    rng = np.random.default_rng(1)
+    graphs = [_toy(rng) for _ in range(16)]
+    torch.manual_seed(0)
+    model = make_model(arch)
+    cfg = config.coordinator()
+    before = evaluate(model, arch, graphs, cfg)["loss"]
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, epochs=200, patience=200, batch_size=16, lr=3e-3, weight_decay=0.0))
+    train(model, arch, graphs, graphs, cfg, progress=False)
+    after = evaluate(model, arch, graphs, cfg)
+    assert after["loss"] < 0.1 * before, (before, after)
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_decision_invariant_to_object_order(arch):
+    rng = np.random.default_rng(2)
+    torch.manual_seed(0)
+    model = make_model(arch)
+    n = 6
+    cur, goal = rng.normal(size=(n, 15)), rng.normal(size=(n, 15))
+    cons = rng.normal(size=(2, 15))
+    pixels = rng.integers(100, 9000, n)
+    corr = rng.permutation(n)
+    base = build_graph(GraphInputs(cur, goal, cons, corr))
+    base[CURRENT].pixels = torch.tensor(pixels)
+    d0 = decide(model, base)
+    perm = rng.permutation(n)
+    gperm = rng.permutation(n)
+    inv_g = np.argsort(gperm)
+    shuffled = build_graph(GraphInputs(cur[perm], goal[gperm], cons[::-1].copy(),
+                                       inv_g[corr[perm]]))
+    shuffled[CURRENT].pixels = torch.tensor(pixels[perm])
+    d1 = decide(model, shuffled)
+    assert perm[d1.index] == d0.index
+    assert d1.push == d0.push and d1.p_o == pytest.approx(d0.p_o, abs=1e-5)
