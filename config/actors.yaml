@@ -30,7 +30,7 @@ collision:
 grasp:
   candidates: 96             # sampled per object before scoring
   max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
-  depth: [0.008, 0.03]       # grasp frame this far below the sampled surface point
+  depth: [0.0, 0.035]        # grasp frame this far below the sampled surface point
   yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
   random_yaw_fraction: 0.25  # candidates with an arbitrary closing axis
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
@@ -41,15 +41,16 @@ grasp:
   transfer_clearance: 0.05   # carried object's bottom clears constraints by this
   release_height: 0.004      # object bottom this far above the surface when released
   retreat_distance: 0.08     # back along the approach axis after releasing
+  approach_speed: 0.15       # m/s, at most, on the last approach, the lift and the descent
   min_held_width: 0.004      # a closed gripper wider than this holds something
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
   open_margin: 0.015         # open this much wider than the object before approaching
   completion: mirror         # shape completion: mirror | extrude | none
 
 gsp:
-  grid: 24                   # voxels per side of the GSP input
-  extent: 0.12               # metres per side, centred on the grasp frame
-  channels: [16, 32, 64]     # 3-D conv widths
+  grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)
+  extent: 0.10               # metres per side, centred on the grasp frame (covers the fingers)
+  channels: [8, 16, 32]      # 3-D conv widths (small: trains in minutes on 2 CPU cores)
   hidden: 64
 
 push:

@@ -19,8 +19,8 @@ segmentation:
   min_pixels: 80               # blobs smaller than this are dropped (speckle, stray rims)
   fragment_pixels: 400         # pieces smaller than this join their best neighbour
   merge_chroma: 0.05           # adjacent pieces with closer mean chromaticity may merge ...
-  merge_continuity: 0.5        # ... if this share of their common border is depth-continuous
-  occluded_merge_rms_m: 0.004  # pieces split by an occluder merge if one plane fits both
+  merge_continuity: 0.3        # ... if this share of their common border is depth-continuous
+  attach_distance_m: 0.015     # a lone fragment this close in 3-D to its colour joins it
   fallback_plane_distance_m: 0.008   # no empty scene: table-plane inlier distance
   fallback_min_plane_points: 4000    # ... and the size of a plane that counts as a constraint
 
@@ -53,26 +53,25 @@ matching:
 shape:
   code: 12                     # E_phi(V) in R^12 (paper Sec. IV-B)
 
+data:
+  # Rendered training crops and grids (perception_node.simdata), shared by both trainings.
+  seed: 0
+  train_objects: 200           # random training blocks / cylinders
+  procedural_objects: 400      # procedurally generated shapes and colours (no test object)
+  group_size: 6                # objects rendered together (occlusion, clutter)
+  views: 8                     # renders of each group: poses, scenes, lighting, renderer
+  val_fraction: 0.1            # objects held out for validation
+
 train_matching:
   seed: 0
-  train_objects: 160           # random training blocks / cylinders
-  procedural_objects: 240      # procedurally generated shapes and colours (no test object)
-  group_size: 6                # objects rendered together (occlusion, clutter)
-  views: 6                     # renders of each group: poses, scenes, lighting
-  val_fraction: 0.1
-  epochs: 30
+  epochs: 80
   batch_objects: 48            # objects per batch, two views each
   lr: 0.002
   weight_decay: 0.0001
 
 train_autoencoder:
   seed: 1
-  train_objects: 160
-  procedural_objects: 240
-  group_size: 6
-  views: 6
-  val_fraction: 0.1
-  epochs: 12
+  epochs: 10
   batch: 32
   lr: 0.002
   weight_decay: 0.0

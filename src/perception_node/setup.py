@@ -22,6 +22,9 @@ setup(
     entry_points={
         'console_scripts': [
             'perception = perception_node.perception_node:main',
+            'train_matching = perception_node.train_matching:main',
+            'train_autoencoder = perception_node.train_autoencoder:main',
+            'evaluate_perception = perception_node.evaluate_perception:main',
         ],
     },
 )

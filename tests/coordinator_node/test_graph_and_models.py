@@ -21,7 +21,6 @@ from coordinator_node.models import ARCHS, decide, make_model
 from coordinator_node.training import evaluate, train
 from rearrange_common import config
 
-
 torch.set_num_threads(1)  # graphs of a few nodes: one thread is fastest and leaves a core
 
 

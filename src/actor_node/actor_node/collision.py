@@ -26,9 +26,8 @@ import fcl
 import numpy as np
 import pybullet_data
 
-from rearrange_common import config
-
 from actor_node.kinematics import PANDA_URDF, PandaKinematics
+from rearrange_common import config
 
 LINKS = ("panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
          "panda_link6", "panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger")

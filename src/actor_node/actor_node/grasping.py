@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rearrange_common import config
-
 from actor_node import pointcloud as pc
+from rearrange_common import config
 
 FINGER_HALF_DEPTH = 0.01
 """Half the fingers' pad size along the palm normal (x): the slice a grasp closes on."""
@@ -131,7 +130,7 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
         T = frame_from(approach, hint, origin)
         if T is None:
             continue
-        centred = _centre_on_slice(T, completed, max_width)
+        centred = _centre_on_slice(T, completed, max_width, cfg.finger_below_target)
         if centred is None:
             continue
         T, width = centred
@@ -143,12 +142,11 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
     return out
 
 
-def _centre_on_slice(T: np.ndarray, points: np.ndarray, max_width: float
+def _centre_on_slice(T: np.ndarray, points: np.ndarray, max_width: float, grasp_tip: float
                      ) -> tuple[np.ndarray, float] | None:
     """Shift the frame along its closing axis to the middle of the points the finger pads
     would meet; (new pose, width) or None if nothing is between them or it is too wide."""
     local = (points - T[:3, 3]) @ T[:3, :3]
-    grasp_tip = 0.0125
     inside = (np.abs(local[:, 0]) <= FINGER_HALF_DEPTH) \
         & (local[:, 2] <= grasp_tip) & (local[:, 2] >= grasp_tip - FINGER_LENGTH) \
         & (np.abs(local[:, 1]) <= 0.06)
@@ -174,17 +172,18 @@ def gsp_input(candidate_pose: np.ndarray, observed: np.ndarray, completed: np.nd
 
 
 def object_box_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,
-                        pad: float = 0.005):
+                        pad: float = 0.005, bottom_gap: float = 0.012):
     """The object's footprint box (rectangle x height) in the grasp frame, for collision
-    checks while it is carried."""
+    checks while it is carried. Its lowest ``bottom_gap`` is left out, so that setting the
+    object down on its support (flat, checked before) is not a collision."""
     from actor_node.collision import Box
 
     T = np.eye(4)
-    T[:3, :3] = np.eye(3)
     T[:2, :2] = est.axes
     if np.linalg.det(T[:3, :3]) < 0:
         T[:2, 1] *= -1.0
-    T[:3, 3] = est.centre
-    half = np.array([est.half[0] + pad, est.half[1] + pad, est.height / 2.0 + pad])
+    lo, hi = est.bottom + bottom_gap, est.top + pad
+    T[:3, 3] = [est.centre[0], est.centre[1], (lo + hi) / 2.0]
+    half = np.array([est.half[0] + pad, est.half[1] + pad, max(hi - lo, 0.002) / 2.0])
     local = np.linalg.inv(candidate_pose) @ T
     return Box("grasped object", local, half)

@@ -23,10 +23,9 @@ import pinocchio as pin
 from ruckig import InputParameter, Result, Ruckig, Synchronization
 from ruckig import Trajectory as RuckigTrajectory
 
+from actor_node.kinematics import PandaKinematics
 from rearrange_common import config
 from rearrange_common.limits import check_trajectory
-
-from actor_node.kinematics import PandaKinematics
 
 
 class PlanningError(RuntimeError):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 
 from perception_node.constraints import (
     Constraint,
@@ -51,12 +52,14 @@ class Background:
     def from_captures(cls, depths: Sequence[np.ndarray], camera: CameraModel,
                       cfg: config.PerceptionConfig | None = None,
                       seed: int = 0) -> Background:
-        """Combine empty-scene depth frames (per-pixel median of the valid returns) and fit
-        the constraints to the result."""
+        """Combine empty-scene depth frames (each median-filtered like a live frame, then the
+        per-pixel median of the valid returns) and fit the constraints to the result."""
         cfg = cfg or config.perception()
         if len(depths) == 0:
             raise PerceptionError("background: need at least one empty-scene depth frame")
-        stack = np.stack([check_depth(d, camera) for d in depths]).astype(np.float32)
+        # Filtered like every frame, so that both agree at depth edges (thin walls).
+        kernel = cfg.segmentation.median_kernel
+        stack = np.stack([_filtered(check_depth(d, camera), kernel) for d in depths])
         stack[stack <= 0] = np.nan
         with np.errstate(all="ignore"):
             import warnings
@@ -168,17 +171,40 @@ def _chromaticity(color: np.ndarray) -> np.ndarray:
     return c / (c.sum(axis=-1, keepdims=True) + 1.0)
 
 
-def _edge_mask(depth: np.ndarray, chroma: np.ndarray, bright: np.ndarray, fg: np.ndarray,
-               cfg: config.PerceptionSegmentation) -> np.ndarray:
-    """Foreground pixels on a depth discontinuity or a chromaticity edge (both sides)."""
+def _depth_jumps(depth: np.ndarray, cfg: config.PerceptionSegmentation
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Depth discontinuities between horizontal (H, W-1) and vertical (H-1, W) neighbours.
+
+    A step is a discontinuity when it exceeds the threshold and also differs by that much
+    from the steps on both sides of it: a surface seen at a grazing angle has large but
+    steady steps (not an edge), an occlusion boundary one isolated jump.
+    """
     thr = cfg.depth_edge_m + cfg.depth_edge_relative * depth
+    out = []
+    for axis in (1, 0):
+        step = np.diff(depth, axis=axis)
+        t = np.minimum(thr[tuple(slice(1, None) if a == axis else slice(None)
+                                 for a in (0, 1))],
+                       thr[tuple(slice(None, -1) if a == axis else slice(None)
+                                 for a in (0, 1))])
+        big = np.abs(step) > t
+        prev = np.zeros_like(step)
+        nxt = np.zeros_like(step)
+        if axis == 1:
+            prev[:, 1:], nxt[:, :-1] = step[:, :-1], step[:, 1:]
+        else:
+            prev[1:, :], nxt[:-1, :] = step[:-1, :], step[1:, :]
+        out.append(big & (np.abs(step - prev) > t) & (np.abs(step - nxt) > t))
+    return out[0], out[1]
+
+
+def _edge_mask(jumps: tuple[np.ndarray, np.ndarray], chroma: np.ndarray, bright: np.ndarray,
+               fg: np.ndarray, cfg: config.PerceptionSegmentation) -> np.ndarray:
+    """Foreground pixels on a depth discontinuity or a chromaticity edge (both sides)."""
     edge = np.zeros(fg.shape, dtype=bool)
-    for axis in (0, 1):
-        a = [slice(None)] * 2
-        b = [slice(None)] * 2
-        a[axis], b[axis] = slice(1, None), slice(None, -1)
-        a, b = tuple(a), tuple(b)
-        jump = np.abs(depth[a] - depth[b]) > np.minimum(thr[a], thr[b])
+    for axis, jump in zip((1, 0), jumps, strict=True):
+        a = tuple(slice(1, None) if ax == axis else slice(None) for ax in (0, 1))
+        b = tuple(slice(None, -1) if ax == axis else slice(None) for ax in (0, 1))
         col = (np.abs(chroma[a] - chroma[b]).sum(axis=-1) > cfg.color_edge) & bright[a] \
             & bright[b]
         e = (jump | col) & fg[a] & fg[b]
@@ -231,31 +257,71 @@ class _UnionFind:
             self.parent[max(ri, rj)] = min(ri, rj)
 
 
-def _borders(labels: np.ndarray, depth: np.ndarray, cfg: config.PerceptionSegmentation,
+def _borders(labels: np.ndarray, jumps: tuple[np.ndarray, np.ndarray],
              n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Label pairs (a < b) that touch, with their border length and depth-continuous share."""
+    """Label pairs (a < b) that touch, with their border length and its depth-continuous
+    part (neighbour steps that are no discontinuity)."""
     keys, cont = [], []
-    thr = cfg.depth_edge_m + cfg.depth_edge_relative * depth
-    for a, b in (((slice(None), slice(1, None)), (slice(None), slice(None, -1))),
-                 ((slice(1, None), slice(None)), (slice(None, -1), slice(None)))):
+    for axis, jump in zip((1, 0), jumps, strict=True):
+        a = tuple(slice(1, None) if ax == axis else slice(None) for ax in (0, 1))
+        b = tuple(slice(None, -1) if ax == axis else slice(None) for ax in (0, 1))
         la, lb = labels[a], labels[b]
         sel = (la > 0) & (lb > 0) & (la != lb)
         lo = np.minimum(la[sel], lb[sel]).astype(np.int64)
         hi = np.maximum(la[sel], lb[sel]).astype(np.int64)
         keys.append(lo * (n + 1) + hi)
-        cont.append(np.abs(depth[a][sel] - depth[b][sel]) <= np.minimum(thr[a][sel],
-                                                                         thr[b][sel]))
+        cont.append(~jump[sel])
     key = np.concatenate(keys)
     ok = np.concatenate(cont)
+    if len(key) == 0:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0)
     uniq, inv = np.unique(key, return_inverse=True)
-    total = np.bincount(inv)
+    total = np.bincount(inv).astype(np.float64)
     contin = np.bincount(inv, weights=ok.astype(np.float64))
     return np.stack([uniq // (n + 1), uniq % (n + 1)], axis=1), total, contin
 
 
+def _attach(labels: np.ndarray, depth: np.ndarray, rays: np.ndarray, uf: _UnionFind,
+            size: np.ndarray, csum: np.ndarray, n: int,
+            cfg: config.PerceptionSegmentation) -> None:
+    """Merge each remaining fragment into the same-coloured instance within
+    ``attach_distance_m`` of it in 3-D (closest first)."""
+    roots = np.array([uf.find(i) for i in range(n)])
+    rl = roots[labels]
+    rsize = np.bincount(roots, weights=size, minlength=n)
+    rchroma = np.stack([np.bincount(roots, weights=csum[:, i], minlength=n)
+                        for i in range(3)], axis=1) / np.maximum(rsize, 1)[:, None]
+    frags = [r for r in np.unique(roots) if 0 < rsize[r] < cfg.fragment_pixels and r != 0]
+    if not frags:
+        return
+    big = [r for r in np.unique(roots) if r != 0 and rsize[r] > 0]
+    points = {}
+
+    def pts(r: int) -> np.ndarray:
+        if r not in points:
+            idx = np.flatnonzero((rl == r).ravel() & (labels.ravel() > 0))
+            if len(idx) > 1500:
+                idx = idx[:: int(np.ceil(len(idx) / 1500))]
+            points[r] = rays.reshape(-1, 3)[idx] * depth.reshape(-1)[idx, None]
+        return points[r]
+
+    for f in frags:
+        best, best_d = None, cfg.attach_distance_m
+        for r in big:
+            if r == f or np.abs(rchroma[r] - rchroma[f]).sum() > 2 * cfg.merge_chroma:
+                continue
+            dist = float(cKDTree(pts(r)).query(pts(f), k=1)[0].min())
+            if dist < best_d:
+                best, best_d = r, dist
+        if best is not None:
+            uf.union(int(f), int(best))
+
+
 def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
-                    cfg: config.PerceptionSegmentation) -> np.ndarray:
-    """Instance labels (-1 none, 0..n-1) of the foreground pixels."""
+                    cfg: config.PerceptionSegmentation,
+                    rays: np.ndarray | None = None) -> np.ndarray:
+    """Instance labels (-1 none, 0..n-1) of the foreground pixels; ``rays`` (the camera's
+    (H, W, 3) pixel rays) enable merging fragments by 3-D proximity."""
     out = np.full(fg.shape, -1, dtype=np.int32)
     ys, xs = np.nonzero(fg)
     if len(ys) == 0:
@@ -266,7 +332,8 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     fg_c, d_c, col_c = fg[y0:y1, x0:x1], depth[y0:y1, x0:x1], color[y0:y1, x0:x1]
     chroma = _chromaticity(col_c)
     bright = col_c.max(axis=-1) >= cfg.color_min_value
-    edge = _edge_mask(d_c, chroma, bright, fg_c, cfg)
+    jumps = _depth_jumps(d_c, cfg)
+    edge = _edge_mask(jumps, chroma, bright, fg_c, cfg)
     n, labels = cv2.connectedComponents((fg_c & ~edge).astype(np.uint8), connectivity=4)
     labels = labels.astype(np.int32)
     _grow(labels, d_c, fg_c)
@@ -276,20 +343,27 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     flat = labels.ravel()
     csum = np.stack([np.bincount(flat, weights=chroma[..., i].ravel(), minlength=n)
                      for i in range(3)], axis=1)
-    pairs, total, contin = _borders(labels, d_c, cfg, n)
+    pairs, total, contin = _borders(labels, jumps, n)
     uf = _UnionFind(n)
-    # 1. Fragments join the neighbour they are most depth-continuous with.
+    # 1. Fragments join the neighbour they are most depth-continuous with, or failing that
+    #    (a piece of a surface seen edge-on) the one they share most border and colour with.
     for i in np.argsort(size):
         if i == 0 or size[i] >= cfg.fragment_pixels or size[i] == 0:
             continue
         touching = (pairs[:, 0] == i) | (pairs[:, 1] == i)
         if not touching.any():
             continue
+        others = np.where(pairs[:, 0] == i, pairs[:, 1], pairs[:, 0])
         j = int(np.argmax(np.where(touching, contin, -1.0)))
         if contin[j] < 1:
-            continue
-        other = int(pairs[j, 1] if pairs[j, 0] == i else pairs[j, 0])
-        uf.union(int(i), other)
+            own = csum[i] / size[i]
+            close = np.array([np.abs(csum[o] / max(size[o], 1) - own).sum()
+                              <= 2 * cfg.merge_chroma for o in others])
+            cand = touching & close
+            if not cand.any():
+                continue
+            j = int(np.argmax(np.where(cand, total, -1.0)))
+        uf.union(int(i), int(others[j]))
     # 2. Pieces with a depth-continuous common border and agreeing colour are one object.
     roots = np.array([uf.find(i) for i in range(n)])
     rsize = np.bincount(roots, weights=size, minlength=n)
@@ -302,6 +376,10 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
         if c / t >= cfg.merge_continuity and c >= 5 and \
                 np.abs(rchroma[roots[a]] - rchroma[roots[b]]).sum() <= cfg.merge_chroma:
             uf.union(ra, rb)
+    # 3. A fragment still on its own (a mug's handle behind a gap) joins the instance of its
+    #    colour that it nearly touches in 3-D.
+    if rays is not None:
+        _attach(labels, d_c, rays[y0:y1, x0:x1], uf, size, csum, n, cfg)
     final = np.array([uf.find(i) for i in range(n)])
     merged = final[labels]
     merged[labels == 0] = 0
@@ -333,7 +411,7 @@ def segment(color: np.ndarray, depth: np.ndarray, camera: CameraModel,
         fg, constraints = _fallback(d, camera, cfg, seed)
     fg = cv2.morphologyEx(fg.astype(np.uint8), cv2.MORPH_OPEN,
                           np.ones((3, 3), np.uint8)).astype(bool)
-    labels = split_instances(color, d, fg, cfg.segmentation)
+    labels = split_instances(color, d, fg, cfg.segmentation, camera.rays())
     return Segmentation(labels, constraints, d)
 
 
