@@ -1,0 +1,168 @@
+"""The closed loop of the paper's Algorithm 1, one implementation for the node and the benchmark.
+
+Segment the goal once; then, until every matched object is within tau of its goal (as
+perceived) or 2N steps have passed: observe, match current to goal objects, build the graph,
+decide (object = argmax p_o, push if p_a > 0.5), send the decision to the actor, re-observe.
+Where the observations come from and where decisions go is a ``Cell``: the in-process
+simulator for the benchmark, the ROS graph (perception topics, actor action) for the node.
+Objects already within tau are not offered to the policy: they never block another goal
+(goals do not overlap), so moving them can only cost.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from rearrange_common import config
+
+PUSH, PICK_PLACE = "push", "pick_place"
+
+
+class EpisodeError(RuntimeError):
+    """The episode cannot start or go on; the message says why (for the /rearrange reply)."""
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One perceived object: what the graph and the matcher need."""
+
+    id: str
+    code: np.ndarray  # (12,) shape code E_phi(V)
+    z: np.ndarray  # (3,) location in the robot base frame
+    match: np.ndarray  # (10,) Siamese embedding
+    pixels: int = 0
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One perceived frame: objects and constraints (constraint = (code, z))."""
+
+    objects: list[SceneObject]
+    constraints: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    stamp: float = 0.0
+
+
+@dataclass(frozen=True)
+class StepDecision:
+    step: int
+    object_id: str
+    action: str  # PUSH | PICK_PLACE
+    p_o: float
+    p_a: float
+    target: np.ndarray  # goal location z of the object
+
+
+@dataclass(frozen=True)
+class ActResult:
+    success: bool
+    message: str = ""
+
+
+class Cell(Protocol):
+    def observe(self) -> Scene: ...
+
+    def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult: ...
+
+
+class Policy(Protocol):
+    def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
+               movable: np.ndarray) -> tuple[int, bool, float, float]:
+        """(current index, push?, p_o, p_a)."""
+        ...
+
+
+@dataclass
+class EpisodeResult:
+    success: bool
+    message: str
+    steps: int
+    planning_cost: float
+    decisions: list[StepDecision]
+    object_ids: list[str]
+    final_errors: list[float]
+    decision_seconds: list[float] = field(default_factory=list)
+    wall_seconds: float = 0.0
+
+
+def match_objects(current: Sequence[SceneObject], goal: Sequence[SceneObject]) -> np.ndarray:
+    """Goal index of each current object: L2 distance of the match features (paper Sec.
+    IV-A), made one-to-one with the Hungarian assignment; -1 where there is no goal left."""
+    if not current or not goal:
+        return -np.ones(len(current), dtype=np.int64)
+    a = np.stack([o.match for o in current])
+    b = np.stack([o.match for o in goal])
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    corr = -np.ones(len(current), dtype=np.int64)
+    corr[rows] = cols
+    return corr
+
+
+def perceived_errors(scene: Scene, goal: Scene, corr: np.ndarray) -> np.ndarray:
+    """Distance of each current object's location to its matched goal (inf if unmatched)."""
+    errors = np.full(len(scene.objects), np.inf)
+    for i, j in enumerate(corr):
+        if j >= 0:
+            errors[i] = float(np.linalg.norm(scene.objects[i].z - goal.objects[j].z))
+    return errors
+
+
+def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
+                on_decision: Callable[[StepDecision], None] | None = None,
+                should_stop: Callable[[], bool] | None = None,
+                task_cfg: config.TaskConfig | None = None) -> EpisodeResult:
+    """Rearrange until the perceived scene matches ``goal`` or the step budget runs out."""
+    task_cfg = task_cfg or config.task()
+    tau, costs = task_cfg.success.tau_m, task_cfg.costs
+    start = time.monotonic()
+    n = len(goal.objects)
+    if n == 0:
+        raise EpisodeError("the goal image shows no objects")
+    limit = max_steps if max_steps > 0 else task_cfg.step_limit(n)
+    decisions: list[StepDecision] = []
+    times: list[float] = []
+    cost = 0.0
+
+    def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
+        errors = perceived_errors(scene, goal, corr)
+        return EpisodeResult(success, message, len(decisions), cost, decisions,
+                             [o.id for o in scene.objects], [float(e) for e in errors], times,
+                             time.monotonic() - start)
+
+    for step in range(limit + 1):
+        scene = cell.observe()
+        if len(scene.objects) != n:
+            corr = match_objects(scene.objects, goal.objects)
+            return finish(False, f"the scene shows {len(scene.objects)} objects but the goal "
+                          f"{n}: the goal and the scene disagree", scene, corr)
+        corr = match_objects(scene.objects, goal.objects)
+        errors = perceived_errors(scene, goal, corr)
+        if (errors < tau).all():
+            return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
+                          f"{len(decisions)} steps", scene, corr)
+        if step == limit:
+            break
+        if should_stop is not None and should_stop():
+            return finish(False, "episode cancelled", scene, corr)
+        t0 = time.perf_counter()
+        index, push, p_o, p_a = policy.choose(scene, goal, corr, errors >= tau)
+        times.append(time.perf_counter() - t0)
+        obj = scene.objects[index]
+        target = goal.objects[corr[index]]
+        decision = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a,
+                                np.asarray(target.z, dtype=float))
+        decisions.append(decision)
+        cost += costs.push if push else costs.pick_place
+        if on_decision is not None:
+            on_decision(decision)
+        result = cell.execute(decision, scene, target)
+        if not result.success and result.message.startswith("fatal:"):
+            return finish(False, result.message, scene, corr)
+    return finish(False, f"step limit reached ({limit} steps = 2N) with objects still away "
+                  f"from their goals", scene, corr)

@@ -1,0 +1,69 @@
+"""Learned policies for the episode loop: a trained HetGNN / GNN / NeRP+Push behind one call."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coordinator_node.episode import Scene
+from coordinator_node.graph import CURRENT, GraphInputs, build_graph
+from coordinator_node.models import decide, make_model
+from rearrange_common import config
+
+PACKAGE = "coordinator_node"
+
+
+def models_dir() -> Path:
+    """share/coordinator_node/models when installed, else the package's source models/."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory(PACKAGE)) / "models"
+        if share.is_dir():
+            return share
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / "models"
+
+
+def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray):
+    """The task graph of a perceived scene pair (features [code, z])."""
+    def feats(objs) -> np.ndarray:
+        return np.stack([np.concatenate([o.code, o.z]) for o in objs]) if objs else np.zeros(
+            (0, 15))
+
+    cons = np.stack([np.concatenate([c, z]) for c, z in scene.constraints]) \
+        if scene.constraints else np.zeros((0, 15))
+    data = build_graph(GraphInputs(feats(scene.objects), feats(goal.objects), cons,
+                                   correspondence))
+    data[CURRENT].pixels = torch.tensor([o.pixels for o in scene.objects])
+    return data
+
+
+class LearnedPolicy:
+    """object = argmax p_o over the movable objects, push if p_a > threshold."""
+
+    def __init__(self, arch: str, weights: str | Path | None = None,
+                 cfg: config.CoordinatorConfig | None = None) -> None:
+        self.cfg = cfg or config.coordinator()
+        self.arch = arch
+        self.model = make_model(arch, self.cfg)
+        path = Path(weights) if weights else models_dir() / f"{arch}.pt"
+        if not path.is_file():
+            raise FileNotFoundError(f"no {arch} weights at {path}: train them with "
+                                    f"`train_coordinator --arch {arch}`")
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        self.model.load_state_dict(state["model"] if "model" in state else state)
+        self.model.eval()
+        card = path.with_suffix(".json")
+        self.card = json.loads(card.read_text()) if card.is_file() else {}
+
+    def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
+               movable: np.ndarray) -> tuple[int, bool, float, float]:
+        data = scene_graph(scene, goal, correspondence)
+        d = decide(self.model, data, self.cfg.decision.push_threshold,
+                   movable=torch.as_tensor(movable, dtype=torch.bool))
+        return d.index, d.push, d.p_o, d.p_a

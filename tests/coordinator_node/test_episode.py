@@ -1,0 +1,90 @@
+"""The episode loop stops at success and at 2N steps, reports steps, cost and decisions.
+
+``DirectMoveCell`` is a test double: it "executes" a decision by moving the perceived object
+straight to its target (no robot), or not at all when told to fail."""
+
+import numpy as np
+import pytest
+
+from coordinator_node.episode import (
+    PICK_PLACE,
+    PUSH,
+    ActResult,
+    EpisodeError,
+    Scene,
+    SceneObject,
+    match_objects,
+    run_episode,
+)
+
+
+class DirectMoveCell:
+    def __init__(self, objects, moves=True):
+        self.objects = {o.id: o for o in objects}
+        self.moves = moves
+        self.executed = []
+
+    def observe(self):
+        return Scene(list(self.objects.values()))
+
+    def execute(self, decision, scene, goal):
+        self.executed.append(decision)
+        if self.moves:
+            o = self.objects[decision.object_id]
+            self.objects[o.id] = SceneObject(o.id, o.code, np.asarray(decision.target), o.match)
+        return ActResult(True)
+
+
+class FirstMovable:
+    """Picks the first movable object; pushes even-indexed ones."""
+
+    def choose(self, scene, goal, corr, movable):
+        i = int(np.flatnonzero(movable)[0])
+        return i, i % 2 == 0, 1.0, 0.9 if i % 2 == 0 else 0.1
+
+
+def _objects(rng, n, offset):
+    return [SceneObject(f"o{i}", np.zeros(12), rng.uniform(0, 0.5, 3) + offset, np.eye(10)[i])
+            for i in range(n)]
+
+
+def test_stops_at_success_with_cost_and_decisions():
+    rng = np.random.default_rng(0)
+    goal = Scene(_objects(rng, 4, 0.0))
+    start = [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects[::-1]]
+    cell = DirectMoveCell(start)
+    seen = []
+    result = run_episode(goal, cell, FirstMovable(), on_decision=seen.append)
+    assert result.success and result.steps == 4 and len(seen) == 4
+    assert result.planning_cost == sum(1 if d.action == PUSH else 3 for d in seen)
+    assert {d.action for d in seen} == {PUSH, PICK_PLACE}
+    assert max(result.final_errors) < 0.03
+
+
+def test_stops_at_two_n_steps():
+    rng = np.random.default_rng(1)
+    goal = Scene(_objects(rng, 3, 0.0))
+    cell = DirectMoveCell([SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects],
+                          moves=False)
+    result = run_episode(goal, cell, FirstMovable())
+    assert not result.success and result.steps == 6 and "step limit" in result.message
+
+
+def test_bad_goals_and_count_mismatch():
+    rng = np.random.default_rng(2)
+    with pytest.raises(EpisodeError, match="no objects"):
+        run_episode(Scene([]), DirectMoveCell([]), FirstMovable())
+    goal = Scene(_objects(rng, 3, 0.0))
+    result = run_episode(goal, DirectMoveCell(_objects(rng, 2, 0.1)), FirstMovable())
+    assert not result.success and "disagree" in result.message and result.steps == 0
+
+
+def test_matching_is_one_to_one():
+    rng = np.random.default_rng(3)
+    goal = _objects(rng, 4, 0.0)
+    same = [SceneObject(o.id, o.code, o.z, o.match * 0 + goal[0].match) for o in goal]
+    corr = match_objects(same, goal)
+    assert sorted(corr.tolist()) == [0, 1, 2, 3]
+    perm = [2, 0, 3, 1]
+    corr = match_objects([goal[i] for i in perm], goal)
+    assert corr.tolist() == perm
