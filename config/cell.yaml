@@ -66,3 +66,9 @@ ros:
   move_action: /panda_gripper/move
   load_task_service: /sim/load_task
   ground_truth_service: /sim/ground_truth
+  # The node graph's own names.
+  observation_topic: /perception/observation
+  observe_goal_service: /perception/observe_goal
+  execute_decision_action: /actor/execute_decision
+  decision_topic: /coordinator/decision
+  rearrange_service: /rearrange

@@ -24,3 +24,8 @@ decision:
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place)
+node:
+  goal_timeout_s: 5.0         # perception of the goal image
+  observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)
+  actor_timeout_s: 120.0      # one decision executed by the actor
+  episode_timeout_s: 1800.0   # a whole /rearrange call

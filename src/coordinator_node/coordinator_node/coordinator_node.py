@@ -1,11 +1,224 @@
-"""The coordinator node (/rearrange): open issue 6; until then it says so and exits."""
+"""The coordinator node: /rearrange with a goal image, the closed loop over the ROS graph.
 
-from rearrange_common.unavailable import exit_not_available
+It asks perception for the goal's observation (ObserveGoal), then runs the shared episode loop
+(coordinator_node.episode) with a Cell whose observations are perception's Observation
+messages and whose actions go to the actor's ExecuteDecision action, publishing every decision
+on /coordinator/decision. Every wait has a timeout; a failure is an answer with a message.
+/rearrange runs in its own callback group on a multi-threaded executor, so the long call never
+blocks the clients and subscriptions it depends on.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Point
+from rclpy.action import ActionClient
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from coordinator_node.episode import (
+    ActResult,
+    EpisodeError,
+    Scene,
+    SceneObject,
+    StepDecision,
+    run_episode,
+)
+from coordinator_node.goal_input import GoalInputError, goal_request_images
+from coordinator_node.policy import LearnedPolicy
+from rearrange_common import config
+from rearrange_interfaces.action import ExecuteDecision
+from rearrange_interfaces.msg import Decision, ObjectObservation, Observation
+from rearrange_interfaces.srv import ObserveGoal, Rearrange
 
 
-def main() -> None:
-    exit_not_available("coordinator node (/rearrange)", 6)
+def scene_from_msg(msg: Observation) -> Scene:
+    def vec(p) -> np.ndarray:
+        return np.array([p.x, p.y, p.z], dtype=float)
+
+    objects = [SceneObject(o.id, np.asarray(o.shape_code, dtype=np.float32), vec(o.centroid),
+                           np.asarray(o.match_features, dtype=np.float32), int(o.pixel_count))
+               for o in msg.objects]
+    constraints = [(np.asarray(c.shape_code, dtype=np.float32), vec(c.centroid))
+                   for c in msg.constraints]
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return Scene(objects, constraints, stamp)
+
+
+def decision_msg(d: StepDecision, stamp) -> Decision:
+    msg = Decision(step=d.step, object_id=d.object_id, action=d.action, p_o=float(d.p_o),
+                   p_a=float(d.p_a), target=Point(x=float(d.target[0]), y=float(d.target[1]),
+                                                  z=float(d.target[2])))
+    msg.header.stamp = stamp
+    return msg
+
+
+class RosCell:
+    """The episode loop's Cell over ROS: fresh perception observations in, actor actions out."""
+
+    def __init__(self, node: CoordinatorNode) -> None:
+        self.node = node
+        self.after = 0.0  # only observations stamped after this wall time count
+
+    def observe(self) -> Scene:
+        msg = self.node.wait_observation(self.after, self.node.cfg.node.observation_timeout_s)
+        if msg is None:
+            raise EpisodeError(f"no observation from perception within "
+                               f"{self.node.cfg.node.observation_timeout_s:.0f} s "
+                               "(camera or perception down?)")
+        self.node.last_observation = msg
+        return scene_from_msg(msg)
+
+    def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult:
+        result = self.node.execute(decision, goal)
+        self.after = time.time()
+        return result
+
+
+class CoordinatorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("coordinator")
+        self.cfg = config.coordinator()
+        names = config.cell().ros
+        self.declare_parameter("arch", "hetgnn")
+        self.declare_parameter("weights", "")
+        self.declare_parameter("actor_timeout_s", self.cfg.node.actor_timeout_s)
+        self.declare_parameter("observation_timeout_s", self.cfg.node.observation_timeout_s)
+        self.declare_parameter("goal_timeout_s", self.cfg.node.goal_timeout_s)
+        arch = self.get_parameter("arch").value
+        weights = self.get_parameter("weights").value or None
+        self.policy = LearnedPolicy(arch, weights, self.cfg)
+        self.timeouts = {k: float(self.get_parameter(k).value) for k in (
+            "actor_timeout_s", "observation_timeout_s", "goal_timeout_s")}
+        self._obs_lock = threading.Condition()
+        self._latest: tuple[float, Observation] | None = None
+        self.last_observation: Observation | None = None
+        self._busy = threading.Lock()
+
+        io_group = ReentrantCallbackGroup()
+        self.create_subscription(Observation, names.observation_topic, self._on_observation, 5,
+                                 callback_group=io_group)
+        self.decision_pub = self.create_publisher(Decision, names.decision_topic, 10)
+        self.goal_client = self.create_client(ObserveGoal, names.observe_goal_service,
+                                              callback_group=io_group)
+        self.actor = ActionClient(self, ExecuteDecision, names.execute_decision_action,
+                                  callback_group=io_group)
+        self.create_service(Rearrange, names.rearrange_service, self.rearrange,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f"coordinator ready: {names.rearrange_service} with {arch} "
+                               f"({self.policy.card.get('weights', 'weights loaded')})")
+
+    # ---- plumbing with timeouts -------------------------------------------------------------
+    def _on_observation(self, msg: Observation) -> None:
+        with self._obs_lock:
+            self._latest = (time.time(), msg)
+            self._obs_lock.notify_all()
+
+    def wait_observation(self, after: float, timeout: float) -> Observation | None:
+        deadline = time.monotonic() + timeout
+        with self._obs_lock:
+            while self._latest is None or self._latest[0] <= after:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._obs_lock.wait(remaining)
+            return self._latest[1]
+
+    def _wait(self, future, timeout: float):
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        return future.result() if done.wait(timeout) else None
+
+    def observe_goal(self, request: Rearrange.Request) -> Scene:
+        color, depth, info = goal_request_images(request)
+        timeout = self.timeouts["goal_timeout_s"]
+        if not self.goal_client.wait_for_service(timeout_sec=timeout):
+            raise EpisodeError(f"perception's goal service is not available within {timeout} s")
+        reply = self._wait(self.goal_client.call_async(
+            ObserveGoal.Request(color=color, depth=depth, camera_info=info)), timeout)
+        if reply is None:
+            raise EpisodeError(f"perception did not answer the goal request within {timeout} s")
+        if not reply.success:
+            raise EpisodeError(f"goal image rejected: {reply.message}")
+        return scene_from_msg(reply.observation)
+
+    def execute(self, decision: StepDecision, goal: SceneObject) -> ActResult:
+        timeout = self.timeouts["actor_timeout_s"]
+        if not self.actor.wait_for_server(timeout_sec=min(timeout, 5.0)):
+            return ActResult(False, "fatal: the actor is not available")
+        goal_msg = ExecuteDecision.Goal()
+        goal_msg.decision = decision_msg(decision, self.get_clock().now().to_msg())
+        if self.last_observation is not None:
+            goal_msg.observation = self.last_observation
+        goal_msg.goal = ObjectObservation(id=goal.id, centroid=goal_msg.decision.target)
+        handle = self._wait(self.actor.send_goal_async(goal_msg), 5.0)
+        if handle is None or not handle.accepted:
+            return ActResult(False, "fatal: the actor did not accept the decision")
+        result = self._wait(handle.get_result_async(), timeout)
+        if result is None:
+            handle.cancel_goal_async()
+            return ActResult(False, f"fatal: the actor did not finish within {timeout:.0f} s")
+        return ActResult(result.result.success, result.result.message)
+
+    # ---- /rearrange -------------------------------------------------------------------------
+    def rearrange(self, request: Rearrange.Request, response: Rearrange.Response):
+        if not self._busy.acquire(blocking=False):
+            response.success, response.message = False, "busy: another rearrangement is running"
+            return response
+        try:
+            goal = self.observe_goal(request)
+            cell = RosCell(self)
+            cell.after = time.time()
+
+            def publish(d: StepDecision) -> None:
+                msg = decision_msg(d, self.get_clock().now().to_msg())
+                self.decision_pub.publish(msg)
+                response.decisions.append(msg)
+                self.get_logger().info(f"step {d.step}: {d.action} {d.object_id} "
+                                       f"(p_o {d.p_o:.2f}, p_a {d.p_a:.2f})")
+
+            result = run_episode(goal, cell, self.policy, int(request.max_steps), publish)
+            response.success, response.message = result.success, result.message
+            response.steps, response.planning_cost = result.steps, float(result.planning_cost)
+            response.object_ids = result.object_ids
+            response.final_errors = [float(e) if np.isfinite(e) else -1.0
+                                     for e in result.final_errors]
+        except (EpisodeError, GoalInputError) as err:
+            response.success, response.message = False, str(err)
+        except Exception as err:  # a bug must answer, not hang the caller
+            self.get_logger().error(f"rearrange failed: {err!r}")
+            response.success, response.message = False, f"internal error: {err!r}"
+        finally:
+            self._busy.release()
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = CoordinatorNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (FileNotFoundError, config.ConfigError) as err:
+        print(f"coordinator: {err}", file=sys.stderr)
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
 
 
 if __name__ == "__main__":
     main()
+
