@@ -113,6 +113,11 @@ class RosNames:
     move_action: str = bounded()
     load_task_service: str = bounded()
     ground_truth_service: str = bounded()
+    observation_topic: str = bounded()
+    observe_goal_service: str = bounded()
+    execute_decision_action: str = bounded()
+    decision_topic: str = bounded()
+    rearrange_service: str = bounded()
 
 
 @dataclass(frozen=True)
@@ -761,6 +766,14 @@ class NerpBaseline:
 
 
 @dataclass(frozen=True)
+class CoordinatorNode:
+    goal_timeout_s: float = bounded(0.1, 600.0)
+    observation_timeout_s: float = bounded(0.1, 600.0)
+    actor_timeout_s: float = bounded(1.0, 3600.0)
+    episode_timeout_s: float = bounded(1.0, 36000.0)
+
+
+@dataclass(frozen=True)
 class CoordinatorConfig:
     graph: GraphDims
     model: CoordinatorModel
@@ -768,6 +781,7 @@ class CoordinatorConfig:
     train: CoordinatorTrain
     decision: CoordinatorDecision
     nerp: NerpBaseline
+    node: CoordinatorNode
 
 
 SCHEMAS["coordinator.yaml"] = CoordinatorConfig

@@ -1,0 +1,30 @@
+# The expert planner (paper Sec. IV-E: labels and the upper-bound baseline) and the training
+# dataset it annotates. Read by sim_bridge.expert, sim_bridge.generate_dataset and
+# sim_bridge.dataset_sheet. Costs and tau come from task.yaml, the gripper from cell.yaml.
+# Lengths in metres.
+
+planner:
+  # What a direct pushing path must not touch: the constraint boxes only (the brief's rule),
+  # or also the other objects where they stand at that moment (state-dependent paths).
+  path_obstacles: constraints   # constraints | constraints_and_objects
+  path_lift: 0.003              # the swept prism starts this far above its support surface
+  block_clearance: 0.005        # an object closer than this to another's goal occupies it
+  buffer_grid: 0.02             # candidate buffer spots: a grid of this pitch per surface
+  buffer_clearance: 0.01        # a buffer keeps this far from every start, goal and buffer
+  buffer_candidates: 150        # nearest candidates examined per object (cheapest one wins)
+  max_expansions: 200000        # A* gives up beyond this many nodes (reported infeasible)
+  enumerate_ties: true          # record every optimal first move (search from each successor)
+
+dataset:
+  images_per_group: 12          # images of one object set in one constraint layout
+  objects: {low: 4, high: 7}    # objects per group, uniform
+  scenes: [tabletop, shelf, bins]   # training constraints (random variants of each)
+  group_tries: 6                # object sets / layouts redrawn before a group is given up
+  config_tries: 60              # configurations tried per group for its images
+  constraint_points: 2048       # points kept per constraint element (float16)
+  png_compression: 3            # OpenCV PNG level for the stored images (0-9)
+
+sheet:
+  fraction: 0.02                # share of the pairs drawn on the contact sheet
+  pairs_per_page: 24
+  tile_width: 320               # each of start | goal is scaled to this width
