@@ -5,3 +5,4 @@ geometry_msgs/Vector3 extents   # axis-aligned size of the object's points (metr
 float32[12] shape_code          # encoder E_phi of the object's 32^3 voxel grid
 float32[10] match_features      # Siamese embedding h used for current-goal matching
 uint32 pixel_count              # size of the instance mask
+float32[] points                # visible points, x y z flattened (base frame, subsampled)
