@@ -24,6 +24,8 @@ setup(
         'console_scripts': [
             'coordinator = coordinator_node.coordinator_node:main',
             'bringup = coordinator_node.bringup:main',
+            'train_coordinator = coordinator_node.train_coordinator:main',
+            'evaluate_coordinator = coordinator_node.evaluate_coordinator:main',
         ],
     },
 )

@@ -58,9 +58,14 @@ def score_batch(p_o: torch.Tensor, p_a: torch.Tensor, batch,
     cur = batch[CURRENT]
     g = _graph_index(batch)
     n_graphs = int(g.max()) + 1 if len(g) else 0
+    # As live: objects already within tau of their goal are not offered to the policy, and
+    # have no action to score.
+    at_goal = getattr(cur, "at_goal", None)
+    movable = ~at_goal if at_goal is not None else torch.ones(len(p_o), dtype=torch.bool)
+    p_o = torch.where(movable, p_o, torch.full_like(p_o, -torch.inf))
     best = scatter(p_o, g, dim=0, dim_size=n_graphs, reduce="max")
     # the first node reaching its graph's maximum is the choice (argmax per graph)
-    is_best = p_o >= best[g]
+    is_best = (p_o >= best[g]) & movable
     order = torch.arange(len(p_o))
     first = scatter(torch.where(is_best, order, len(p_o)), g, dim=0, dim_size=n_graphs,
                     reduce="min")
@@ -68,19 +73,20 @@ def score_batch(p_o: torch.Tensor, p_a: torch.Tensor, batch,
     push = torch.sigmoid(p_a) > push_threshold
     action_ok_node = push == (cur.y_action > 0.5)
     return {"object_ok": chosen_ok.numpy(), "chosen_action_ok": action_ok_node[first].numpy(),
-            "action_ok": action_ok_node.numpy()}
+            "action_ok": action_ok_node[movable].numpy()}
 
 
 def evaluate(model: nn.Module, arch: str, graphs: Sequence[HeteroData],
-             cfg: config.CoordinatorConfig, batch_size: int = 256) -> dict:
+             cfg: config.CoordinatorConfig, batch_size: int = 256, batched: bool = False) -> dict:
     """object_selection_accuracy, action_accuracy (all current objects) and the chosen
-    object's action accuracy, plus the mean loss, over ``graphs``."""
+    object's action accuracy, plus the mean loss, over ``graphs`` (or, with ``batched``,
+    over already collated batches)."""
     model.eval()
     parts: dict[str, list[np.ndarray]] = {"object_ok": [], "chosen_action_ok": [],
                                           "action_ok": []}
     losses, count = 0.0, 0
     with torch.no_grad():
-        for batch in DataLoader(list(graphs), batch_size=batch_size):
+        for batch in (graphs if batched else DataLoader(list(graphs), batch_size=batch_size)):
             p_o, p_a = model(batch)
             losses += float(loss_terms(arch, p_o, p_a, batch, cfg.loss)) * batch.num_graphs
             count += batch.num_graphs
@@ -104,8 +110,12 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     t = cfg.train
     torch.manual_seed(t.seed)
     optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
-    loader = DataLoader(list(train_graphs), batch_size=t.batch_size, shuffle=True,
-                        generator=torch.Generator().manual_seed(t.seed))
+    # Collating thousands of small graphs costs more than the network; batch them once (a
+    # seeded shuffle) and shuffle the order of the batches every epoch.
+    batches = list(DataLoader(list(train_graphs), batch_size=t.batch_size, shuffle=True,
+                              generator=torch.Generator().manual_seed(t.seed)))
+    order_rng = np.random.default_rng(t.seed)
+    val_batches = list(DataLoader(list(val_graphs), batch_size=256))
     best_loss, best_state, best_epoch, stale = float("inf"), None, 0, 0
     result = TrainResult(arch, 0, 0, float("inf"), 0.0)
     start = time.monotonic()
@@ -113,7 +123,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     for epoch in bar:
         model.train()
         total, seen = 0.0, 0
-        for batch in loader:
+        for i in order_rng.permutation(len(batches)):
+            batch = batches[i]
             optimiser.zero_grad()
             p_o, p_a = model(batch)
             loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
@@ -121,7 +132,7 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             optimiser.step()
             total += float(loss) * batch.num_graphs
             seen += batch.num_graphs
-        val = evaluate(model, arch, val_graphs, cfg)
+        val = evaluate(model, arch, val_batches, cfg, batched=True)
         row = {"epoch": epoch, "train_loss": total / max(1, seen), **{
             f"val_{k}": v for k, v in val.items() if k != "graphs"}}
         result.history.append(row)

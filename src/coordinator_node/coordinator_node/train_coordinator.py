@@ -1,0 +1,91 @@
+"""train_coordinator --data DIR --arch hetgnn|gnn|nerp|all [--out FILE]
+
+Trains a coordinator network on the expert's dataset (sim_bridge.generate_dataset): whole
+groups held out for validation, early stopping, and writes the weights plus a model card
+(data, seed, metrics, time, the command) into the package's models/ folder, which installs to
+share/coordinator_node/models.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from coordinator_node.graph_data import encoder_digest, load_graphs, split_by_group
+from coordinator_node.models import ARCHS, make_model
+from coordinator_node.policy import models_dir
+from coordinator_node.training import evaluate, train
+from rearrange_common import config
+
+SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def write_card(path: Path, card: dict) -> None:
+    path.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    rows = "\n".join(f"| {k} | {v} |" for k, v in card["validation"].items())
+    path.with_suffix(".md").write_text(
+        f"# {card['arch']} coordinator\n\nTrained on `{card['data']}` ({card['train_graphs']} "
+        f"train / {card['val_graphs']} validation graphs, validation = whole held-out groups), "
+        f"seed {card['seed']}, {card['epochs_run']} epochs (best {card['best_epoch']}), "
+        f"{card['train_seconds']:.0f} s on this CPU.\n\n| validation metric | value |\n"
+        f"|---|---|\n{rows}\n\nReproduce: `{card['command']}`\n")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True, help="dataset folder")
+    parser.add_argument("--arch", default="hetgnn", choices=[*ARCHS, "all"])
+    parser.add_argument("--out", type=Path, help="weights file (default models/ARCH.pt)")
+    parser.add_argument("--epochs", type=int, help="override coordinator.yaml train.epochs")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    cfg = config.coordinator()
+    if args.epochs:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=args.epochs))
+    graphs = load_graphs(args.data)
+    train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
+    archs = ARCHS if args.arch == "all" else (args.arch,)
+    summary = {}
+    for arch in archs:
+        out = args.out if args.out and len(archs) == 1 else SOURCE_MODELS / f"{arch}.pt"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        torch.manual_seed(cfg.train.seed)
+        model = make_model(arch, cfg)
+        t0 = time.monotonic()
+        result = train(model, arch, train_g, val_g, cfg)
+        val = evaluate(model, arch, val_g, cfg)
+        torch.save({"model": model.state_dict(), "arch": arch}, out)
+        card = {
+            "arch": arch, "weights": out.name, "data": str(args.data),
+            "encoder": encoder_digest(), "train_graphs": len(train_g), "val_graphs": len(val_g),
+            "seed": cfg.train.seed, "epochs_run": result.epochs_run,
+            "best_epoch": result.best_epoch, "train_seconds": round(time.monotonic() - t0, 1),
+            "parameters": int(sum(p.numel() for p in model.parameters())),
+            "validation": {k: round(v, 4) if isinstance(v, float) else v
+                           for k, v in val.items()},
+            "hyper_parameters": {"model": cfg.model.__dict__, "loss": cfg.loss.__dict__,
+                                 "train": cfg.train.__dict__},
+            "command": "train_coordinator " + shlex.join(
+                sys.argv[1:] if argv is None else argv),
+            "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+        write_card(out, card)
+        summary[arch] = {"weights": str(out), **card["validation"],
+                         "train_seconds": card["train_seconds"]}
+        print(json.dumps({arch: summary[arch]}, indent=2))
+    if models_dir() != SOURCE_MODELS:
+        print(f"note: rebuild (make setup) to install the weights into {models_dir()}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
