@@ -1,0 +1,144 @@
+"""The episode loop's Cell on an in-process simulated cell, for the benchmark and tools.
+
+The same cores as the ROS graph, without the transport: the D415 image goes through
+perception (segmentation against the empty-scene capture, shape codes, match features), the
+decision goes to the actor core on the simulated Panda. Ground truth is read only to score
+the episode (success within tau, per-object errors) and by baselines that the paper gives
+ground truth (model, expert).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coordinator_node.episode import (
+    ActResult,
+    Policy,
+    Scene,
+    SceneObject,
+    StepDecision,
+    run_episode,
+)
+
+
+def scene_from_observation(obs) -> Scene:
+    """perception_node.pipeline.Observation -> the loop's Scene."""
+    objects = [SceneObject(o.id, o.shape_code, np.asarray(o.centroid, dtype=float),
+                           o.match_features, o.pixel_count) for o in obs.objects]
+    constraints = [(c.shape_code, np.asarray(c.centroid, dtype=float)) for c in obs.constraints]
+    return Scene(objects, constraints)
+
+
+class InProcessCell:
+    """Camera -> perception -> Scene; decisions -> actor core on the simulated Panda."""
+
+    def __init__(self, world, camera, perception, actor, seed: int = 0,
+                 grasp_policy: str = "gsp") -> None:
+        from actor_node.robot import SimRobot
+
+        self.world, self.camera, self.perception, self.actor = world, camera, perception, actor
+        self.robot = SimRobot(world)
+        self.rng = np.random.default_rng(seed)
+        self.grasp_policy = grasp_policy
+        self.loaded = None
+        self.last = None  # the perception Observation behind the last Scene
+        self.actions: list[dict] = []
+
+    # ---- task set-up (the operator's part) --------------------------------------------------
+    def load(self, task) -> Scene:
+        """Load ``task``: capture the empty scene, perceive the goal image, reset to the start.
+        Returns the goal Scene (what a user's goal image gives the coordinator)."""
+        from sim_bridge.tasks import load_task, set_state
+        from sim_bridge.views import render_empty
+
+        self.loaded = load_task(self.world, task, "start")
+        self.world.park()
+        empty = render_empty(self.world, self.camera, self.loaded, "goal")
+        self.perception.set_background([empty.depth])
+        goal_frame = self.camera.render(self.world.client)
+        goal = scene_from_observation(self.perception.observe(goal_frame.color,
+                                                              goal_frame.depth))
+        set_state(self.world, task, self.loaded, "start")
+        self.actions.clear()
+        return goal
+
+    # ---- Cell -------------------------------------------------------------------------------
+    def _perceive(self):
+        frame = self.camera.render(self.world.client)
+        return self.perception.observe(frame.color, frame.depth)
+
+    def observe(self) -> Scene:
+        if np.abs(self.world.arm_positions() - self.world.park_q).max() > 0.05:
+            self.world.park(move=True)
+        self.last = self._perceive()
+        return scene_from_observation(self.last)
+
+    def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult:
+        from actor_node.executor import Decision
+
+        obs = self.last
+        obj = next(o for o in obs.objects if o.id == decision.object_id)
+        constraints = np.concatenate([c.points for c in obs.constraints]) \
+            if obs.constraints else np.zeros((0, 3))
+        reference = np.asarray(obj.match_features)
+
+        def observe_target() -> np.ndarray:
+            fresh = self._perceive()
+            if not fresh.objects:
+                return np.zeros((0, 3))
+            dist = [np.linalg.norm(o.match_features - reference) for o in fresh.objects]
+            return fresh.objects[int(np.argmin(dist))].points
+
+        t0 = time.perf_counter()
+        out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
+                                          obj.points), self.robot, constraints,
+                                 observe=observe_target, rng=self.rng, policy=self.grasp_policy)
+        self.actions.append({"step": decision.step, "action": decision.action,
+                             "object": decision.object_id, "success": out.success,
+                             "message": out.message, "phase": out.phase,
+                             "wall_s": round(time.perf_counter() - t0, 3)})
+        return ActResult(out.success, out.message)
+
+    # ---- scoring (ground truth) -------------------------------------------------------------
+    def true_errors(self) -> dict[str, float]:
+        from sim_bridge.tasks import object_errors
+
+        return object_errors(self.world, self.loaded.task, self.loaded)
+
+
+@dataclass
+class EpisodeRecord:
+    success: bool  # ground truth: every object within tau of its goal
+    perceived_success: bool
+    message: str
+    steps: int
+    planning_cost: float
+    errors: dict[str, float]
+    decisions: list[dict]
+    actions: list[dict]
+    decision_ms_median: float
+    wall_s: float
+    sim_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def run_sim_episode(cell: InProcessCell, task, policy: Policy, tau: float,
+                    max_steps: int = 0) -> EpisodeRecord:
+    """One full rearrangement of ``task`` in-process, scored against ground truth."""
+    t0, sim0 = time.perf_counter(), cell.world.sim_time
+    goal = cell.load(task)
+    result = run_episode(goal, cell, policy, max_steps)
+    errors = cell.true_errors()
+    return EpisodeRecord(
+        success=all(e < tau for e in errors.values()), perceived_success=result.success,
+        message=result.message, steps=result.steps, planning_cost=result.planning_cost,
+        errors={k: round(v, 4) for k, v in errors.items()},
+        decisions=[{"step": d.step, "object": d.object_id, "action": d.action,
+                    "p_o": round(d.p_o, 3), "p_a": round(d.p_a, 3)} for d in result.decisions],
+        actions=list(cell.actions),
+        decision_ms_median=1000 * float(np.median(result.decision_seconds))
+        if result.decision_seconds else 0.0,
+        wall_s=round(time.perf_counter() - t0, 2), sim_s=round(cell.world.sim_time - sim0, 2))
