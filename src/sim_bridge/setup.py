@@ -26,6 +26,9 @@ setup(
             'sample_tasks = sim_bridge.sample_tasks:main',
             'bench_sim = sim_bridge.bench:main',
             'bench_topics = sim_bridge.bench_topics:main',
+            'expert = sim_bridge.expert_cli:main',
+            'generate_dataset = sim_bridge.generate_dataset:main',
+            'dataset_sheet = sim_bridge.dataset_sheet:main',
         ],
     },
 )

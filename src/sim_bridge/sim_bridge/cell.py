@@ -224,14 +224,20 @@ class SimCell:
 
     # ---- evaluation-only task handling -------------------------------------------------------
     def load_task(self, task, state: str = "start") -> list[str]:
-        """Rebuild the scene with the task's objects at its start or goal poses, arm parked."""
+        """Rebuild the scene with the task's objects at its start or goal poses, arm parked;
+        ``empty``: the scene without its objects (what perception's empty-scene capture needs,
+        as an operator clears a real cell's workspace once)."""
         from sim_bridge import tasks
 
-        if state not in ("start", "goal"):
-            raise ValueError(f"state must be 'start' or 'goal', got {state!r}")
+        if state not in ("start", "goal", "empty"):
+            raise ValueError(f"state must be 'start', 'goal' or 'empty', got {state!r}")
 
         def run() -> list[str]:
-            self._bodies = tasks.load_task(self.world, task, state=state)
+            loaded = tasks.load_task(self.world, task, state="start" if state == "empty"
+                                     else state)
+            if state == "empty":
+                tasks.remove_objects(self.world, loaded)
+            self._bodies = loaded
             self._task = task
             self._render_cache = None
             self.world.park()

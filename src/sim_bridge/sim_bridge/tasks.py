@@ -330,13 +330,18 @@ def set_state(world_or_client: Any, task: Task, bodies: dict[str, int], state: s
 
 def unload_task(world_or_client: Any, loaded: LoadedTask) -> None:
     """Remove a loaded task's objects and scene, so the next task starts from the bare cell."""
+    remove_objects(world_or_client, loaded)
+    loaded.scene.remove()
+    if getattr(world_or_client, "loaded_task", None) is loaded:
+        world_or_client.loaded_task = None
+
+
+def remove_objects(world_or_client: Any, loaded: LoadedTask) -> None:
+    """Take a loaded task's objects out of the world, keeping its scene (the empty cell)."""
     client = _client_of(world_or_client)
     for body in loaded.values():
         p.removeBody(body, physicsClientId=client)
     loaded.clear()
-    loaded.scene.remove()
-    if getattr(world_or_client, "loaded_task", None) is loaded:
-        world_or_client.loaded_task = None
 
 
 def object_errors(world_or_client: Any, task: Task, bodies: dict[str, int]) -> dict[str, float]:
