@@ -69,6 +69,7 @@ ros:
   # The node graph's own names.
   observation_topic: /perception/observation
   observe_goal_service: /perception/observe_goal
+  capture_background_service: /perception/capture_background
   execute_decision_action: /actor/execute_decision
   decision_topic: /coordinator/decision
   rearrange_service: /rearrange

@@ -4,9 +4,10 @@ Subscribes to the realsense2_camera colour, aligned depth and camera_info topics
 sensor-data QoS and pairs them by stamp (exact, or within ``sync_tolerance_s``; message_filters
 is not installable here). The newest complete triple is perceived on a worker thread (older
 ones are dropped: perception takes ~0.1 s) and published as rearrange_interfaces/Observation.
-Serves ObserveGoal for a given goal frame, and std_srvs/Trigger ``~/capture_background`` that
-takes the next frames as the empty-cell model (constraints come from it). All the work is in
-perception_node.pipeline; this file converts messages.
+Serves ObserveGoal for a given goal frame, and the std_srvs/Trigger service
+/perception/capture_background that takes the next frames as the empty-cell model (the
+constraints come from it). All the work is in perception_node.pipeline; this file converts
+messages.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ class PerceptionNode(Node):
         self.obs_pub = self.create_publisher(Observation, names.observation_topic, 5)
         self.create_service(ObserveGoal, names.observe_goal_service, self.observe_goal,
                             callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_service(Trigger, "~/capture_background", self.capture_background,
+        self.create_service(Trigger, names.capture_background_service, self.capture_background,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._worker = threading.Thread(target=self._work, daemon=True)
         self._worker.start()

@@ -115,6 +115,7 @@ class RosNames:
     ground_truth_service: str = bounded()
     observation_topic: str = bounded()
     observe_goal_service: str = bounded()
+    capture_background_service: str = bounded()
     execute_decision_action: str = bounded()
     decision_topic: str = bounded()
     rearrange_service: str = bounded()
@@ -562,6 +563,9 @@ class PerceptionSegmentation:
     merge_chroma: float = bounded(0.0, 2.0)
     merge_continuity: float = bounded(0.0, 1.0)
     attach_distance_m: float = bounded(0.0, 0.1)
+    rim_ratio: float = bounded(0.0, 1.0)
+    occlusion_line_share: float = bounded(0.0, 1.0)
+    max_object_extent_m: float = bounded(0.0, 2.0, lo_open=True)
     fallback_plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
     fallback_min_plane_points: int = bounded(10, 1000000)
 
@@ -677,6 +681,7 @@ class ExpertPlanner:
     buffer_grid: float = bounded(0.005, 0.2)
     buffer_clearance: float = bounded(0.0, 0.1)
     buffer_candidates: int = bounded(1, 100000)
+    buffers_per_object: int = bounded(1, 8)
     max_expansions: int = bounded(1, 100000000)
     enumerate_ties: bool = True
 
@@ -700,6 +705,7 @@ class ExpertDataset:
     config_tries: int = bounded(1, 100000)
     constraint_points: int = bounded(16, 1000000)
     png_compression: int = bounded(0, 9)
+    renderer: str = bounded(choices=("tiny", "egl"), default="tiny")
 
 
 @dataclass(frozen=True)
