@@ -14,7 +14,7 @@ lint: setup
 	$(ENV) ruff check src tests scripts
 
 demo: setup       ## the main job: a full rearrangement in the simulated cell
-	$(ENV) python scripts/demo.py $(ARGS)
+	$(ENV) scripts/ros2run coordinator_node demo $(ARGS)
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log env.sh
