@@ -25,16 +25,25 @@ def encoder_digest() -> str:
     return hashlib.sha256(Path(find_weights("autoencoder")).read_bytes()).hexdigest()[:12]
 
 
+def _encode(encoder, grids: np.ndarray, chunk: int = 128) -> np.ndarray:
+    """E_phi of many grids: the dense forward in batches (faster than the per-grid sparse
+    path when there are dozens at once; both give the same codes)."""
+    out = []
+    with torch.inference_mode():
+        for i in range(0, len(grids), chunk):
+            x = torch.as_tensor(grids[i:i + chunk, None], dtype=torch.float32)
+            out.append(encoder(x).numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
 def _group_codes(group, encoder) -> dict[str, np.ndarray]:
     from sim_bridge.dataset import unpack_voxels
 
     vox = group["voxels"]  # (K, N, 4096) packed
     k, n = vox.shape[:2]
-    grids = unpack_voxels(vox.reshape(k * n, -1))
-    with torch.no_grad():
-        codes = encoder.encode_sparse(grids).numpy().reshape(k, n, -1)
-        c_codes = encoder.encode_sparse(unpack_voxels(group["c_voxels"])).numpy()
-    return {"codes": codes.astype(np.float32), "c_codes": c_codes.astype(np.float32)}
+    codes = _encode(encoder, unpack_voxels(vox.reshape(k * n, -1))).reshape(k, n, -1)
+    c_codes = _encode(encoder, unpack_voxels(group["c_voxels"]))
+    return {"codes": codes, "c_codes": c_codes}
 
 
 def group_graphs(group, codes: dict[str, np.ndarray]) -> list[HeteroData]:
