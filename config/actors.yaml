@@ -32,7 +32,7 @@ grasp:
   max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
   depth: [0.0, 0.035]        # grasp frame this far below the sampled surface point
   yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
-  random_yaw_fraction: 0.25  # candidates with an arbitrary closing axis
+  random_yaw_fraction: 0.2   # candidates with an arbitrary closing axis
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
   palm_above_target: 0.031   # palm bottom above the grasp frame
   support_clearance: 0.004   # fingertips stay this far above the support surface
@@ -44,7 +44,7 @@ grasp:
   approach_speed: 0.15       # m/s, at most, on the last approach, the lift and the descent
   min_held_width: 0.004      # a closed gripper wider than this holds something
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
-  open_margin: 0.015         # open this much wider than the object before approaching
+  open_margin: 0.01          # open this much wider than the object on each side
   completion: mirror         # shape completion: mirror | extrude | none
 
 gsp:
@@ -62,10 +62,10 @@ push:
   start_gap: 0.02            # pusher starts this far behind the object
   pusher_half_thickness: 0.010  # closed fingers along the push direction
   pusher_half_width: 0.018      # ... and across it
-  min_tip_clearance: 0.006   # fingertips this far above the support when pushing low objects
+  min_tip_clearance: 0.01    # fingertips this far above the support when pushing low objects
   palm_clearance: 0.006      # palm bottom this far above the object's top where possible
   goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
-  max_pushes: 4              # straight pushes (each re-planned from a fresh observation)
+  max_pushes: 6              # straight pushes (each re-planned from a fresh observation)
   max_segments: 60           # segments over all pushes
   mpc_angles_deg: [-30.0, -15.0, 0.0, 15.0, 30.0]  # candidate corrections per segment
   voxel: 0.01                # voxel size of the MSE between the object and its goal

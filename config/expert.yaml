@@ -10,8 +10,9 @@ planner:
   path_lift: 0.003              # the swept prism starts this far above its support surface
   block_clearance: 0.005        # an object closer than this to another's goal occupies it
   buffer_grid: 0.02             # candidate buffer spots: a grid of this pitch per surface
-  buffer_clearance: 0.01        # a buffer keeps this far from every start, goal and buffer
-  buffer_candidates: 150        # nearest candidates examined per object (cheapest one wins)
+  buffer_clearance: 0.01        # a buffer closer than this to a placement overlaps it
+  buffer_candidates: 60         # candidate spots examined per occupant (nearest first)
+  buffers_per_object: 4         # spots kept per occupant, each with other overlaps
   max_expansions: 200000        # A* gives up beyond this many nodes (reported infeasible)
   enumerate_ties: true          # record every optimal first move (search from each successor)
 
@@ -23,8 +24,9 @@ dataset:
   config_tries: 60              # configurations tried per group for its images
   constraint_points: 2048       # points kept per constraint element (float16)
   png_compression: 3            # OpenCV PNG level for the stored images (0-9)
+  renderer: tiny                # tiny (as the benchmark's camera) | egl (faster, llvmpipe)
 
 sheet:
   fraction: 0.02                # share of the pairs drawn on the contact sheet
-  pairs_per_page: 24
+  pairs_per_page: 8
   tile_width: 320               # each of start | goal is scaled to this width

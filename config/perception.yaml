@@ -14,13 +14,18 @@ segmentation:
   median_kernel: 5             # cv2.medianBlur of the depth first (3 or 5): noise and dropout
   depth_edge_m: 0.006          # a depth jump between neighbours above this + relative part ...
   depth_edge_relative: 0.004   # ... (fraction of depth) separates two surfaces
-  color_edge: 0.10             # chromaticity jump between neighbours that separates objects
+  color_edge: 0.07             # chromaticity jump between neighbours that separates objects
   color_min_value: 40          # darker pixels have no reliable chromaticity (0-255)
   min_pixels: 80               # blobs smaller than this are dropped (speckle, stray rims)
-  fragment_pixels: 400         # pieces smaller than this join their best neighbour
+  fragment_pixels: 400         # pieces smaller than this join their best neighbour ...
+  fragment_chroma: 0.25        # ... if their colours are no further apart than this
   merge_chroma: 0.05           # adjacent pieces with closer mean chromaticity may merge ...
   merge_continuity: 0.3        # ... if this share of their common border is depth-continuous
   attach_distance_m: 0.015     # a lone fragment this close in 3-D to its colour joins it
+  rim_ratio: 0.25              # a same-coloured piece this much smaller ...
+  small_piece_pixels: 800      # ... and below this size may be a rim or handle of the other
+  occlusion_line_share: 0.9    # pieces split by an occluder: share of the line between
+  max_object_extent_m: 0.35    # ... them on it or on the occluder, and their joint size
   fallback_plane_distance_m: 0.008   # no empty scene: table-plane inlier distance
   fallback_min_plane_points: 4000    # ... and the size of a plane that counts as a constraint
 
@@ -71,7 +76,7 @@ train_matching:
 
 train_autoencoder:
   seed: 1
-  epochs: 10
+  epochs: 8
   batch: 32
   lr: 0.002
   weight_decay: 0.0

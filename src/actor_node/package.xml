@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rearrange_interfaces</exec_depend>
   <exec_depend>rearrange_common</exec_depend>
+  <exec_depend>sim_bridge</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -22,6 +22,9 @@ setup(
     entry_points={
         'console_scripts': [
             'actor = actor_node.actor_node:main',
+            'generate_grasp_data = actor_node.generate_grasp_data:main',
+            'train_grasp = actor_node.train_grasp:main',
+            'evaluate_actors = actor_node.evaluate_actors:main',
         ],
     },
 )

@@ -168,9 +168,8 @@ class RobotCollisionModel:
         for name, (centre, _) in self.local.items():
             T = frames[self.frame_ids[name]].homogeneous
             offset = centre.copy()
-            if name in FINGER_SIDE:
-                offset[1] += FINGER_SIDE[name] * width / 2.0 if name == "panda_leftfinger" \
-                    else -FINGER_SIDE[name] * width / 2.0
+            if name in FINGER_SIDE:  # each finger slides out by half the opening
+                offset[1] += FINGER_SIDE[name] * width / 2.0
             pose = T.copy()
             pose[:3, 3] = T[:3, :3] @ offset + T[:3, 3]
             self.objects[name].setTransform(_tf(pose))
@@ -194,20 +193,41 @@ class RobotCollisionModel:
         self.place(q, width)
         return scene.collide_manager(self.manager, self.named.names)
 
-    def path_collision(self, scene: ConstraintScene, qs: Sequence, width: float) -> str | None:
-        """First collision along joint-space lines through ``qs`` (every check_step_rad)."""
+    def collision_except(self, scene: ConstraintScene, q, width: float,
+                         skip: Sequence[str] = HAND_LINKS[1:]) -> str | None:
+        """Like ``collision`` but ignoring the ``skip`` parts (by default the fingers, which
+        are meant to touch the object being grasped)."""
+        self.place(q, width)
+        for name, obj in self.objects.items():
+            if name in skip:
+                continue
+            hit = scene.collide_object(obj, self.named.names)
+            if hit:
+                return hit
+        return None
+
+    def path_collision(self, scene: ConstraintScene, qs: Sequence, width: float,
+                       skip: Sequence[str] | None = None) -> str | None:
+        """First collision along joint-space lines through ``qs`` (every check_step_rad);
+        with ``skip``, those parts are ignored (see ``collision_except``)."""
         qs = [np.asarray(q, dtype=float) for q in qs]
         step = self.cfg.check_step_rad
+
+        def check(q):
+            if skip is None:
+                return self.collision(scene, q, width)
+            return self.collision_except(scene, q, width, skip)
+
         for i, q in enumerate(qs):
             if i == 0:
-                hit = self.collision(scene, q, width)
+                hit = check(q)
                 if hit:
                     return f"{hit} at waypoint 0"
                 continue
             prev = qs[i - 1]
             n = max(1, int(np.ceil(np.abs(q - prev).max() / step)))
             for s in np.linspace(0.0, 1.0, n + 1)[1:]:
-                hit = self.collision(scene, prev + s * (q - prev), width)
+                hit = check(prev + s * (q - prev))
                 if hit:
                     return f"{hit} between waypoints {i - 1} and {i}"
         return None
@@ -246,6 +266,7 @@ class ConstraintScene:
             self.manager.registerObjects(self.objects)
         self.manager.setup()
         self._grid: tuple[np.ndarray, float, np.ndarray] | None = None
+        self._points_scene = False  # built from points: no grid means nothing was seen
 
     # ---- construction -----------------------------------------------------------------------
     @classmethod
@@ -255,72 +276,103 @@ class ConstraintScene:
 
     @classmethod
     def from_points(cls, points: np.ndarray, settings: config.ActorCollision | None = None,
-                    table_height: float | None = None) -> ConstraintScene:
+                    table_height: float | None = None, cell: float | None = None,
+                    min_points: int | None = None, floor: float | None = None,
+                    slab: bool = True, name: str = "column") -> ConstraintScene:
         """From a constraint point cloud (base frame): the table slab plus a height map.
 
-        Cells of ``heightmap_cell`` with at least ``heightmap_min_points`` points above the
-        table become columns from the slab up to their highest point; neighbouring cells of a
-        row with nearly the same height are merged into one box to keep FCL fast.
+        Every cell of ``heightmap_cell`` with at least ``heightmap_min_points`` points is
+        *seen*, at the height of its highest point; seen cells above the table become columns
+        from the slab up, neighbouring cells of a row with nearly the same height merged into
+        one box to keep FCL fast. Cells without points (under or behind an object, outside
+        the view) are *unknown*: no column, and NaN in ``heights``. ``cell``, ``min_points``,
+        ``floor`` (columns' bottom) and ``slab`` override the settings, e.g. to model a
+        grasped object's completed points as columns standing on its support.
         """
         cfg = settings or config.actors().collision
         top = config.cell().workspace.table_height if table_height is None else table_height
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         pts = pts[np.all(np.isfinite(pts), axis=1)]
-        cell = cfg.heightmap_cell
-        slab = _table_slab(top, cfg.floor_depth)
-        raised = pts[pts[:, 2] > top + 0.003]
-        boxes = [slab]
+        cell = cell or cfg.heightmap_cell
+        min_points = min_points or cfg.heightmap_min_points
+        boxes = [_table_slab(top, cfg.floor_depth)] if slab else []
         grid = None
-        if len(raised):
-            ij = np.floor(raised[:, :2] / cell).astype(int)
+        if len(pts):
+            ij = np.floor(pts[:, :2] / cell).astype(int)
             origin = ij.min(axis=0)
             ij -= origin
             shape = ij.max(axis=0) + 1
             count = np.zeros(shape, dtype=int)
             np.add.at(count, (ij[:, 0], ij[:, 1]), 1)
             height = np.full(shape, -np.inf)
-            np.maximum.at(height, (ij[:, 0], ij[:, 1]), raised[:, 2])
-            height[count < cfg.heightmap_min_points] = -np.inf
+            np.maximum.at(height, (ij[:, 0], ij[:, 1]), pts[:, 2])
+            height[count < min_points] = np.nan
             grid = (height, cell, origin)
-            bottom = top - cfg.floor_depth
+            raised = np.isfinite(height) & (height > top + 0.003)
+            bottom = top - cfg.floor_depth if floor is None else floor
             for i in range(shape[0]):
                 j = 0
                 while j < shape[1]:
-                    if not np.isfinite(height[i, j]):
+                    if not raised[i, j]:
                         j += 1
                         continue
                     k, h = j, height[i, j]
-                    while k + 1 < shape[1] and np.isfinite(height[i, k + 1]) \
+                    while k + 1 < shape[1] and raised[i, k + 1] \
                             and abs(height[i, k + 1] - h) < 0.004:
                         k += 1
                     zmax = float(height[i, j:k + 1].max())
                     x0, y0 = (origin[0] + i) * cell, (origin[1] + j) * cell
                     y1 = (origin[1] + k + 1) * cell
-                    boxes.append(yaw_box(f"column_{i}_{j}", (x0 + cell / 2, (y0 + y1) / 2,
+                    boxes.append(yaw_box(f"{name}_{i}_{j}", (x0 + cell / 2, (y0 + y1) / 2,
                                                              (bottom + zmax) / 2),
                                          (cell / 2, (y1 - y0) / 2, (zmax - bottom) / 2)))
                     j = k + 1
         scene = cls(boxes, top)
         scene._grid = grid
+        scene._points_scene = True
+        return scene
+
+    @classmethod
+    def from_cubes(cls, points: np.ndarray, size: float, name: str = "object"
+                   ) -> ConstraintScene:
+        """One cube of side ``size`` per point (thin the points to ``size`` first): a tight
+        model of an object's completed points, for checks that must pass close to it."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        half = np.full(3, size / 2.0)
+        scene = cls([yaw_box(f"{name}", p, half) for p in pts])
+        scene._points_scene = True
         return scene
 
     # ---- queries ----------------------------------------------------------------------------
     def heights(self, xy: np.ndarray) -> np.ndarray:
-        """Top of the constraints at each (x, y): support height for placing and pushing."""
+        """Top of the constraints at each (x, y): the support for placing and pushing.
+
+        From a height map, NaN where the cell was not seen; from boxes, the table height
+        where no box stands.
+        """
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
-        out = np.full(len(xy), self.table_height)
         if self._grid is not None:
             height, cell, origin = self._grid
             ij = np.floor(xy / cell).astype(int) - origin
             ok = np.all((ij >= 0) & (ij < height.shape), axis=1)
-            vals = np.full(len(xy), -np.inf)
+            vals = np.full(len(xy), np.nan)
             vals[ok] = height[ij[ok, 0], ij[ok, 1]]
-            return np.maximum(out, vals)
+            return vals
+        if self._points_scene:
+            return np.full(len(xy), np.nan)
+        out = np.full(len(xy), self.table_height)
         for b in self.boxes:
             local = (xy - b.pose[:2, 3]) @ b.pose[:2, :2]
             inside = np.all(np.abs(local) <= b.half[:2], axis=1)
             out[inside] = np.maximum(out[inside], b.pose[2, 3] + b.half[2])
         return out
+
+    def known_heights(self, xy: np.ndarray, default: float | None = None) -> np.ndarray:
+        """``heights`` with the unseen cells dropped (or set to ``default``)."""
+        h = self.heights(xy)
+        if default is None:
+            return h[np.isfinite(h)]
+        return np.where(np.isfinite(h), h, default)
 
     def collide_manager(self, manager: fcl.DynamicAABBTreeCollisionManager,
                         names: dict[int, str]) -> str | None:
@@ -331,6 +383,17 @@ class ConstraintScene:
         data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
                                                               enable_contact=True))
         self.manager.collide(manager, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        return self._describe(data, names)
+
+    def collide_object(self, obj: fcl.CollisionObject, names: dict[int, str]) -> str | None:
+        """'<theirs> hits <ours>' for one FCL object (named in ``names``), else None."""
+        if not self.objects:
+            return None
+        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
+                                                              enable_contact=True))
+        self.manager.collide(obj, data, fcl.defaultCollisionCallback)
         if not data.result.is_collision:
             return None
         return self._describe(data, names)

@@ -26,6 +26,10 @@ from rearrange_common import config
 
 FINGER_HALF_DEPTH = 0.01
 """Half the fingers' pad size along the palm normal (x): the slice a grasp closes on."""
+TOP_FACE_SHARE = 0.6
+"""Share of candidates started on top-facing points (normal within ~45 deg of up)."""
+ALIGNED_SHARE = 0.25
+"""Share of candidates closing exactly across the footprint's narrow side."""
 FINGER_LENGTH = 0.045
 """Reach of the finger pads along the approach, from the fingertips back towards the palm."""
 
@@ -110,18 +114,24 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
     max_tilt = math.radians(cfg.max_tilt_deg)
     jitter = math.radians(cfg.yaw_jitter_deg)
     nrm = pc.normals(completed, est.centre)
-    # Sample surface points that face up at least somewhat (the hand comes from above).
+    # Sample surface points that face up at least somewhat (the hand comes from above),
+    # most of them on top faces: on a tall object the sides are out of the hand's reach.
     upward = np.flatnonzero(nrm[:, 2] > -0.2)
+    tops = np.flatnonzero(nrm[:, 2] > 0.7)
     if len(upward) == 0:
         return []
     out: list[GraspCandidate] = []
     tries = 0
     while len(out) < n and tries < 6 * n:
         tries += 1
-        i = int(upward[rng.integers(len(upward))])
+        pool = tops if len(tops) and rng.random() < TOP_FACE_SHARE else upward
+        i = int(pool[rng.integers(len(pool))])
         approach, tilt = _tilted(-nrm[i], max_tilt)
-        if rng.random() < cfg.random_yaw_fraction:
+        u = rng.random()
+        if u < cfg.random_yaw_fraction:
             yaw = rng.uniform(-math.pi, math.pi)
+        elif u < cfg.random_yaw_fraction + ALIGNED_SHARE:
+            yaw = est.narrow_yaw  # exactly across the narrow side: the least width
         else:
             yaw = est.narrow_yaw + rng.uniform(-jitter, jitter)
         hint = np.array([math.cos(yaw), math.sin(yaw), 0.0])

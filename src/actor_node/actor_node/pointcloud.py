@@ -112,36 +112,47 @@ def estimate(points: np.ndarray, bottom: float | None = None) -> ObjectEstimate:
 def complete(est: ObjectEstimate, mode: str = "mirror", step: float = 0.004) -> np.ndarray:
     """The visible points plus a completion of the unseen side (see module doc).
 
-    mirror: reflect through the vertical axis at the footprint centre, and extrude the
-    projected outline down to the bottom; extrude: the latter only; none: visible only.
+    mirror: reflect through the vertical axis at the footprint centre, then extrude; extrude:
+    the latter only: every point on the rim of the footprint (within ``step`` of its convex
+    outline) is extended straight down to the bottom, closing the sides up to the height
+    they have there (a bottle's walls stop at its shoulder, not at its cap); none: visible
+    only.
     """
     pts = est.points
     if mode == "none":
         return pts
+    if mode not in ("mirror", "extrude"):
+        raise ValueError(f"completion mode {mode!r} is not mirror, extrude or none")
     parts = [pts]
     if mode == "mirror":
         mirrored = pts.copy()
         mirrored[:, :2] = 2.0 * est.xy - pts[:, :2]
         parts.append(mirrored)
-    if mode not in ("mirror", "extrude"):
-        raise ValueError(f"completion mode {mode!r} is not mirror, extrude or none")
-    both = np.concatenate(parts)
-    try:
-        ring = both[ConvexHull(both[:, :2]).vertices, :2]
-    except (QhullError, ValueError):
-        ring = both[:, :2]
-    closed = np.vstack([ring, ring[:1]])
-    walls = []
-    for a, b in zip(closed[:-1], closed[1:], strict=True):
-        n = max(1, int(np.linalg.norm(b - a) / step))
-        walls.append(a + np.linspace(0, 1, n, endpoint=False)[:, None] * (b - a))
-    outline = np.concatenate(walls)
-    zs = np.arange(est.bottom, est.top, step)
-    if len(zs):
-        extruded = np.concatenate([np.column_stack([outline, np.full(len(outline), z)])
-                                   for z in zs])
-        both = np.concatenate([both, extruded])
+    both = clean(np.concatenate(parts), step * 0.75)
+    rim = both[_near_outline(both[:, :2], step)]
+    drops = []
+    for p in rim:
+        zs = np.arange(est.bottom, p[2], step)
+        if len(zs):
+            drops.append(np.column_stack([np.full((len(zs), 2), p[:2]), zs]))
+    if drops:
+        both = np.concatenate([both, *drops])
     return clean(both, step * 0.75)
+
+
+def _near_outline(xy: np.ndarray, tol: float) -> np.ndarray:
+    """Mask of the planar points within ``tol`` of their convex hull's boundary."""
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        return np.ones(len(xy), dtype=bool)
+    a, b = hull, np.roll(hull, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("nek,ek->ne", xy[:, None, :] - a[None], ab)
+                / np.maximum(np.einsum("ek,ek->e", ab, ab), 1e-12), 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    dist = np.linalg.norm(xy[:, None, :] - closest, axis=2).min(axis=1)
+    return dist <= tol
 
 
 def normals(points: np.ndarray, centre: np.ndarray, k: int = 16) -> np.ndarray:

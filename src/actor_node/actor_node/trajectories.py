@@ -1,9 +1,11 @@
 """Time-optimal, jerk-limited joint trajectories with Ruckig, checked before they are sent.
 
-Each segment between two waypoints is Ruckig's time-optimal rest-to-rest profile inside the
-official velocity, acceleration and jerk limits scaled by ``robot.speed_scaling``, with phase
-synchronisation: every joint follows the same normalised profile, so the path in joint space
-is the straight line between the waypoints. A Cartesian segment that has to be straight
+Each segment between two waypoints is a straight line in joint space timed by Ruckig's
+time-optimal, jerk-limited rest-to-rest profile of the path parameter, whose limits are the
+official velocity, acceleration and jerk limits scaled by ``robot.speed_scaling`` and by each
+joint's share of the motion: every joint follows the same normalised profile and the
+tightest one runs at its limit. (Ruckig's own phase synchronisation of 7 DoFs did not keep
+the segments straight, ~0.01 rad off the line.) A Cartesian segment that has to be straight
 (approach, lift, place, push) is therefore made straight enough by IK at its end and, where
 the joint-space line bends away from the Cartesian line by more than
 ``trajectory.cartesian_tolerance``, at intermediate poses. The sampled result is checked with
@@ -20,12 +22,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from ruckig import InputParameter, Result, Ruckig, Synchronization
+from ruckig import InputParameter, Result, Ruckig
 from ruckig import Trajectory as RuckigTrajectory
 
 from actor_node.kinematics import PandaKinematics
 from rearrange_common import config
 from rearrange_common.limits import check_trajectory
+
+
+def interpolate(T0: pin.SE3, T1: pin.SE3, s: float) -> pin.SE3:
+    """Pose a fraction ``s`` along the straight line from T0 to T1, the rotation turning
+    uniformly about a fixed axis (not the screw motion of SE3's exponential, whose
+    translation curves when the rotation changes)."""
+    rot = T0.rotation @ pin.exp3(s * pin.log3(T0.rotation.T @ T1.rotation))
+    return pin.SE3(rot, (1.0 - s) * T0.translation + s * T1.translation)
 
 
 class PlanningError(RuntimeError):
@@ -97,7 +107,7 @@ class TrajectoryGenerator:
         self.vmax = np.array(self.robot.velocity) * s
         self.amax = np.array(self.robot.acceleration) * s
         self.jmax = np.array(self.robot.jerk) * s
-        self._otg = Ruckig(7)
+        self._otg = Ruckig(1)
         self.timings: list[float] = []
 
     # ---- joint space ------------------------------------------------------------------------
@@ -141,16 +151,21 @@ class TrajectoryGenerator:
             z = np.zeros((2, 7))
             return JointTrajectory(np.array([0.0, dt]), np.stack([q0, q0]), z, z.copy(),
                                    [(0.0, label)])
-        inp = InputParameter(7)
-        inp.current_position = q0.tolist()
-        inp.target_position = q1.tolist()
-        inp.max_velocity = self.vmax.tolist()
-        inp.max_acceleration = self.amax.tolist()
-        inp.max_jerk = self.jmax.tolist()
-        inp.synchronization = Synchronization.Phase
+        # A straight joint-space line, time-optimal under every joint's limits: Ruckig on
+        # the path parameter s in [0, 1], whose limits are the tightest joint's, scaled by
+        # that joint's share of the motion (q = q0 + s * dq, so dq_i * s' <= vmax_i, ...).
+        dq = q1 - q0
+        moving = np.abs(dq) > 1e-12
+        span = np.abs(dq[moving])
+        inp = InputParameter(1)
+        inp.current_position = [0.0]
+        inp.target_position = [1.0]
+        inp.max_velocity = [float(np.min(self.vmax[moving] / span))]
+        inp.max_acceleration = [float(np.min(self.amax[moving] / span))]
+        inp.max_jerk = [float(np.min(self.jmax[moving] / span))]
         if minimum_duration:
             inp.minimum_duration = float(minimum_duration)
-        out = RuckigTrajectory(7)
+        out = RuckigTrajectory(1)
         result = self._otg.calculate(inp, out)
         if result not in (Result.Working, Result.Finished):
             raise PlanningError(f"{label}: Ruckig failed ({result})")
@@ -160,10 +175,10 @@ class TrajectoryGenerator:
         times[-1] = duration
         if n > 2 and times[-1] - times[-2] < 1e-6:
             times = np.delete(times, -2)
-        samples = [out.at_time(float(t)) for t in times]
-        q = np.array([s[0] for s in samples])
-        qd = np.array([s[1] for s in samples])
-        qdd = np.array([s[2] for s in samples])
+        path = np.array([[v[0] for v in out.at_time(float(t))] for t in times])  # s, s', s''
+        q = q0 + path[:, :1] * dq
+        qd = path[:, 1:2] * dq
+        qdd = path[:, 2:3] * dq
         qd[0] = qdd[0] = qd[-1] = qdd[-1] = 0.0
         q[-1] = q1
         return JointTrajectory(times, q, qd, qdd, [(0.0, label)])
@@ -196,7 +211,7 @@ class TrajectoryGenerator:
                 rng: np.random.Generator | None, depth: int) -> list[np.ndarray]:
         if depth <= 0 or self._deviation(q0, q1, T0, T1) <= self.cfg.cartesian_tolerance:
             return [q1]
-        mid = pin.SE3.Interpolate(T0, T1, 0.5)
+        mid = interpolate(T0, T1, 0.5)
         qm = self._ik(mid, q0, rng, "line midpoint")
         return (self._refine(q0, qm, T0, mid, rng, depth - 1)
                 + self._refine(qm, q1, mid, T1, rng, depth - 1))

@@ -17,6 +17,7 @@ constraints (Open3D RANSAC + DBSCAN) and the rest of the workspace as objects.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -32,7 +33,7 @@ from perception_node.constraints import (
     workspace_box,
 )
 from perception_node.frames import CameraModel, PerceptionError, check_depth
-from perception_node.geometry import organised_cloud, subsample
+from perception_node.geometry import backproject, organised_cloud, subsample, to_base
 from rearrange_common import config
 
 
@@ -59,14 +60,11 @@ class Background:
             raise PerceptionError("background: need at least one empty-scene depth frame")
         # Filtered like every frame, so that both agree at depth edges (thin walls).
         kernel = cfg.segmentation.median_kernel
-        stack = np.stack([_filtered(check_depth(d, camera), kernel) for d in depths])
+        stack = np.stack([filter_depth(check_depth(d, camera), kernel) for d in depths])
         stack[stack <= 0] = np.nan
-        with np.errstate(all="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(stack, axis=0)
+        with warnings.catch_warnings():  # pixels with no return in any frame: NaN, fine
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(stack, axis=0)
         depth = np.nan_to_num(med, nan=0.0).astype(np.float32)
         cloud = organised_cloud(depth, camera).reshape(-1, 3)
         lo, hi = workspace_box()
@@ -91,7 +89,7 @@ class Segmentation:
         return [self.labels == k for k in range(self.count)]
 
 
-def _filtered(depth: np.ndarray, kernel: int) -> np.ndarray:
+def filter_depth(depth: np.ndarray, kernel: int) -> np.ndarray:
     """Median-filtered depth: D415 speckle and single dropped pixels gone, edges kept."""
     if kernel <= 1:
         return depth
@@ -102,12 +100,20 @@ def _filtered(depth: np.ndarray, kernel: int) -> np.ndarray:
     return out
 
 
-def _in_workspace(depth: np.ndarray, camera: CameraModel) -> np.ndarray:
-    """Pixels whose base-frame point lies in the workspace box (robot, floor, walls out)."""
-    cloud = organised_cloud(depth, camera)
+def _in_workspace(depth: np.ndarray, camera: CameraModel,
+                  candidates: np.ndarray | None = None) -> np.ndarray:
+    """Pixels (of ``candidates``) whose base-frame point lies in the workspace box: the
+    robot, the floor beyond the table and far walls are not objects."""
     lo, hi = workspace_box()
-    with np.errstate(invalid="ignore"):
-        return np.all((cloud >= lo) & (cloud <= hi), axis=-1)
+    if candidates is None:
+        cloud = organised_cloud(depth, camera)
+        with np.errstate(invalid="ignore"):
+            return np.all((cloud >= lo) & (cloud <= hi), axis=-1)
+    idx = np.flatnonzero(candidates & (depth > 0))
+    pts = to_base(camera.rays().reshape(-1, 3)[idx] * depth.reshape(-1)[idx, None], camera)
+    out = np.zeros(depth.shape, dtype=bool)
+    out.flat[idx[np.all((pts >= lo) & (pts <= hi), axis=1)]] = True
+    return out
 
 
 def foreground(depth: np.ndarray, background: Background,
@@ -241,6 +247,9 @@ def _grow(labels: np.ndarray, depth: np.ndarray, fg: np.ndarray, iterations: int
         labels[grow] = pick[grow]
 
 
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
 class _UnionFind:
     def __init__(self, n: int) -> None:
         self.parent = np.arange(n)
@@ -257,11 +266,13 @@ class _UnionFind:
             self.parent[max(ri, rj)] = min(ri, rj)
 
 
-def _borders(labels: np.ndarray, jumps: tuple[np.ndarray, np.ndarray],
-             n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Label pairs (a < b) that touch, with their border length and its depth-continuous
-    part (neighbour steps that are no discontinuity)."""
-    keys, cont = [], []
+def _borders(labels: np.ndarray, jumps: tuple[np.ndarray, np.ndarray], n: int,
+             depth: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Label pairs (a < b) that touch: border length, its depth-continuous part (neighbour
+    steps that are no discontinuity), and the mean depth of a's side minus b's (with
+    ``depth``; negative: a is in front)."""
+    keys, cont, diff = [], [], []
     for axis, jump in zip((1, 0), jumps, strict=True):
         a = tuple(slice(1, None) if ax == axis else slice(None) for ax in (0, 1))
         b = tuple(slice(None, -1) if ax == axis else slice(None) for ax in (0, 1))
@@ -271,30 +282,99 @@ def _borders(labels: np.ndarray, jumps: tuple[np.ndarray, np.ndarray],
         hi = np.maximum(la[sel], lb[sel]).astype(np.int64)
         keys.append(lo * (n + 1) + hi)
         cont.append(~jump[sel])
+        if depth is not None:
+            step = depth[a][sel] - depth[b][sel]
+            diff.append(np.where(la[sel] == lo, step, -step))
     key = np.concatenate(keys)
-    ok = np.concatenate(cont)
     if len(key) == 0:
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0)
+        empty = np.zeros(0)
+        return np.zeros((0, 2), dtype=np.int64), empty, empty, empty
     uniq, inv = np.unique(key, return_inverse=True)
     total = np.bincount(inv).astype(np.float64)
-    contin = np.bincount(inv, weights=ok.astype(np.float64))
-    return np.stack([uniq // (n + 1), uniq % (n + 1)], axis=1), total, contin
+    contin = np.bincount(inv, weights=np.concatenate(cont).astype(np.float64))
+    nearer = np.bincount(inv, weights=np.concatenate(diff)) / total if depth is not None \
+        else np.zeros(len(uniq))
+    return np.stack([uniq // (n + 1), uniq % (n + 1)], axis=1), total, contin, nearer
+
+
+def _occlusion_merges(merged: np.ndarray, depth: np.ndarray, chroma: np.ndarray,
+                      jumps: tuple[np.ndarray, np.ndarray], rays: np.ndarray | None,
+                      cfg: config.PerceptionSegmentation) -> list[tuple[int, int]]:
+    """Pairs of same-coloured instances that are one object seen around an occluder:
+
+    - a rim: a small piece (below ``small_piece_pixels``, at most ``rim_ratio`` of the
+      other) in front of a larger one it touches (a tray's front wall over its floor);
+    - split by an occluder: two pieces (touching at most at a few pixels) both behind a
+      common neighbour that covers the straight line between them, together no larger than
+      an object.
+    """
+    n = int(merged.max()) + 1
+    size = np.bincount(merged.ravel(), minlength=n).astype(np.float64)
+    ids = [int(i) for i in np.flatnonzero(size) if i != 0]
+    if len(ids) < 2:
+        return []
+    mean = np.stack([np.bincount(merged.ravel(), weights=chroma[..., i].ravel(), minlength=n)
+                     for i in range(3)], axis=1) / np.maximum(size, 1)[:, None]
+    cand = [(a, b) for k, a in enumerate(ids) for b in ids[k + 1:]
+            if np.abs(mean[a] - mean[b]).sum() <= cfg.merge_chroma]
+    if not cand:
+        return []
+    pairs, _, _, nearer = _borders(merged, jumps, n, depth)
+    border = {(int(a), int(b)): float(d) for (a, b), d in zip(pairs, nearer, strict=True)}
+
+    def front(c: int, x: int) -> bool:
+        """c is in front of x along their border."""
+        if (c, x) in border:
+            return border[c, x] < -cfg.depth_edge_m
+        return (x, c) in border and border[x, c] > cfg.depth_edge_m
+
+    out = []
+    for a, b in cand:
+        if (a, b) in border:
+            small, big = (a, b) if size[a] < size[b] else (b, a)
+            if size[small] <= min(cfg.rim_ratio * size[big], cfg.small_piece_pixels) \
+                    and front(small, big):
+                out.append((a, b))
+                continue
+        common = [c for c in ids if c not in (a, b) and front(c, a) and front(c, b)]
+        if not common:
+            continue
+        pa, pb = np.argwhere(merged == a), np.argwhere(merged == b)
+        pa_s = pa[:: max(1, len(pa) // 300)]
+        pb_s = pb[:: max(1, len(pb) // 300)]
+        dist = ((pa_s[:, None, :] - pb_s[None, :, :]) ** 2).sum(-1)
+        i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        steps = int(np.abs(pa_s[i] - pb_s[j]).max()) + 1
+        line = np.rint(np.linspace(pa_s[i], pb_s[j], steps)).astype(int)
+        on = merged[line[:, 0], line[:, 1]]
+        if np.isin(on, [a, b, *common]).mean() < cfg.occlusion_line_share:
+            continue
+        if rays is not None:
+            pix = np.concatenate([pa_s, pb_s])
+            pts = rays[pix[:, 0], pix[:, 1]] * depth[pix[:, 0], pix[:, 1], None]
+            if (pts.max(axis=0) - pts.min(axis=0)).max() > cfg.max_object_extent_m:
+                continue
+        out.append((a, b))
+    return out
 
 
 def _attach(labels: np.ndarray, depth: np.ndarray, rays: np.ndarray, uf: _UnionFind,
             size: np.ndarray, csum: np.ndarray, n: int,
             cfg: config.PerceptionSegmentation) -> None:
-    """Merge each remaining fragment into the same-coloured instance within
-    ``attach_distance_m`` of it in 3-D (closest first)."""
+    """Merge each small piece - a fragment, or one below ``small_piece_pixels`` and at most
+    ``rim_ratio`` of the other's size - into the same-coloured instance within
+    ``attach_distance_m`` of it in 3-D."""
     roots = np.array([uf.find(i) for i in range(n)])
     rl = roots[labels]
     rsize = np.bincount(roots, weights=size, minlength=n)
     rchroma = np.stack([np.bincount(roots, weights=csum[:, i], minlength=n)
                         for i in range(3)], axis=1) / np.maximum(rsize, 1)[:, None]
-    frags = [r for r in np.unique(roots) if 0 < rsize[r] < cfg.fragment_pixels and r != 0]
+    big = [r for r in np.unique(roots) if r != 0 and rsize[r] > 0]
+    largest = max((rsize[r] for r in big), default=0.0)
+    frags = [r for r in big if rsize[r] < cfg.fragment_pixels
+             or rsize[r] < min(cfg.small_piece_pixels, cfg.rim_ratio * largest)]
     if not frags:
         return
-    big = [r for r in np.unique(roots) if r != 0 and rsize[r] > 0]
     points = {}
 
     def pts(r: int) -> np.ndarray:
@@ -308,8 +388,10 @@ def _attach(labels: np.ndarray, depth: np.ndarray, rays: np.ndarray, uf: _UnionF
     for f in frags:
         best, best_d = None, cfg.attach_distance_m
         for r in big:
-            if r == f or np.abs(rchroma[r] - rchroma[f]).sum() > 2 * cfg.merge_chroma:
+            if r == f or np.abs(rchroma[r] - rchroma[f]).sum() > cfg.merge_chroma:
                 continue
+            if rsize[f] >= cfg.fragment_pixels and rsize[f] > cfg.rim_ratio * rsize[r]:
+                continue  # not much smaller: rather two objects side by side
             dist = float(cKDTree(pts(r)).query(pts(f), k=1)[0].min())
             if dist < best_d:
                 best, best_d = r, dist
@@ -334,6 +416,9 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     bright = col_c.max(axis=-1) >= cfg.color_min_value
     jumps = _depth_jumps(d_c, cfg)
     edge = _edge_mask(jumps, chroma, bright, fg_c, cfg)
+    # Thickened, so that a one-pixel gap in a seam cannot join two objects; the pieces are
+    # grown back over it and merged again where they belong together.
+    edge = cv2.dilate(edge.astype(np.uint8), _CROSS).astype(bool) & fg_c
     n, labels = cv2.connectedComponents((fg_c & ~edge).astype(np.uint8), connectivity=4)
     labels = labels.astype(np.int32)
     _grow(labels, d_c, fg_c)
@@ -343,10 +428,13 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     flat = labels.ravel()
     csum = np.stack([np.bincount(flat, weights=chroma[..., i].ravel(), minlength=n)
                      for i in range(3)], axis=1)
-    pairs, total, contin = _borders(labels, jumps, n)
+    pairs, total, contin, _ = _borders(labels, jumps, n)
     uf = _UnionFind(n)
-    # 1. Fragments join the neighbour they are most depth-continuous with, or failing that
-    #    (a piece of a surface seen edge-on) the one they share most border and colour with.
+    # 1. Fragments join the neighbour they are most depth-continuous with if the colours are
+    #    not far apart (shading, highlights; a speck below min_pixels joins regardless), or
+    #    failing that the same-coloured one they share most border with (a surface seen
+    #    edge-on). A thin sliver of another object loses its depth to the median filter,
+    #    so colour must veto.
     for i in np.argsort(size):
         if i == 0 or size[i] >= cfg.fragment_pixels or size[i] == 0:
             continue
@@ -354,15 +442,17 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
         if not touching.any():
             continue
         others = np.where(pairs[:, 0] == i, pairs[:, 1], pairs[:, 0])
-        j = int(np.argmax(np.where(touching, contin, -1.0)))
-        if contin[j] < 1:
-            own = csum[i] / size[i]
-            close = np.array([np.abs(csum[o] / max(size[o], 1) - own).sum()
-                              <= 2 * cfg.merge_chroma for o in others])
-            cand = touching & close
-            if not cand.any():
+        own = csum[i] / size[i]
+        diff = np.abs(csum[others] / np.maximum(size[others], 1)[:, None] - own).sum(axis=1)
+        tol = np.inf if size[i] < cfg.min_pixels else cfg.fragment_chroma
+        ok = touching & (contin >= 1) & (diff <= tol)
+        if ok.any():
+            j = int(np.argmax(np.where(ok, contin, -1.0)))
+        else:
+            ok = touching & (diff <= cfg.merge_chroma)
+            if not ok.any():
                 continue
-            j = int(np.argmax(np.where(cand, total, -1.0)))
+            j = int(np.argmax(np.where(ok, total, -1.0)))
         uf.union(int(i), int(others[j]))
     # 2. Pieces with a depth-continuous common border and agreeing colour are one object.
     roots = np.array([uf.find(i) for i in range(n)])
@@ -383,6 +473,14 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     final = np.array([uf.find(i) for i in range(n)])
     merged = final[labels]
     merged[labels == 0] = 0
+    # 4. Same-coloured pieces that one object shows around an occluder or its own rim.
+    crop_rays = rays[y0:y1, x0:x1] if rays is not None else None
+    extra = _occlusion_merges(merged, d_c, chroma, jumps, crop_rays, cfg)
+    if extra:
+        for a, b in extra:
+            uf.union(a, b)
+        final = np.array([uf.find(i) for i in range(n)])
+        merged = final[merged]
     fsize = np.bincount(merged.ravel(), minlength=n)
     keep = [r for r in range(1, n) if fsize[r] >= cfg.min_pixels]
     # Deterministic order: by the piece's top-left-most pixel (raster order).
@@ -399,13 +497,13 @@ def segment(color: np.ndarray, depth: np.ndarray, camera: CameraModel,
             seed: int = 0) -> Segmentation:
     """Instances and constraints of a checked frame (colour uint8 RGB, depth metres)."""
     cfg = cfg or config.perception()
-    d = _filtered(depth, cfg.segmentation.median_kernel)
+    d = filter_depth(depth, cfg.segmentation.median_kernel)
     if background is not None:
         if background.depth.shape != d.shape:
             raise PerceptionError(f"background is {background.depth.shape[1]}x"
                                   f"{background.depth.shape[0]}, frame {d.shape[1]}x"
                                   f"{d.shape[0]}")
-        fg = foreground(d, background, cfg.background) & _in_workspace(d, camera)
+        fg = _in_workspace(d, camera, foreground(d, background, cfg.background))
         constraints = background.constraints
     else:
         fg, constraints = _fallback(d, camera, cfg, seed)
@@ -418,8 +516,6 @@ def segment(color: np.ndarray, depth: np.ndarray, camera: CameraModel,
 def object_points(seg: Segmentation, camera: CameraModel, k: int,
                   max_points: int | None = None) -> np.ndarray:
     """Base-frame points of instance k (subsampled to ``max_points``)."""
-    from perception_node.geometry import backproject, to_base
-
     pts, _ = backproject(seg.depth, camera, seg.labels == k)
     pts = to_base(pts, camera)
     return subsample(pts, max_points) if max_points else pts

@@ -107,12 +107,19 @@ class Problem:
             return INF, ea.PUSH, False
         direct = self.direct[i][(src, dst)]
         if direct and state is not None and self.hits:
-            for loc, mask in self.hits[i][(src, dst)].items():
-                if any(mask >> j & 1 and state[j] == loc for j in range(self.n)):
-                    direct = False
-                    break
+            where = self._where(state)
+            direct = not any(mask & where.get(loc, 0)
+                             for loc, mask in self.hits[i][(src, dst)].items())
         g = self.graspable[i]
         return ea.move_cost(g, direct, self.costs), ea.action_of(g, direct), direct
+
+    @staticmethod
+    def _where(state: State) -> dict[int, int]:
+        """Location -> bitmask of the objects there."""
+        where: dict[int, int] = {}
+        for k, loc in enumerate(state):
+            where[loc] = where.get(loc, 0) | 1 << k
+        return where
 
     def blocked(self, state: State) -> int:
         """Bitmask of the goals occupied by some object at its start or in a buffer."""
@@ -125,9 +132,7 @@ class Problem:
     def moves(self, state: State) -> Iterator[Move]:
         """Every legal move in ``state``: goal moves first, then buffer moves of occupants."""
         blocked = self.blocked(state)
-        where: dict[int, int] = {}
-        for k, loc in enumerate(state):
-            where[loc] = where.get(loc, 0) | 1 << k
+        where = self._where(state)
         pending = ~where.get(GOAL, 0)
         for i, loc in enumerate(state):
             if loc != GOAL and not blocked >> i & 1:

@@ -249,9 +249,20 @@ class SceneGeometry:
         return self.clear_of_constraints(body)
 
     def path_hits(self, a: Placement, b: Placement, others: Sequence[Placement]) -> list[int]:
-        """Indices of ``others`` the swept prism from a to b touches (objects as obstacles)."""
-        _, body = self.swept(a, b)
-        return [k for k, o in enumerate(others) if _collides(body, o.body)]
+        """Indices of ``others`` the swept prism from a to b touches (objects as obstacles);
+        a bounding-box test in the plane spares FCL the far ones."""
+        hull, body = self.swept(a, b)
+        lo, hi = hull.min(axis=0), hull.max(axis=0)
+        z0, z1 = max(a.bottom, b.bottom) + self.cfg.path_lift, max(a.top, b.top)
+        out = []
+        for k, o in enumerate(others):
+            if o.top < z0 or o.bottom > z1:
+                continue
+            if (o.polygon.min(axis=0) > hi).any() or (o.polygon.max(axis=0) < lo).any():
+                continue
+            if _collides(body, o.body):
+                out.append(k)
+        return out
 
     def reachable(self, pl: Placement) -> bool:
         return float(np.linalg.norm([pl.xy[0], pl.xy[1], pl.top])) <= self.reach

@@ -1,0 +1,411 @@
+"""Evaluate the low-level actors in-process on SimWorld:
+``evaluate_actors --trials K --seed S --json OUT``.
+
+For every scene (tabletop, shelf, bins, pantry, novel) it samples one-object tasks with TEST
+objects (sim_bridge.sampler) until it has K pick-place trials (the object graspable at its
+start) and K push trials (a direct path: same level, no constraint in the way, judged on the
+scene's true geometry as the expert does). Each trial renders the goal and the start image,
+back-projects the depth of the object's pixels (the simulator's mask stands in for
+perception) and of the constraint pixels, and runs the actor on what it sees: pick-place with
+the GSP's best candidate, then, from the same saved state, with a random feasible candidate;
+push with the closed loop observing a fresh image after every segment. Success is ground
+truth: the object's position within tau of its goal. Every trajectory is re-checked against
+the limits before it reaches the simulator, and every physics step of commanded motion is
+scanned for contacts between the robot and the constraint bodies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from actor_node.sim_observe import OBSERVATION_NOTE
+
+SCENE_ORDER = ("tabletop", "shelf", "bins", "pantry", "novel")
+
+
+class CheckedRobot:
+    """SimRobot wrapper: an independent limit check of every trajectory, and contact
+    monitoring of robot vs constraint bodies during commanded motion."""
+
+    def __init__(self, world, constraint_bodies: list[int]) -> None:
+        from actor_node.robot import SimRobot
+
+        self.world = world
+        self.bodies = list(constraint_bodies)
+        self.inner = SimRobot(world, monitor=self._contacts)
+        self.violations = 0
+        self.contact_steps = 0
+        self.contact_pairs: set[str] = set()
+
+    def _contacts(self) -> None:
+        import pybullet as p
+
+        for b in self.bodies:
+            pts = p.getContactPoints(bodyA=self.world.robot, bodyB=b,
+                                     physicsClientId=self.world.client)
+            hits = [c for c in pts if c[8] < 0.0]
+            if hits:
+                self.contact_steps += 1
+                self.contact_pairs.add(f"link {hits[0][3]} - body {b}")
+
+    def joint_positions(self):
+        return self.inner.joint_positions()
+
+    def gripper_width(self):
+        return self.inner.gripper_width()
+
+    def execute(self, times, q, qd, qdd):
+        from rearrange_common.limits import check_trajectory
+
+        if check_trajectory(times, q, qd, qdd, robot=self.world.cell.robot, jerk=True):
+            self.violations += 1
+        return self.inner.execute(times, q, qd, qdd)
+
+    def gripper_move(self, width, speed):
+        return self.inner.gripper_move(width, speed)
+
+    def gripper_grasp(self, width, speed, force, epsilon_inner, epsilon_outer):
+        return self.inner.gripper_grasp(width, speed, force, epsilon_inner, epsilon_outer)
+
+    @property
+    def sim_seconds(self) -> float:
+        return self.inner.sim_seconds
+
+
+def _true_estimate(spec, pose):
+    """The object's footprint estimate from its true geometry (for the push-trial filter)."""
+    from actor_node import pointcloud as pc
+    from sim_bridge import objects as ob
+
+    return pc.estimate(ob.world_points(spec, pose[3:]) + np.asarray(pose[:3]))
+
+
+def collect_tasks(scene: str, k: int, seed: int, push_filter) -> tuple[list, list, int]:
+    """K graspable (pick-place) and K direct-path (push) one-object test tasks."""
+    from sim_bridge import objects as ob
+    from sim_bridge.sampler import SamplingError, sample_task
+
+    picks, pushes, tried = [], [], 0
+    s = seed
+    while (len(picks) < k or len(pushes) < k) and tried < 40 * k:
+        tried += 1
+        s += 1
+        try:
+            task = sample_task(scene, 1, "test", seed=s)
+        except SamplingError:
+            continue
+        o = task.objects[0]
+        if len(picks) < k and ob.is_graspable(o.spec, o.start[3:]):
+            picks.append(task)
+        elif len(pushes) < k and push_filter(task):
+            pushes.append(task)
+    return picks, pushes, tried
+
+
+class Evaluator:
+    """One SimWorld, camera, actors; runs trials and aggregates the figures."""
+
+    def __init__(self, gsp_path: str | None, renderer: str) -> None:
+        from actor_node.gsp import GraspStabilityPredictor, model_path
+        from actor_node.motion import Motion
+        from actor_node.pick_place import PickPlace
+        from actor_node.pushing import Push
+        from actor_node.sim_observe import SimObserver
+        from rearrange_common import config
+        from sim_bridge.camera import SimCamera
+        from sim_bridge.world import SimWorld
+
+        self.world = SimWorld(renderer=renderer)
+        cam = config.cell().camera
+        self.observer = SimObserver(self.world, SimCamera(cam, renderer=renderer))
+        half = dataclasses.replace(cam, width=cam.width // 2, height=cam.height // 2,
+                                   fx=cam.fx / 2, fy=cam.fy / 2, cx=cam.cx / 2, cy=cam.cy / 2)
+        self.loop_observer = SimObserver(self.world, SimCamera(half, renderer=renderer))
+        self.motion = Motion()
+        self.gsp_file = str(gsp_path or model_path())
+        self.gsp = GraspStabilityPredictor.load(self.gsp_file)
+        self.pick = PickPlace(self.motion, self.gsp)
+        self.push = Push(self.motion)
+        self.tau = config.task().success.tau_m
+
+    def _prepare(self, task):
+        """Load the task, look at the goal then at the start; (bodies, target, goal points,
+        start points, constraint scene)."""
+        from actor_node import pointcloud as pc
+        from actor_node.collision import ConstraintScene
+        from sim_bridge.tasks import load_task, set_state
+
+        w, obs = self.world, self.observer
+        loaded = load_task(w, task, "goal")
+        body = loaded[task.objects[0].id]
+        w.park()
+        goal_frame = obs.frame()
+        goal_pts = obs.points(goal_frame, [body])
+        set_state(w, task, loaded, "start")
+        w.park()
+        frame = obs.frame()
+        pts = obs.points(frame, [body])
+        cons = np.concatenate([obs.points(goal_frame, loaded.scene.body_ids),
+                               obs.points(frame, loaded.scene.body_ids)])
+        scene = ConstraintScene.from_points(cons)
+        target = pc.estimate(goal_pts).centre
+        return loaded, body, target, goal_pts, pts, scene
+
+    def _error(self, task, body) -> float:
+        pos = self.world.body_pose(body)[0]
+        return float(np.linalg.norm(pos - np.asarray(task.objects[0].goal[:3])))
+
+    def pick_trial(self, task, rng_seed: list[int]) -> dict:
+        import pybullet as p
+
+        from sim_bridge.tasks import unload_task
+
+        w = self.world
+        loaded, body, target, _, pts, scene = self._prepare(task)
+        state = p.saveState(physicsClientId=w.client)
+        out = {"scene": task.scene, "object": task.objects[0].spec.name,
+               "start_surface": task.objects[0].start_surface,
+               "goal_surface": task.objects[0].goal_surface}
+        for policy in ("gsp", "random"):
+            p.restoreState(state, physicsClientId=w.client)
+            w.park()
+            robot = CheckedRobot(w, loaded.scene.body_ids)
+            rng = np.random.default_rng(rng_seed)
+            t0 = time.perf_counter()
+            res = self.pick.run(robot, pts, target, scene, rng, policy=policy)
+            wall = time.perf_counter() - t0
+            w.settle([body], max_seconds=1.0)
+            err = self._error(task, body)
+            out[policy] = {"success": err <= self.tau, "error_m": round(err, 4),
+                           "actor_success": res.success, "message": res.message,
+                           "phase": res.phase, "planning_s": res.planning_seconds,
+                           "execution_wall_s": res.execution_seconds,
+                           "execution_sim_s": robot.sim_seconds, "wall_s": wall,
+                           "limit_violations": robot.violations,
+                           "constraint_contact_steps": robot.contact_steps,
+                           "contacts": sorted(robot.contact_pairs),
+                           "details": _jsonable(res.details)}
+        p.removeState(state, physicsClientId=w.client)
+        unload_task(w, loaded)
+        return out
+
+    def push_trial(self, task, rng_seed: list[int]) -> dict:
+        from sim_bridge.tasks import unload_task
+
+        w = self.world
+        loaded, body, target, goal_pts, _, scene = self._prepare(task)
+        frame = self.loop_observer.frame()
+        pts = self.loop_observer.points(frame, [body])
+        robot = CheckedRobot(w, loaded.scene.body_ids)
+        rng = np.random.default_rng(rng_seed)
+        t0 = time.perf_counter()
+        res = self.push.run(robot, self.loop_observer.observe(body), target, scene, rng,
+                            goal_points=goal_pts, points=pts)
+        wall = time.perf_counter() - t0
+        w.settle([body], max_seconds=1.0)
+        err = self._error(task, body)
+        out = {"scene": task.scene, "object": task.objects[0].spec.name,
+               "surface": task.objects[0].start_surface, "success": err <= self.tau,
+               "error_m": round(err, 4), "actor_success": res.success,
+               "message": res.message, "planning_s": res.planning_seconds,
+               "execution_wall_s": res.execution_seconds, "execution_sim_s": robot.sim_seconds,
+               "wall_s": wall, "limit_violations": robot.violations,
+               "constraint_contact_steps": robot.contact_steps,
+               "contacts": sorted(robot.contact_pairs), "details": _jsonable(res.details)}
+        unload_task(w, loaded)
+        return out
+
+
+def _jsonable(d: dict) -> dict:
+    return {k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in d.items()}
+
+
+def _rate(xs: list[bool]) -> float | None:
+    return round(float(np.mean(xs)), 4) if xs else None
+
+
+def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
+              traj_times: list[float], meta: dict) -> dict:
+    gsp = [t["gsp"] for t in picks]
+    rnd = [t["random"] for t in picks]
+    per_scene = {}
+    for scene in SCENE_ORDER:
+        sp = [t for t in picks if t["scene"] == scene]
+        su = [t for t in pushes if t["scene"] == scene]
+        per_scene[scene] = {
+            "pick_place_trials": len(sp),
+            "pick_place_success": _rate([t["gsp"]["success"] for t in sp]),
+            "random_candidate_pick_place_success": _rate([t["random"]["success"] for t in sp]),
+            "push_trials": len(su), "push_success": _rate([t["success"] for t in su])}
+    runs = gsp + rnd + pushes
+    ok = [r for r in gsp if r["actor_success"]]
+    return {
+        **meta,
+        "observation": OBSERVATION_NOTE,
+        "pick_place_trials": len(picks),
+        "pick_place_success": _rate([r["success"] for r in gsp]),
+        "random_candidate_pick_place_success": _rate([r["success"] for r in rnd]),
+        "gsp_minus_random_points": None if not picks else round(
+            100 * (np.mean([r["success"] for r in gsp]) - np.mean([r["success"] for r in rnd])),
+            1),
+        "push_trials": len(pushes),
+        "push_success": _rate([r["success"] for r in pushes]),
+        "limit_violations": int(sum(r["limit_violations"] for r in runs)),
+        "constraint_collisions": int(sum(1 for r in runs if r["constraint_contact_steps"])),
+        "constraint_contact_steps": int(sum(r["constraint_contact_steps"] for r in runs)),
+        "ik_ms_median": round(1000 * float(np.median(ik_times)), 3) if ik_times else None,
+        "ik_calls": len(ik_times),
+        "trajectory_ms_median": round(1000 * float(np.median(traj_times)), 3)
+        if traj_times else None,
+        "trajectory_generations": len(traj_times),
+        "pick_place_time": None if not ok else {
+            "planning_wall_s_median": round(float(np.median([r["planning_s"] for r in ok])), 3),
+            "planning_sim_s": 0.0,
+            "execution_wall_s_median": round(float(np.median(
+                [r["execution_wall_s"] for r in ok])), 3),
+            "execution_sim_s_median": round(float(np.median(
+                [r["execution_sim_s"] for r in ok])), 3),
+            "note": "successful GSP pick-places; planning takes no simulated time"},
+        "per_scene": per_scene,
+        "pick_place": picks, "push": pushes,
+    }
+
+
+def print_table(summary: dict) -> None:
+    rows = [("scene", "pick-place (GSP)", "pick-place (random)", "push")]
+    for scene, s in summary["per_scene"].items():
+        def f(v, n):
+            return "-" if v is None else f"{100 * v:.0f}% of {n}"
+        rows.append((scene, f(s["pick_place_success"], s["pick_place_trials"]),
+                     f(s["random_candidate_pick_place_success"], s["pick_place_trials"]),
+                     f(s["push_success"], s["push_trials"])))
+    def g(v):
+        return "-" if v is None else f"{100 * v:.1f}%"
+    rows.append(("all", g(summary["pick_place_success"]),
+                 g(summary["random_candidate_pick_place_success"]), g(summary["push_success"])))
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    print(f"limit violations {summary['limit_violations']}, constraint collisions "
+          f"{summary['constraint_collisions']}, IK median {summary['ik_ms_median']} ms, "
+          f"trajectory median {summary['trajectory_ms_median']} ms")
+    if summary["pick_place_time"]:
+        t = summary["pick_place_time"]
+        print(f"pick-place: planning {t['planning_wall_s_median']} s wall, execution "
+              f"{t['execution_sim_s_median']} s simulated / {t['execution_wall_s_median']} s "
+              "wall (medians)")
+
+
+@functools.cache
+def _path_checker():
+    from actor_node.pushing import Push
+
+    return Push()
+
+
+def _pushable(task) -> bool:
+    """The expert's criterion on the scene's true geometry: same level, a direct path."""
+    from actor_node.collision import ConstraintScene
+    from sim_bridge import scenes as sc
+
+    o = task.objects[0]
+    if o.start_surface != o.goal_surface:
+        return False
+    layout = sc.scene_layout(task.scene, task.scene_params)
+    gt_scene = ConstraintScene.from_scene_boxes(layout.boxes)
+    return _path_checker().path_problem(_true_estimate(o.spec, o.start), np.asarray(o.goal[:2]),
+                               gt_scene) is None
+
+
+def run_scene(scene: str, index: int, trials: int, seed: int, gsp: str | None,
+              renderer: str, position: int = 0) -> dict:
+    """All trials of one scene in this process (a worker when --workers > 1)."""
+    from tqdm import tqdm
+
+    ev = Evaluator(gsp, renderer)
+    picks, pushes, tried = collect_tasks(scene, trials, seed * 100000 + index * 10000,
+                                         _pushable)
+    out = {"scene": scene, "sampled": tried, "pick_place": [], "push": []}
+    with tqdm(total=len(picks) + len(pushes), desc=scene, unit="trial", file=sys.stdout,
+              position=position) as bar:
+        for j, task in enumerate(picks):
+            out["pick_place"].append(ev.pick_trial(task, [seed, index, j, 0]))
+            bar.update(1)
+        for j, task in enumerate(pushes):
+            out["push"].append(ev.push_trial(task, [seed, index, j, 1]))
+            bar.update(1)
+    out["ik_times"] = list(ev.motion.kin.timings)
+    out["traj_times"] = list(ev.motion.traj.timings)
+    out["gsp"] = ev.gsp_file
+    ev.world.close()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="evaluate_actors", description=__doc__.split("\n")[0])
+    ap.add_argument("--trials", type=int, required=True,
+                    help="pick-place and push trials per scene")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", required=True, help="output JSON file")
+    ap.add_argument("--scenes", nargs="+", default=list(SCENE_ORDER), choices=SCENE_ORDER)
+    ap.add_argument("--gsp", default=None, help="GSP weights (default: the shipped model)")
+    ap.add_argument("--renderer", default="egl", choices=("tiny", "egl"),
+                    help="egl is ~3x faster than tiny for the closed-loop views")
+    ap.add_argument("--workers", type=int, default=1, help="scenes run in parallel processes")
+    args = ap.parse_args(argv)
+    if args.trials < 1 or args.workers < 1:
+        ap.error("--trials and --workers must be >= 1")
+    t0 = time.time()
+    print(f"evaluate_actors: {args.trials} pick-place + {args.trials} push trials per scene "
+          f"in {', '.join(args.scenes)} (seed {args.seed}, {args.workers} worker(s))",
+          flush=True)
+    jobs = [(scene, SCENE_ORDER.index(scene), args.trials, args.seed, args.gsp, args.renderer)
+            for scene in args.scenes]
+    if args.workers == 1:
+        results = [run_scene(*job) for job in jobs]
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+
+        with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(run_scene, *job, k % args.workers)
+                       for k, job in enumerate(jobs)]
+            results = [f.result() for f in futures]
+    picks = [t for r in results for t in r["pick_place"]]
+    pushes = [t for r in results for t in r["push"]]
+    meta = {"command": " ".join(["evaluate_actors", *(argv if argv is not None
+                                                        else sys.argv[1:])]),
+            "seed": args.seed, "trials_per_scene": args.trials, "scenes": args.scenes,
+            "tasks_sampled": {r["scene"]: r["sampled"] for r in results},
+            "gsp": results[0]["gsp"] if results else None, "renderer": args.renderer,
+            "wall_seconds": round(time.time() - t0, 1)}
+    summary = summarise(picks, pushes, [t for r in results for t in r["ik_times"]],
+                        [t for r in results for t in r["traj_times"]], meta)
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(summary, indent=1, default=_default) + "\n")
+    print_table(summary)
+    print(f"wrote {out}")
+    return 0
+
+
+def _default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,94 @@
+"""The actor's ROS-free core: execute one coordinator decision (object, action, target) on a
+``Robot``, with progress feedback and cancel, refusing what it cannot do safely.
+
+The ROS node wraps this: it turns the ExecuteDecision goal into the object's points, the
+constraint points and the target, gives a ``Robot`` backed by the FollowJointTrajectory /
+Grasp / Move actions and an ``Observe`` backed by the camera and perception, and reports the
+``ActionResult``. Every input is checked first (a NaN target or an empty cloud is refused
+with a message, before anything moves), the constraint cloud becomes the FCL height map, and
+the action goes to the pick-place or the push executor.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from actor_node.collision import ConstraintScene
+from actor_node.gsp import GraspStabilityPredictor
+from actor_node.motion import Motion, Progress
+from actor_node.pick_place import ActionResult, PickPlace
+from actor_node.pushing import Push
+from actor_node.robot import Observe, Robot
+from rearrange_common import config
+
+ACTIONS = ("pick_place", "push")
+
+
+@dataclass
+class Decision:
+    """What the coordinator decided, in the base frame."""
+
+    action: str  # "pick_place" | "push"
+    target: np.ndarray  # (3,) goal location of the object
+    object_points: np.ndarray  # (N, 3) the object as perceived when deciding
+    goal_points: np.ndarray | None = None  # (M, 3) the matched goal object, when available
+
+
+class Actor:
+    """Runs decisions; one kinematic model, trajectory generator and GSP for all of them."""
+
+    def __init__(self, gsp: GraspStabilityPredictor | None = None, load_gsp: bool = True,
+                 observe_q=None) -> None:
+        self.motion = Motion()
+        if gsp is None and load_gsp:
+            gsp = GraspStabilityPredictor.load()
+        self.pick_place = PickPlace(self.motion, gsp, observe_q)
+        self.push = Push(self.motion, observe_q)
+        self.workspace = config.cell().workspace
+
+    def validate(self, decision: Decision) -> str | None:
+        """Why a decision cannot even be attempted, or None."""
+        if decision.action not in ACTIONS:
+            return f"unknown action {decision.action!r} (expected one of {list(ACTIONS)})"
+        target = np.asarray(decision.target, dtype=float)
+        if target.shape not in ((2,), (3,)) or not np.all(np.isfinite(target)):
+            return f"target {decision.target!r} is not 2 or 3 finite numbers"
+        ws = self.workspace
+        if not (ws.x[0] <= target[0] <= ws.x[1] and ws.y[0] <= target[1] <= ws.y[1]):
+            return (f"target {np.round(target, 3).tolist()} lies outside the workspace "
+                    f"x {list(ws.x)}, y {list(ws.y)}")
+        pts = np.asarray(decision.object_points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            return f"object points have shape {pts.shape}, expected (N, 3)"
+        if int(np.all(np.isfinite(pts), axis=1).sum()) < 20:
+            return "fewer than 20 valid object points: the object is not seen"
+        return None
+
+    def execute(self, decision: Decision, robot: Robot, constraint_points: np.ndarray,
+                observe: Observe | None = None, rng: np.random.Generator | None = None,
+                progress: Progress | None = None,
+                should_cancel: Callable[[], bool] | None = None,
+                policy: str = "gsp") -> ActionResult:
+        """Plan, check and run one decision; the result says what happened and where."""
+        t0 = time.perf_counter()
+        why = self.validate(decision)
+        if why:
+            return ActionResult(False, f"refused: {why}", "validation",
+                                time.perf_counter() - t0)
+        rng = rng if rng is not None else np.random.default_rng(0)
+        scene = ConstraintScene.from_points(np.asarray(constraint_points, dtype=float)
+                                            .reshape(-1, 3))
+        target = np.asarray(decision.target, dtype=float)
+        pts = np.asarray(decision.object_points, dtype=float)
+        if decision.action == "pick_place":
+            return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
+                                       should_cancel)
+        if observe is None:
+            return ActionResult(False, "refused: a push needs a closed-loop observation",
+                                "validation")
+        return self.push.run(robot, observe, target, scene, rng, decision.goal_points,
+                             progress, should_cancel, points=pts)

@@ -1,0 +1,351 @@
+"""Pick-place (paper Sec. IV-D): grasp candidates on the object's shape-completed points,
+ranked by the GSP, the best reachable collision-free one executed, the grasp verified from the
+gripper width, the object placed at its goal on the support surface found there, released.
+
+Placement keeps the hand's grasp orientation (turned about the vertical through the object
+where IK needs it), so the object is carried upright and set down with its bottom
+``release_height`` above the goal support, whose height comes from the constraint height map
+(shelf board, bin floor, table). The object's location is the footprint-rectangle centre of
+``pointcloud.estimate``: the goal must be summarised the same way (see that module).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from actor_node import grasping
+from actor_node import pointcloud as pc
+from actor_node.collision import ConstraintScene
+from actor_node.gsp import GraspStabilityPredictor
+from actor_node.motion import Motion, Progress, Step, translate
+from actor_node.robot import Robot
+from actor_node.trajectories import PlanningError
+from rearrange_common import config
+
+PLACE_YAWS = (0.0, math.pi / 2, -math.pi / 2, math.pi)
+"""Turns about the vertical tried at the place pose, in order, when IK or collisions refuse."""
+
+
+@dataclass
+class PickPlacePlan:
+    candidate: grasping.GraspCandidate
+    steps: list[Step]
+    estimate: pc.ObjectEstimate
+    place_support: float
+    planning_seconds: float
+    tried: int  # candidates tried before this one planned
+    ranked: int  # candidates ranked
+
+
+@dataclass
+class ActionResult:
+    """The outcome of one decision, as the action server reports it."""
+
+    success: bool
+    message: str
+    phase: str
+    planning_seconds: float = 0.0
+    execution_seconds: float = 0.0
+    details: dict = field(default_factory=dict)
+
+
+def support_under(scene: ConstraintScene, est: pc.ObjectEstimate) -> float:
+    """The support height under an observed object: the constraint height just outside its
+    footprint closest below its lowest point (the camera rarely sees the very bottom)."""
+    ring = []
+    for grow in (0.01, 0.02):
+        grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
+                                  est.half + grow, est.points)
+        c = grown.corners()
+        ring.append(np.concatenate([c, (c + np.roll(c, 1, axis=0)) / 2]))
+    heights = scene.known_heights(np.concatenate(ring))
+    below = heights[heights <= est.bottom + 0.01]
+    return float(below.max()) if len(below) else float(est.bottom)
+
+
+def footprint_grid(est: pc.ObjectEstimate, xy: np.ndarray, n: int = 5) -> np.ndarray:
+    """Points over the object's footprint rectangle moved to ``xy``."""
+    s = np.linspace(-1.0, 1.0, n)
+    a, b = np.meshgrid(s, s)
+    local = np.column_stack([a.ravel() * est.half[0], b.ravel() * est.half[1]])
+    return np.asarray(xy)[:2] + local @ est.axes.T
+
+
+class PickPlace:
+    """Plans and runs pick-place decisions; ``policy`` 'gsp' ranks candidates by the GSP,
+    'random' takes them in random order (the evaluation's baseline)."""
+
+    def __init__(self, motion: Motion | None = None,
+                 gsp: GraspStabilityPredictor | None = None,
+                 observe_q=None) -> None:
+        self.motion = motion or Motion()
+        self.cfg = self.motion.cfg.grasp
+        self.gsp = gsp
+        self.grip = config.cell().gripper
+        self.observe_q = np.asarray(observe_q if observe_q is not None
+                                    else config.sim().arm.park, dtype=float)
+        self.max_plan_tries = self.cfg.candidates  # ranked candidates tried before refusing
+        self._obstacle_cache: tuple[pc.ObjectEstimate | None, ConstraintScene | None] = \
+            (None, None)
+
+    # ---- ranking ----------------------------------------------------------------------------
+    def candidates(self, est: pc.ObjectEstimate, rng: np.random.Generator
+                   ) -> tuple[list[grasping.GraspCandidate], np.ndarray]:
+        """Sampled candidates and the completed points they were sampled on."""
+        completed = pc.complete(est, self.cfg.completion)
+        return grasping.sample_candidates(est, completed, rng, settings=self.cfg), completed
+
+    def rank(self, cands: list[grasping.GraspCandidate], est: pc.ObjectEstimate,
+             completed: np.ndarray, policy: str, rng: np.random.Generator
+             ) -> list[grasping.GraspCandidate]:
+        if policy == "random":
+            order = rng.permutation(len(cands))
+            return [cands[i] for i in order]
+        if policy != "gsp":
+            raise ValueError(f"policy {policy!r} is not 'gsp' or 'random'")
+        if self.gsp is None:
+            raise RuntimeError("policy 'gsp' needs GSP weights (GraspStabilityPredictor)")
+        g = self.gsp.cfg
+        grids = np.stack([grasping.gsp_input(c.pose, est.points, completed, g.grid, g.extent)
+                          for c in cands]) if cands else np.zeros((0,))
+        scores = self.gsp.score(grids)
+        scored = [c.with_score(s) for c, s in zip(cands, scores, strict=True)]
+        return sorted(scored, key=lambda c: -c.score)
+
+    # ---- planning ---------------------------------------------------------------------------
+    def plan(self, points: np.ndarray, target: np.ndarray, scene: ConstraintScene,
+             q_now: np.ndarray, rng: np.random.Generator, policy: str = "gsp"
+             ) -> PickPlacePlan:
+        """The best candidate that plans end to end, or PlanningError with the reasons."""
+        t0 = time.perf_counter()
+        raw = pc.estimate(points)
+        est = pc.estimate(points, bottom=support_under(scene, raw))
+        target = np.asarray(target, dtype=float)
+        place_support = self.place_support(scene, est, target)
+        cands, completed = self.candidates(est, rng)
+        if not cands:
+            raise PlanningError("no grasp candidate fits the gripper (object too wide or "
+                                "too flat)")
+        ranked = self.rank(cands, est, completed, policy, rng)
+        reasons: dict[str, int] = {}
+        for k, cand in enumerate(ranked[: self.max_plan_tries]):
+            try:
+                steps = self.plan_candidate(cand, est, target, place_support, scene, q_now,
+                                            rng)
+            except PlanningError as err:
+                key = str(err).split(":")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+                continue
+            return PickPlacePlan(cand, steps, est, place_support, time.perf_counter() - t0,
+                                 k, len(ranked))
+        summary = ", ".join(f"{n} x {r}" for r, n in sorted(reasons.items(), key=lambda x: -x[1]))
+        raise PlanningError(f"no reachable collision-free grasp among the "
+                            f"{min(len(ranked), self.max_plan_tries)} best candidates "
+                            f"({summary})")
+
+    def place_support(self, scene: ConstraintScene, est: pc.ObjectEstimate,
+                      target: np.ndarray) -> float:
+        """Support height at the goal: the median constraint top under the footprint."""
+        for grow in (0.0, 0.02, 0.04):  # the footprint, else around it if it was not seen
+            grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
+                                      est.half + grow, est.points)
+            heights = scene.known_heights(footprint_grid(grown, target[:2], 7))
+            if len(heights):
+                return float(np.median(heights))
+        return scene.table_height
+
+    def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
+                       target: np.ndarray, place_support: float, scene: ConstraintScene,
+                       q_now: np.ndarray, rng: np.random.Generator) -> list[Step]:
+        """All waypoints of one candidate, IK-solved and collision-checked."""
+        last: PlanningError | None = None
+        for variant in (cand, cand.flipped()):
+            try:
+                return self._plan_variant(variant, est, target, place_support, scene, q_now,
+                                          rng)
+            except PlanningError as err:
+                last = err
+        raise last
+
+    def pick_steps(self, cand: grasping.GraspCandidate, scene: ConstraintScene,
+                   q_now: np.ndarray, rng: np.random.Generator, est: pc.ObjectEstimate
+                   ) -> tuple[list[Step], np.ndarray, np.ndarray, float]:
+        """Approach, grasp, verify, lift: (steps, q after lift, lift pose, opening)."""
+        m, cfg = self.motion, self.cfg
+        opening = min(self.grip.usable_width, cand.width + 2.0 * cfg.open_margin)
+        T_grasp = cand.pose
+        T_pre = translate(T_grasp, -cand.approach * cfg.approach_distance)
+        q_pre = m.ik(T_pre, q_now, rng, "pre-grasp")
+        approach = m.line(q_pre, T_grasp, rng, "approach")
+        q_grasp = approach[-1]
+        m.clear(scene, [q_pre, *approach], opening, "approach")
+        # Nothing may touch the object on the way in: the open fingers pass beside it.
+        hit = m.collision.path_collision(self._obstacle(est), [q_pre, *approach], opening)
+        if hit:
+            raise PlanningError(f"approach: the hand would hit the object ({hit})")
+        start = self._reach(q_now, q_pre, T_pre, scene, rng, max(opening, 0.0))
+        T_lift = translate(T_grasp, [0.0, 0.0, cfg.lift_height])
+        lift = m.line(q_grasp, T_lift, rng, "lift")
+        m.collision.attach(grasping.object_box_in_grasp(T_grasp, est))
+        try:
+            m.clear(scene, [q_grasp, *lift], cand.width, "lift")
+        finally:
+            m.collision.attach(None)
+        steps = [Step("gripper_move", "approach", width=opening),
+                 Step("move", "approach", start),
+                 Step("move", "grasp", approach, speed=cfg.approach_speed),
+                 Step("grasp", "grasp", width=cand.width,
+                      epsilon_inner=max(0.0, cand.width - cfg.min_held_width),
+                      epsilon_outer=cfg.grasp_epsilon),
+                 Step("move", "lift", lift, speed=cfg.approach_speed),
+                 Step("check_held", "lift", width=cfg.min_held_width)]
+        return steps, lift[-1], T_lift, opening
+
+    def _obstacle(self, est: pc.ObjectEstimate) -> ConstraintScene:
+        """The object to grasp as 1 mm cubes on its completed points, thinned to 4 mm
+        (cached per object): only the robot's padding keeps the fingers off it."""
+        if self._obstacle_cache[0] is not est:  # identity: the cache holds the estimate
+            completed = pc.clean(pc.complete(est, self.cfg.completion), 0.004)
+            completed = completed[completed[:, 2] > est.bottom + 0.003]  # not the support
+            self._obstacle_cache = (est, ConstraintScene.from_cubes(completed, 0.001))
+        return self._obstacle_cache[1]
+
+    def _reach(self, q_now: np.ndarray, q_pre: np.ndarray, T_pre: np.ndarray,
+               scene: ConstraintScene, rng: np.random.Generator, width: float
+               ) -> list[np.ndarray]:
+        """Joint path from the current state to the pre-grasp: direct, else via a pose high
+        above the pre-grasp."""
+        m = self.motion
+        if not m.collision.path_collision(scene, [q_now, q_pre], width):
+            return [q_pre]
+        seen = scene.known_heights(T_pre[:2, 3][None], scene.table_height)
+        high_z = max(T_pre[2, 3], float(seen[0]) + 0.25, 0.35)
+        T_high = translate(T_pre, [0.0, 0.0, high_z - T_pre[2, 3]])
+        q_high = m.ik(T_high, q_pre, rng, "pre-grasp high")
+        m.clear(scene, [q_now, q_high, q_pre], width, "reach pre-grasp")
+        return [q_high, q_pre]
+
+    def _plan_variant(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
+                      target: np.ndarray, place_support: float, scene: ConstraintScene,
+                      q_now: np.ndarray, rng: np.random.Generator) -> list[Step]:
+        m, cfg = self.motion, self.cfg
+        steps, q_lift, T_lift, opening = self.pick_steps(cand, scene, q_now, rng, est)
+        T_grasp = cand.pose
+        below = T_grasp[2, 3] - est.bottom  # grasp frame above the object's bottom
+        # Carry high enough to clear every constraint between here and the goal.
+        path = np.linspace(T_grasp[:2, 3], target[:2], 12)
+        reach = float(np.hypot(*est.half)) + cfg.transfer_clearance
+        ring = np.concatenate([path + reach * np.array([np.cos(a), np.sin(a)])
+                               for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)] + [path])
+        clear_z = float(scene.known_heights(ring, scene.table_height).max()) + below \
+            + cfg.transfer_clearance
+        carry_z = max(T_lift[2, 3], clear_z)
+        obj_bottom = np.array([est.xy[0], est.xy[1], est.bottom])
+        goal_bottom = np.array([target[0], target[1], place_support + cfg.release_height])
+        box = grasping.object_box_in_grasp(T_grasp, est)
+        m.collision.attach(box)
+        try:
+            last: PlanningError | None = None
+            for yaw in PLACE_YAWS:
+                try:
+                    place = self._place_path(T_grasp, obj_bottom, goal_bottom, yaw, carry_z,
+                                             q_lift, T_lift, scene, rng, cand.width)
+                    break
+                except PlanningError as err:
+                    last = err
+            else:
+                raise last
+        finally:
+            m.collision.attach(None)
+        q_up, q_above, descent, T_place = place
+        T_retreat = translate(T_place, -T_place[:3, 2] * cfg.retreat_distance)
+        retreat = m.line(descent[-1], T_retreat, rng, "retreat")
+        m.clear(scene, [descent[-1], *retreat], opening, "retreat")
+        q_obs = self.observe_q
+        home = [q_obs] if not m.collision.path_collision(scene, [retreat[-1], q_obs],
+                                                         opening) else None
+        if home is None:
+            T_high = translate(T_retreat, [0.0, 0.0, max(0.0, carry_z + 0.1 - T_retreat[2, 3])])
+            q_high = m.ik(T_high, retreat[-1], rng, "retreat high")
+            m.clear(scene, [retreat[-1], q_high, q_obs], opening, "return to observe")
+            home = [q_high, q_obs]
+        transfer = [q for q in (q_up, q_above) if q is not None]
+        steps += [Step("move", "transfer", transfer),
+                  Step("check_held", "transfer", width=cfg.min_held_width),
+                  Step("move", "place", descent, speed=cfg.approach_speed),
+                  Step("gripper_move", "release", width=opening),
+                  Step("move", "retreat", retreat, speed=cfg.approach_speed),
+                  Step("move", "retreat", home)]
+        return steps
+
+    def _place_path(self, T_grasp: np.ndarray, obj_bottom: np.ndarray,
+                    goal_bottom: np.ndarray, yaw: float, carry_z: float, q_lift: np.ndarray,
+                    T_lift: np.ndarray, scene: ConstraintScene, rng: np.random.Generator,
+                    width: float):
+        """(q_up or None, q_above, descent waypoints, place pose) for one turn ``yaw``."""
+        m = self.motion
+        c, s = math.cos(yaw), math.sin(yaw)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T_place = np.eye(4)
+        T_place[:3, :3] = Rz @ T_grasp[:3, :3]
+        T_place[:3, 3] = goal_bottom + Rz @ (T_grasp[:3, 3] - obj_bottom)
+        T_above = translate(T_place, [0.0, 0.0, carry_z - T_place[2, 3]])
+        q_up = None
+        if carry_z > T_lift[2, 3] + 1e-3:
+            q_up = m.ik(translate(T_lift, [0.0, 0.0, carry_z - T_lift[2, 3]]), q_lift, rng,
+                        "carry height")
+        q_from = q_up if q_up is not None else q_lift
+        q_above = m.ik(T_above, q_from, rng, "above the goal")
+        descent = m.line(q_above, T_place, rng, "place")
+        m.clear(scene, [q_lift, *([q_up] if q_up is not None else []), q_above, *descent],
+                width, "transfer and place")
+        return q_up, q_above, descent, T_place
+
+    # ---- execution --------------------------------------------------------------------------
+    def run(self, robot: Robot, points: np.ndarray, target: np.ndarray,
+            scene: ConstraintScene, rng: np.random.Generator, policy: str = "gsp",
+            progress: Progress | None = None, should_cancel=None) -> ActionResult:
+        """Plan and execute one pick-place; a failed grasp or a lost object is reported."""
+        if progress:
+            progress("planning", 0.0)
+        t0 = time.perf_counter()
+        try:
+            plan = self.plan(points, target, scene, robot.joint_positions(), rng, policy)
+        except (PlanningError, ValueError) as err:
+            return ActionResult(False, f"refused: {err}", "planning",
+                                time.perf_counter() - t0)
+        planning = time.perf_counter() - t0
+        res = self.motion.execute(robot, plan.steps, progress, should_cancel)
+        details = {"candidate_score": plan.candidate.score, "candidates": plan.ranked,
+                   "candidate_rank": plan.tried, "grasp_width": plan.candidate.width,
+                   "tilt_deg": math.degrees(plan.candidate.tilt),
+                   "place_support": plan.place_support, "held_width": res.held_width}
+        if not res.success:
+            self.recover(robot, scene, rng)
+            return ActionResult(False, res.message, res.phase, planning, res.wall_seconds,
+                                details)
+        return ActionResult(True, "placed", "done", planning, res.wall_seconds, details)
+
+    def recover(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator) -> None:
+        """After a failure: back off upwards, open, return to the observation pose, each
+        only if it plans collision-free (otherwise stay: safer than a blind move)."""
+        m = self.motion
+        q = np.asarray(robot.joint_positions(), dtype=float)
+        width = robot.gripper_width()
+        T = m.pose(q)
+        try:
+            up = m.line(q, translate(T, [0.0, 0.0, 0.08]), rng, "recover")
+            m.clear(scene, [q, *up], width, "recover")
+            m.move(robot, up, self.cfg.approach_speed, "recover")
+            q = np.asarray(robot.joint_positions(), dtype=float)
+            if m.collision.collision(scene, q, self.grip.usable_width) is None:
+                robot.gripper_move(self.grip.usable_width, self.grip.speed)
+                width = robot.gripper_width()
+            m.clear(scene, [q, self.observe_q], width, "recover")
+            m.move(robot, [self.observe_q], None, "recover")
+        except PlanningError:
+            pass

@@ -1,0 +1,385 @@
+"""Push (paper Sec. IV-D): fingers closed, a straight path from the object to its goal checked
+against the constraints, short segments between waypoints, and a simple model-predictive
+loop on the MSE between the object's voxels and its goal.
+
+The path check refuses what a push cannot do, with the reason: the object's footprint swept
+to the goal must stay on one level (no step up onto a shelf, no drop over its edge: the
+height map under it changes by more than ``collision.support_step``) and must not cut a
+wall or bin side (an FCL box swept along the path, above the support, against the
+constraints); the goal must be within ``push.max_distance_from_base`` (facts: a wide box
+flipped beyond it).
+
+The loop (settings from shared/reference/pybullet-panda-facts.md): the pusher stands
+``start_gap`` behind the object, at mid-height or high enough for the palm to clear a short
+object, hand x along the push; each segment is ``segment_length`` at ``speed``. After each
+one the object is re-observed; the next direction is the candidate (the goal direction
+turned by each of ``mpc_angles_deg``) whose predicted result - the object's points moved
+with the pusher - has the least voxel MSE to the goal, and when the object has slid off the
+pusher line by more than ``reposition_angle_deg`` the hand backs off, lifts, goes round and
+comes down behind it again. A view the arm hides too much of is not trusted (the prediction
+stands in); each push ends with the arm out of view and a fresh look, and pushes repeat
+until the object is within ``goal_tolerance`` or the budget is spent.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from actor_node import pointcloud as pc
+from actor_node.collision import ConstraintScene, yaw_box
+from actor_node.motion import Motion, Progress, Step, se3, translate
+from actor_node.pick_place import ActionResult, footprint_grid, support_under
+from actor_node.robot import Observe, Robot
+from actor_node.trajectories import PlanningError
+from rearrange_common import config
+
+MAX_REPOSITIONS = 8
+"""Re-positions allowed within one push before it gives up."""
+
+
+MODES = ((False, False), (True, False), (False, True), (True, True))
+"""Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
+(hand x along the push), the same turned by pi, then the narrow face forward (hand y along
+the push), whose hand is 7 cm instead of 21 cm wide across the path: for pushes along walls."""
+
+
+def pusher_pose(xy: np.ndarray, z: float, direction: np.ndarray, flip: bool = False,
+                turn: bool = False) -> np.ndarray:
+    """Grasp-frame pose pointing down with hand x (``turn``: hand y) along the push;
+    ``flip`` turns the hand by pi (the closed fingers are symmetric)."""
+    d = np.array([direction[0], direction[1], 0.0])
+    d /= np.linalg.norm(d)
+    zaxis = np.array([0.0, 0.0, -1.0])
+    forward = -d if flip else d
+    if turn:
+        y = forward
+        x = np.cross(y, zaxis)
+    else:
+        x = forward
+        y = np.cross(zaxis, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = x, y, zaxis
+    T[:3, 3] = [xy[0], xy[1], z]
+    return T
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 else np.array([1.0, 0.0])
+
+
+def _rotate(v: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+class Push:
+    """Plans and runs push decisions on a ``Robot`` with a closed-loop observation."""
+
+    def __init__(self, motion: Motion | None = None, observe_q=None) -> None:
+        self.motion = motion or Motion()
+        self.cfg = self.motion.cfg.push
+        self.grasp_cfg = self.motion.cfg.grasp
+        self.step_tol = self.motion.cfg.collision.support_step
+        self.observe_q = np.asarray(observe_q if observe_q is not None
+                                    else config.sim().arm.park, dtype=float)
+
+    # ---- checks -----------------------------------------------------------------------------
+    def path_problem(self, est: pc.ObjectEstimate, target: np.ndarray,
+                     scene: ConstraintScene) -> str | None:
+        """Why the straight push from the object to ``target`` is not possible, or None."""
+        target = np.asarray(target, dtype=float)[:2]
+        if np.linalg.norm(target) > self.cfg.max_distance_from_base:
+            return (f"goal {np.round(target, 3).tolist()} is {np.linalg.norm(target):.2f} m "
+                    f"from the base, beyond the {self.cfg.max_distance_from_base} m a push "
+                    "keeps objects upright")
+        start = est.xy
+        length = float(np.linalg.norm(target - start))
+        d = _unit(target - start)
+        z0 = est.bottom
+        for s in np.linspace(0.0, 1.0, max(2, int(length / 0.01) + 1)):
+            xy = start + s * (target - start)
+            h = scene.heights(footprint_grid(est, xy))
+            seen = np.isfinite(h)
+            if not seen.any():  # under the object itself, or hidden: nothing to judge
+                continue
+            h = np.where(seen, h, z0)
+            if h.max() > z0 + self.step_tol:
+                k = int(np.argmax(h))
+                return (f"path blocked: the footprint meets a constraint {100 * (h[k] - z0):.1f}"
+                        f" cm above its support at {np.round(footprint_grid(est, xy)[k], 3)}"
+                        f" (a step up, wall or edge)")
+            if h.min() < z0 - self.step_tol:
+                k = int(np.argmin(h))
+                return (f"path crosses a height discontinuity: the support drops "
+                        f"{100 * (z0 - h[k]):.1f} cm at "
+                        f"{np.round(footprint_grid(est, xy)[k], 3)} (a shelf edge)")
+        along, across = est.extent_along(d), est.extent_along(np.array([-d[1], d[0]]))
+        z_lo, z_hi = z0 + self.step_tol, est.top + 0.01
+        swept = yaw_box("swept footprint", (*(start + target) / 2.0, (z_lo + z_hi) / 2.0),
+                        (length / 2.0 + along, across, max(z_hi - z_lo, 0.004) / 2.0),
+                        math.atan2(d[1], d[0]))
+        hit = scene.collide_box(swept)
+        if hit:
+            return f"path blocked: {hit}"
+        return None
+
+    def choose_mode(self, est: pc.ObjectEstimate, target: np.ndarray,
+                    scene: ConstraintScene, rng: np.random.Generator, q_seed=None
+                    ) -> tuple[tuple[bool, bool] | None, str]:
+        """The first pusher mode that reaches the path's start, middle and end without
+        touching a constraint: (mode, "") or (None, why not)."""
+        d = _unit(target - est.xy)
+        z = self.push_height(est, d)
+        reasons = []
+        for mode in MODES:
+            back = est.xy - self._start_xy(est, d, mode)
+            why = None
+            q = q_seed
+            for what, xy in (("start", est.xy - back), ("middle", (est.xy + target) / 2 - back),
+                             ("end", target - back)):
+                res = self.motion.kin.ik(se3(pusher_pose(xy, z, d, *mode)), seed=q, rng=rng)
+                if not res.success:
+                    why = f"unreachable at the path's {what} {np.round(xy, 3).tolist()}"
+                    break
+                hit = self.motion.collision.collision(scene, res.q, 0.0)
+                if hit:
+                    why = f"{hit} at the path's {what}"
+                    break
+                q = res.q
+            if why is None:
+                return mode, ""
+            reasons.append(why)
+        return None, "; ".join(dict.fromkeys(reasons))
+
+    def push_height(self, est: pc.ObjectEstimate, direction: np.ndarray) -> float:
+        """Grasp-frame height: mid-height, fingertips above the support, and, where it does
+        not push an object above its tipping height, high enough for the palm to clear it."""
+        g, c = self.grasp_cfg, self.cfg
+        z_lo = est.bottom + g.finger_below_target + c.min_tip_clearance
+        z = max(z_lo, est.centre[2])
+        z_palm = est.top + c.palm_clearance - g.palm_above_target
+        if z_palm > z and z_palm - est.bottom <= max(est.extent_along(direction),
+                                                     est.height / 2.0) \
+                and z_palm - g.finger_below_target < est.top - 0.008:
+            z = z_palm
+        return z
+
+    # ---- execution --------------------------------------------------------------------------
+    def run(self, robot: Robot, observe: Observe, target: np.ndarray, scene: ConstraintScene,
+            rng: np.random.Generator, goal_points: np.ndarray | None = None,
+            progress: Progress | None = None, should_cancel=None,
+            points: np.ndarray | None = None) -> ActionResult:
+        """Push the observed object to ``target`` (x, y[, z]); closed loop on ``observe``.
+
+        ``points`` is the decision's view of the object (else a first ``observe()``);
+        ``goal_points`` the goal object's points for the MSE (else the current points moved
+        to the target). Refuses, with the reason, a path it cannot push along.
+        """
+        t0 = time.perf_counter()
+        target = np.asarray(target, dtype=float)[:2]
+        if progress:
+            progress("planning", 0.0)
+        try:
+            est = self.estimate(points if points is not None else observe(), scene)
+        except ValueError as err:
+            return ActionResult(False, f"refused: {err}", "planning")
+        why = self.path_problem(est, target, scene)
+        if why is None:
+            mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
+            if mode is None:
+                why = f"no pusher pose fits: {reason}"
+        if why:
+            return ActionResult(False, f"refused: {why}", "planning",
+                                time.perf_counter() - t0)
+        planning = time.perf_counter() - t0
+        n_full = len(est.points)
+        goal = None if goal_points is None else pc.clean(goal_points)
+        segments, pushes, message = 0, 0, ""
+        exec_t0 = time.perf_counter()
+        while pushes < self.cfg.max_pushes and segments < self.cfg.max_segments:
+            if np.linalg.norm(target - est.xy) <= self.cfg.goal_tolerance:
+                break
+            if should_cancel is not None and should_cancel():
+                return ActionResult(False, "canceled", "push", planning,
+                                    time.perf_counter() - exec_t0)
+            pushes += 1
+            try:
+                used, est = self._one_push(robot, observe, est, target, goal, scene, rng,
+                                           n_full, self.cfg.max_segments - segments, progress)
+            except PlanningError as err:
+                message = f"push {pushes}: {err}"
+                self._leave(robot, scene, rng, est)
+                break
+            segments += used
+            ok = self._leave(robot, scene, rng, est)
+            if not ok:
+                message = "could not return to the observation pose"
+                break
+            try:
+                est = self.estimate(observe(), scene)
+                n_full = len(est.points)
+            except ValueError as err:
+                message = f"object lost from view: {err}"
+                break
+        error = float(np.linalg.norm(target - est.xy))
+        details = {"pushes": pushes, "segments": segments, "final_error_estimate": error}
+        exec_s = time.perf_counter() - exec_t0
+        if error <= config.task().success.tau_m:
+            return ActionResult(True, f"pushed to within {error * 1000:.0f} mm", "done",
+                                planning, exec_s, details)
+        return ActionResult(False, message or f"budget spent {error * 1000:.0f} mm from the "
+                            "goal", "push", planning, exec_s, details)
+
+    def estimate(self, points: np.ndarray, scene: ConstraintScene) -> pc.ObjectEstimate:
+        """The object from its points, its bottom on the support found next to it."""
+        raw = pc.estimate(points)
+        return pc.estimate(points, bottom=support_under(scene, raw))
+
+    def _one_push(self, robot: Robot, observe: Observe, est: pc.ObjectEstimate,
+                  target: np.ndarray, goal: np.ndarray | None, scene: ConstraintScene,
+                  rng: np.random.Generator, n_full: int, budget: int,
+                  progress: Progress | None) -> tuple[int, pc.ObjectEstimate]:
+        """Approach behind the object and push segment by segment; (segments, estimate)."""
+        m, c = self.motion, self.cfg
+        d = _unit(target - est.xy)
+        z = self.push_height(est, d)
+        mode = self._mode(est, target, scene, rng, robot)
+        q, hand = self._approach(robot, est, d, z, scene, rng, mode)
+        used, repositions = 0, 0
+        total = max(1e-6, float(np.linalg.norm(target - est.xy)))
+        while used < budget:
+            err = target - est.xy
+            dist = float(np.linalg.norm(err))
+            if dist <= c.goal_tolerance:
+                break
+            d_goal = _unit(err)
+            contact = est.xy - hand[:2, 3]
+            angle = abs(math.degrees(math.atan2(np.cross(_unit(contact), d_goal),
+                                                float(_unit(contact) @ d_goal))))
+            if angle > c.reposition_angle_deg:
+                repositions += 1
+                if repositions > MAX_REPOSITIONS:
+                    raise PlanningError(f"the object keeps sliding off the pusher "
+                                        f"({MAX_REPOSITIONS} re-positions)")
+                d = d_goal
+                z = self.push_height(est, d)
+                self._backoff(robot, hand, est, scene, rng)
+                mode = self._mode(est, target, scene, rng, robot)
+                q, hand = self._approach(robot, est, d, z, scene, rng, mode)
+                continue
+            direction = self._mpc(est, target, goal, d_goal, min(c.segment_length, dist))
+            step = min(c.segment_length, dist)
+            nxt = pusher_pose(hand[:2, 3] + direction * step, z, direction, *mode)
+            wps = m.line(q, nxt, rng, "push segment")
+            m.clear(scene, [q, *wps], 0.0, "push segment")
+            ok, msg = m.move(robot, wps, c.speed, "push")
+            if not ok:
+                raise PlanningError(f"segment {used + 1}: {msg}")
+            used += 1
+            q, hand = np.asarray(robot.joint_positions(), dtype=float), nxt
+            if progress:
+                progress("push", min(1.0, 1.0 - dist / total))
+            predicted = pc.ObjectEstimate(est.centre + np.append(direction * step, 0.0),
+                                          est.bottom, est.top, est.axes, est.half,
+                                          est.points + np.append(direction * step, 0.0))
+            try:
+                seen = self.estimate(observe(), scene)
+                trusted = len(seen.points) >= c.min_visible_fraction * n_full
+            except ValueError:
+                trusted = False
+            est = seen if trusted else predicted
+        return used, est
+
+    def _mode(self, est, target, scene, rng, robot) -> tuple[bool, bool]:
+        mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
+        if mode is None:
+            raise PlanningError(f"no pusher pose fits: {reason}")
+        return mode
+
+    def _start_xy(self, est: pc.ObjectEstimate, d: np.ndarray,
+                  mode: tuple[bool, bool] = (False, False)) -> np.ndarray:
+        """Where the pusher (grasp frame) starts: behind the object by its half extent, the
+        gap and the pusher's own half thickness along the push (wider when turned)."""
+        half = self.cfg.pusher_half_width if mode[1] else self.cfg.pusher_half_thickness
+        back = est.extent_along(d) + self.cfg.start_gap + half
+        return est.xy - d * back
+
+    def _approach(self, robot: Robot, est: pc.ObjectEstimate, d: np.ndarray, z: float,
+                  scene: ConstraintScene, rng: np.random.Generator, mode: tuple[bool, bool]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
+        m = self.motion
+        start = self._start_xy(est, d, mode)
+        high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
+        q_now = np.asarray(robot.joint_positions(), dtype=float)
+        T_low = pusher_pose(start, z, d, *mode)
+        T_high = translate(T_low, [0.0, 0.0, max(0.0, high - z)])
+        q_high = m.ik(T_high, q_now, rng, "above the push start")
+        down = m.line(q_high, T_low, rng, "descent to the push start")
+        m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
+        steps = [Step("gripper_move", "approach", width=0.0),
+                 Step("move", "approach", [q_high]),
+                 Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]
+        res = m.execute(robot, steps)
+        if not res.success:
+            raise PlanningError(res.message)
+        return np.asarray(robot.joint_positions(), dtype=float), T_low
+
+    def _backoff(self, robot: Robot, hand: np.ndarray, est: pc.ObjectEstimate,
+                 scene: ConstraintScene, rng: np.random.Generator) -> None:
+        """Re-position, part 1: back off along the last push, then up over the object."""
+        m = self.motion
+        q = np.asarray(robot.joint_positions(), dtype=float)
+        back = translate(hand, np.append(-_unit(est.xy - hand[:2, 3]) * self.cfg.backoff,
+                                         0.0))
+        up = translate(back, [0.0, 0.0, max(0.0, est.top + self.cfg.lift
+                                            + self.grasp_cfg.finger_below_target
+                                            - back[2, 3])])
+        w1 = m.line(q, back, rng, "back off")
+        w2 = m.line(w1[-1], up, rng, "lift over")
+        m.clear(scene, [q, *w1, *w2], 0.0, "re-position")
+        ok, msg = m.move(robot, [*w1, *w2], self.grasp_cfg.approach_speed, "re-position")
+        if not ok:
+            raise PlanningError(f"re-position: {msg}")
+
+    def _mpc(self, est: pc.ObjectEstimate, target: np.ndarray, goal: np.ndarray | None,
+             d_goal: np.ndarray, step: float) -> np.ndarray:
+        """The push direction whose predicted object has the least voxel MSE to the goal."""
+        centre = np.append(target, est.centre[2])
+        goal_pts = goal if goal is not None else est.points + (centre - est.centre)
+        goal_vox = pc.world_voxels(goal_pts, centre, self.cfg.voxel)
+        best, best_cost = d_goal, math.inf
+        for a in self.cfg.mpc_angles_deg:
+            d = _rotate(d_goal, math.radians(a))
+            moved = est.points + np.append(d * step, 0.0)
+            cost = float(np.mean((pc.world_voxels(moved, centre, self.cfg.voxel)
+                                  - goal_vox) ** 2))
+            if cost < best_cost - 1e-12 or (abs(cost - best_cost) <= 1e-12 and a == 0.0):
+                best, best_cost = d, cost
+        return best
+
+    def _leave(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator,
+               est: pc.ObjectEstimate) -> bool:
+        """Back away from the object and up, then return to the observation pose (so the
+        camera sees the object)."""
+        m = self.motion
+        q = np.asarray(robot.joint_positions(), dtype=float)
+        T = m.pose(q)
+        try:
+            away = -_unit(est.xy - T[:2, 3]) * 0.015
+            back = translate(T, [away[0], away[1], 0.06])
+            w = m.line(q, back, rng, "leave")
+            m.clear(scene, [q, *w], 0.0, "leave")
+            ok, _ = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
+            if not ok:
+                return False
+            q = np.asarray(robot.joint_positions(), dtype=float)
+            m.clear(scene, [q, self.observe_q], 0.0, "return to observe")
+            ok, _ = m.move(robot, [self.observe_q], None, "return")
+            return ok
+        except PlanningError:
+            return False

@@ -1,0 +1,224 @@
+"""One call from an RGB-D frame to the per-object ingredients of the heterogeneous graph.
+
+``Perception.observe(color, depth, camera_info)`` segments the frame (objects against the
+empty-scene model, constraints from it), and for every object back-projects its pixels into
+the robot base frame, builds its 32^3 grid at the fixed metric scale, encodes it with E_phi
+(12-d shape code) and embeds its masked RGB-D crop with the Siamese net (10-d match feature):
+paper Algorithm 1, lines 1-6 and 9-14. Constraints get the same treatment (their own points,
+grid and code) once per empty-scene model, since they do not move.
+
+This is the ROS-free core of the perception node; the node converts messages and calls it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from perception_node import models
+from perception_node.constraints import Constraint
+from perception_node.frames import CameraModel, PerceptionError, check_frame
+from perception_node.geometry import (
+    VoxelGrid,
+    backproject,
+    solid_grid,
+    subsample,
+    support_height,
+    to_base,
+)
+from perception_node.matching import MatchNet, correspondence, make_crop
+from perception_node.segmentation import Background, Segmentation, segment
+from perception_node.shape_encoder import ShapeAutoencoder, ShapeEncoder
+from rearrange_common import config
+
+
+@dataclass
+class ObjectObservation:
+    """One perceived object. Geometry in panda_link0; ``centroid`` is the paper's 3-D
+    location z (centre of the voxel solid, close to the volume centroid)."""
+
+    id: str
+    mask: np.ndarray  # (H, W) bool pixel mask
+    points: np.ndarray  # (N, 3) visible points, subsampled
+    centroid: np.ndarray  # (3,)
+    extents: np.ndarray  # (3,) axis-aligned size, z from the support it stands on
+    voxels: VoxelGrid  # 32^3 at geometry.object_grid_side_m
+    shape_code: np.ndarray  # (12,) E_phi(V)
+    match_features: np.ndarray  # (10,) Siamese h
+    support_z: float  # height of the surface it stands on
+
+    @property
+    def pixel_count(self) -> int:
+        return int(np.count_nonzero(self.mask))
+
+    @property
+    def node_feature(self) -> np.ndarray:
+        """x = [E_phi(V), z] (paper Sec. IV-B): 12 + 3 numbers."""
+        return np.concatenate([self.shape_code, self.centroid]).astype(np.float32)
+
+
+@dataclass
+class ConstraintObservation:
+    """One constraint element: its own points, grid (geometry.grid_side_m cube) and code."""
+
+    id: str
+    kind: str
+    points: np.ndarray
+    centroid: np.ndarray
+    extents: np.ndarray
+    voxels: VoxelGrid
+    shape_code: np.ndarray
+    supports: list[tuple[float, np.ndarray]] = field(default_factory=list)
+
+    @property
+    def node_feature(self) -> np.ndarray:
+        return np.concatenate([self.shape_code, self.centroid]).astype(np.float32)
+
+
+@dataclass
+class Observation:
+    """Everything perception extracts from one frame."""
+
+    objects: list[ObjectObservation]
+    constraints: list[ConstraintObservation]
+    labels: np.ndarray  # (H, W) int32, -1 none, k = objects[k]
+    latency_ms: float  # segmentation + features
+    frame_id: str
+    stamp: Any = None
+    timing_ms: dict[str, float] = field(default_factory=dict)
+
+    def match_matrix(self) -> np.ndarray:
+        return np.stack([o.match_features for o in self.objects]) if self.objects \
+            else np.zeros((0, 10), np.float32)
+
+
+def load_matcher(folder: str | None = None) -> MatchNet:
+    state = models.load_state("matching", folder)
+    net = MatchNet(state["hparams"].get("embedding", 10))
+    net.load_state_dict(state["state_dict"])
+    return net.eval()
+
+
+def load_encoder(folder: str | None = None) -> ShapeEncoder:
+    state = models.load_state("autoencoder", folder)
+    ae = ShapeAutoencoder(state["hparams"].get("code", 12))
+    ae.load_state_dict(state["state_dict"])
+    return ae.encoder.eval()
+
+
+class Perception:
+    """Segmentation + features with loaded networks and an optional empty-scene model."""
+
+    def __init__(self, camera: CameraModel | None = None, background: Background | None = None,
+                 cfg: config.PerceptionConfig | None = None, matcher: MatchNet | None = None,
+                 encoder: ShapeEncoder | None = None, models_dir: str | None = None,
+                 threads: int | None = 1, seed: int = 0) -> None:
+        """``threads``: torch intra-op threads for inference (1: the small per-object ops do
+        not parallelise, and two cores are shared with the rest of the cell)."""
+        self.cfg = cfg or config.perception()
+        self.camera = camera or CameraModel.from_config()
+        self.matcher = matcher or load_matcher(models_dir)
+        self.encoder = encoder or load_encoder(models_dir)
+        self.seed = seed
+        if threads:
+            torch.set_num_threads(threads)
+        self.background: Background | None = None
+        self._constraints: list[ConstraintObservation] = []
+        if background is not None:
+            self.set_background(background)
+
+    # ---- the empty scene ----------------------------------------------------------------
+    def set_background(self, background: Background | Sequence[np.ndarray]) -> None:
+        """Use an empty-scene model, or build one from empty-scene depth frames."""
+        if not isinstance(background, Background):
+            background = Background.from_captures(list(background), self.camera, self.cfg,
+                                                  self.seed)
+        self.background = background
+        self._constraints = self.constraint_observations(background.constraints)
+
+    def constraint_observations(self, constraints: list[Constraint]
+                                ) -> list[ConstraintObservation]:
+        """Points, grid and code of each constraint element."""
+        if not constraints:
+            return []
+        ccfg, n = self.cfg.constraints, self.cfg.geometry.grid
+        table_z = min((s[0] for c in constraints for s in c.supports), default=None)
+        grids = []
+        for c in constraints:
+            base = None if c.kind == "table" else table_z
+            grids.append(solid_grid(c.points, ccfg.grid_side_m, n, base_z=base))
+        codes = self.encoder.encode_sparse(np.stack([g.occupancy for g in grids])).numpy()
+        return [ConstraintObservation(c.id, c.kind, c.points, c.centroid, c.extents, g,
+                                      code.astype(np.float32), c.supports)
+                for c, g, code in zip(constraints, grids, codes, strict=True)]
+
+    # ---- one frame ----------------------------------------------------------------------
+    def observe(self, color: np.ndarray, depth: np.ndarray, camera_info: Any = None,
+                stamp: Any = None) -> Observation:
+        """Perceive one frame: checked, segmented, and every object's features."""
+        camera = self.camera if camera_info is None else CameraModel.from_camera_info(
+            camera_info)
+        if self.background is not None and (camera.width, camera.height) != (
+                self.background.camera.width, self.background.camera.height):
+            raise PerceptionError(f"frame camera is {camera.width}x{camera.height} but the "
+                                  f"empty-scene model was taken at "
+                                  f"{self.background.camera.width}x"
+                                  f"{self.background.camera.height}")
+        color, depth = check_frame(color, depth, camera)
+        t0 = time.perf_counter()
+        seg = segment(color, depth, camera, self.background, self.cfg, self.seed)
+        t1 = time.perf_counter()
+        if self.background is not None:
+            constraints = self._constraints
+        else:
+            constraints = self.constraint_observations(seg.constraints)
+        objects = self.describe(color, seg, camera, constraints)
+        t2 = time.perf_counter()
+        return Observation(objects, constraints, seg.labels, 1000.0 * (t2 - t0),
+                           camera.frame_id, stamp,
+                           {"segmentation": 1000.0 * (t1 - t0), "features": 1000.0 * (t2 - t1)})
+
+    def describe(self, color: np.ndarray, seg: Segmentation, camera: CameraModel,
+                 constraints: list[ConstraintObservation]) -> list[ObjectObservation]:
+        """Points, grid, code and match feature of every segmented instance."""
+        gcfg, mcfg = self.cfg.geometry, self.cfg.matching
+        supports = [s for c in constraints for s in c.supports]
+        masks, points, grids, crops, bases = [], [], [], [], []
+        for k in range(seg.count):
+            mask = seg.labels == k
+            pts, _ = backproject(seg.depth, camera, mask)
+            if len(pts) < 3:
+                continue
+            pts = to_base(pts, camera)
+            base = support_height(pts, supports, gcfg.support_tolerance_m)
+            masks.append(mask)
+            points.append(pts)
+            bases.append(base)
+            grids.append(solid_grid(pts, gcfg.object_grid_side_m, gcfg.grid, base_z=base))
+            crops.append(make_crop(color, seg.depth, mask, pts, camera.fx, mcfg.crop,
+                                   mcfg.crop_margin, mcfg.depth_range_m))
+        if not masks:
+            return []
+        codes = self.encoder.encode_sparse(np.stack([g.occupancy for g in grids])).numpy()
+        feats = self.matcher.embed(crops)
+        out = []
+        for k, (mask, pts, grid, base) in enumerate(zip(masks, points, grids, bases,
+                                                         strict=True)):
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            lo[2] = min(lo[2], base)
+            centres = grid.centres()
+            centroid = centres.mean(axis=0) if len(centres) else (lo + hi) / 2
+            out.append(ObjectObservation(
+                f"object_{k}", mask, subsample(pts, gcfg.max_points), centroid, hi - lo, grid,
+                codes[k].astype(np.float32), feats[k].astype(np.float32), float(base)))
+        return out
+
+
+def match(current: Observation, goal: Observation) -> list[tuple[int, int, float]]:
+    """One-to-one current -> goal correspondence by L2 distance of the match features."""
+    return correspondence(current.match_matrix(), goal.match_matrix())

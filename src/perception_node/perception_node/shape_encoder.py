@@ -1,0 +1,135 @@
+"""The 3-D convolutional autoencoder whose encoder E_phi gives every node its shape code.
+
+The encoder is the paper's (Sec. IV-B), layer for layer: Conv3D(1, 32, 5) - ELU - MaxPool(2) -
+Conv3D(32, 32, 3) - ELU - MaxPool(2) - FC(32*6*6*6, 12); a 32^3 grid shrinks 32 -> 28 -> 14 ->
+12 -> 6. The decoder is ours: a mirror of transposed convolutions back to 32^3 logits, kept
+light so that pretraining takes minutes on two CPU cores.
+
+``encode_sparse`` computes exactly the same codes faster for inference. An object fills a
+small part of its fixed-size cube, and every convolution output whose window sees only empty
+voxels equals a constant (the bias, then a constant of the second layer), so only the
+windows touching the object's bounding box are convolved and the rest is filled in; ELU is
+monotonic, so pooling before it gives the same values on an eighth of the elements. The
+test suite checks it against ``forward``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+GRID = 32
+
+
+class ShapeEncoder(nn.Module):
+    """E_phi: a (B, 1, 32, 32, 32) occupancy grid -> (B, 12) code."""
+
+    def __init__(self, code: int = 12) -> None:
+        super().__init__()
+        self.layers = nn.Sequential(
+            nn.Conv3d(1, 32, 5), nn.ELU(), nn.MaxPool3d(2),
+            nn.Conv3d(32, 32, 3), nn.ELU(), nn.MaxPool3d(2),
+            nn.Flatten(), nn.Linear(32 * 6 * 6 * 6, code))
+
+    @property
+    def conv1(self) -> nn.Conv3d:
+        return self.layers[0]
+
+    @property
+    def conv2(self) -> nn.Conv3d:
+        return self.layers[3]
+
+    @property
+    def fc(self) -> nn.Linear:
+        return self.layers[7]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
+    @torch.inference_mode()
+    def encode_sparse(self, grids: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """Codes of (B, 32, 32, 32) binary grids, equal to ``forward`` (see module doc)."""
+        g = torch.as_tensor(np.asarray(grids), dtype=torch.float32)
+        if g.ndim == 5:
+            g = g[:, 0]
+        out = torch.empty(len(g), self.fc.out_features)
+        b1 = self.conv1.bias.view(32, 1, 1, 1)
+        # The second layer's output where its window sees only the first layer's constant.
+        const1 = nn.functional.elu(self.conv1.bias).view(1, 32, 1, 1, 1).expand(1, 32, 3, 3, 3)
+        c2 = self.conv2(const1).view(32, 1, 1, 1)
+        const_p1 = nn.functional.elu(self.conv1.bias).view(32, 1, 1, 1)
+        for i, grid in enumerate(g):
+            occ = torch.nonzero(grid)
+            p1 = const_p1.expand(32, 14, 14, 14).clone()
+            f2 = c2.expand(32, 12, 12, 12).clone()
+            if len(occ):
+                lo, hi = occ.min(dim=0).values, occ.max(dim=0).values
+                a = torch.clamp(lo - 4, min=0)  # first conv1 output whose window sees the box
+                b = torch.clamp(hi, max=27)  # ... and the last
+                pa, pb = a // 2, b // 2  # pooled cells touching them
+                # conv1 outputs of those pooled cells: the bias where the window is empty.
+                s0, s1 = 2 * pa, 2 * pb + 2
+                f1 = b1.expand(32, *(s1 - s0).tolist()).clone()
+                crop = grid[a[0]:b[0] + 5, a[1]:b[1] + 5, a[2]:b[2] + 5]
+                o = a - s0
+                e = o + (b - a + 1)
+                f1[:, o[0]:e[0], o[1]:e[1], o[2]:e[2]] = self.conv1(crop[None, None])[0]
+                p1[:, pa[0]:pb[0] + 1, pa[1]:pb[1] + 1, pa[2]:pb[2] + 1] = \
+                    nn.functional.elu(nn.functional.max_pool3d(f1[None], 2))[0]
+                qa = torch.clamp(pa - 2, min=0)
+                qb = torch.clamp(pb, max=11)
+                crop = p1[:, qa[0]:qb[0] + 3, qa[1]:qb[1] + 3, qa[2]:qb[2] + 3]
+                f2[:, qa[0]:qb[0] + 1, qa[1]:qb[1] + 1, qa[2]:qb[2] + 1] = \
+                    self.conv2(crop[None])[0]
+            p2 = nn.functional.elu(nn.functional.max_pool3d(f2[None], 2))
+            out[i] = self.fc(p2.flatten(1))[0]
+        return out
+
+
+class ShapeDecoder(nn.Module):
+    """12-d code -> (B, 1, 32, 32, 32) occupancy logits."""
+
+    def __init__(self, code: int = 12) -> None:
+        super().__init__()
+        self.fc = nn.Linear(code, 64 * 4 * 4 * 4)
+        self.layers = nn.Sequential(
+            nn.ELU(), nn.Unflatten(1, (64, 4, 4, 4)),
+            nn.ConvTranspose3d(64, 32, 4, stride=2, padding=1), nn.ELU(),  # 8
+            nn.ConvTranspose3d(32, 16, 4, stride=2, padding=1), nn.ELU(),  # 16
+            nn.ConvTranspose3d(16, 1, 4, stride=2, padding=1))  # 32
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.layers(self.fc(z))
+
+
+class ShapeAutoencoder(nn.Module):
+    """Encoder + decoder, trained to reconstruct object grids."""
+
+    def __init__(self, code: int = 12) -> None:
+        super().__init__()
+        self.encoder = ShapeEncoder(code)
+        self.decoder = ShapeDecoder(code)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.decoder(self.encoder(x))
+
+
+def layer_shapes(model: ShapeEncoder) -> list[tuple[str, tuple[int, ...]]]:
+    """(layer, output shape) for one 32^3 grid: the architecture as the paper states it."""
+    x = torch.zeros(1, 1, GRID, GRID, GRID)
+    out = []
+    with torch.no_grad():
+        for layer in model.layers:
+            x = layer(x)
+            out.append((type(layer).__name__, tuple(x.shape[1:])))
+    return out
+
+
+def iou(logits: torch.Tensor, target: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
+    """Per-sample IoU of the reconstruction (sigmoid > threshold) with the target grid."""
+    pred = torch.sigmoid(logits) > threshold
+    tgt = target > 0.5
+    inter = (pred & tgt).flatten(1).sum(1).float()
+    union = (pred | tgt).flatten(1).sum(1).float()
+    return torch.where(union > 0, inter / union.clamp(min=1), torch.ones_like(union))

@@ -1,0 +1,129 @@
+"""Segmentation of a rendered scene with known test objects, and the full observation.
+
+The bins scene has constraints (table, two bins) and five everyday test objects; with an
+empty-scene capture, the frame must give exactly five instances, each overlapping its true
+mask with IoU >= 0.85, none of them a constraint, and every object must come out with its
+points, grid, 12-d shape code and 10-d match feature.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from perception_node.frames import PerceptionError
+from perception_node.pipeline import Perception, match
+from perception_node.segmentation import Background, segment
+
+
+def _ious(masks, frame, bodies):
+    gt = [frame.mask == b for b in bodies]
+    iou = np.array([[np.count_nonzero(m & g) / np.count_nonzero(m | g) for g in gt]
+                    for m in masks])
+    rows, cols = linear_sum_assignment(-iou)
+    return iou, rows, cols
+
+
+def test_segmentation_count_iou_and_constraints(bins_scene):
+    r = bins_scene
+    bg = Background.from_captures(r.empty, r.camera)
+    kinds = [c.kind for c in bg.constraints]
+    assert kinds.count("table") == 1 and kinds.count("bin") == 2, kinds
+    seg = segment(r.frame.color, r.frame.depth, r.camera, bg)
+    bodies = list(r.bodies.values())
+    assert seg.count == len(bodies)
+    iou, rows, cols = _ious(seg.masks(), r.frame, bodies)
+    assert iou[rows, cols].min() >= 0.85, iou[rows, cols]
+    scene_bodies = set(np.unique(r.frame.mask)) - set(bodies)
+    for m in seg.masks():  # no instance is mostly constraint, robot or floor
+        assert np.count_nonzero(m & np.isin(r.frame.mask, list(scene_bodies))) < 0.2 * m.sum()
+
+
+def test_observation_has_every_ingredient(bins_scene):
+    r = bins_scene
+    perception = Perception(r.camera, background=r.empty)
+    obs = perception.observe(r.frame.color, r.frame.depth, r.sim_camera.camera_info())
+    assert len(obs.objects) == len(r.bodies)
+    for o in obs.objects:
+        assert o.shape_code.shape == (12,) and o.match_features.shape == (10,)
+        assert o.node_feature.shape == (15,) and np.all(np.isfinite(o.node_feature))
+        assert o.voxels.occupancy.shape == (32, 32, 32) and o.voxels.occupancy.any()
+        assert o.points.shape[1] == 3 and o.pixel_count > 100
+        assert o.support_z == pytest.approx(0.0, abs=0.02) or o.support_z > 0.0
+    assert len(obs.constraints) == 3
+    for c in obs.constraints:
+        assert c.shape_code.shape == (12,) and len(c.points) > 50
+    true = {b: np.asarray(r.world.body_pose(b)[0]) for b in r.bodies.values()}
+    for o in obs.objects:  # each centroid near some true object centre (volume centroid)
+        assert min(np.linalg.norm(o.centroid - t) for t in true.values()) < 0.03
+    # The same frame matched to itself: the identity.
+    assert [(i, j) for i, j, _ in match(obs, obs)] == [(k, k) for k in range(len(obs.objects))]
+    assert obs.latency_ms > 0
+
+
+def test_fallback_without_empty_scene_finds_the_table(bins_scene):
+    r = bins_scene
+    seg = segment(r.frame.color, r.frame.depth, r.camera, None)
+    assert any(c.kind == "table" for c in seg.constraints)
+    assert seg.count >= 1
+
+
+def test_bad_frames_are_refused(bins_scene):
+    r = bins_scene
+    perception = Perception(r.camera, background=r.empty)
+    with pytest.raises(PerceptionError, match="every pixel is invalid"):
+        perception.observe(r.frame.color, np.zeros_like(r.frame.depth))
+    with pytest.raises(PerceptionError, match="camera_info says|differ in size"):
+        perception.observe(r.frame.color[:240], r.frame.depth[:240])
+    info = dict(r.sim_camera.camera_info(), width=320, height=240)
+    with pytest.raises(PerceptionError, match="empty-scene model"):
+        perception.observe(r.frame.color, r.frame.depth, info)
+
+
+def _touching_world():
+    """Two pairs of boxes: touching side by side at one depth (only colour tells them
+    apart), and one of the same colour 15 mm behind another (only depth does)."""
+    import pybullet as pb
+
+    from sim_bridge import scenes
+    from sim_bridge.camera import SimCamera
+    from sim_bridge.world import SimWorld
+
+    world = SimWorld(renderer="tiny")
+    world.park()
+    c = world.client
+    pb.resetBasePositionAndOrientation(world.plane, (0, 0, -0.04), (0, 0, 0, 1),
+                                       physicsClientId=c)
+    scenes.build_scene(c, "tabletop")
+    cam = SimCamera(renderer="tiny", seed=5)
+    empty = [cam.render(c, noise=True).depth for _ in range(3)]
+    blue = (0.20, 0.30, 0.85, 1)
+    boxes = [((0.50, 0.10, 0.03), (0.03, 0.03, 0.03), (0.85, 0.25, 0.20, 1)),
+             ((0.50, 0.16, 0.03), (0.03, 0.03, 0.03), (0.20, 0.60, 0.30, 1)),
+             ((0.435, -0.15, 0.05), (0.03, 0.03, 0.05), blue),
+             ((0.51, -0.15, 0.03), (0.03, 0.03, 0.03), blue)]
+    ids = []
+    for pos, h, rgba in boxes:
+        ids.append(pb.createMultiBody(0, pb.createCollisionShape(pb.GEOM_BOX, halfExtents=h,
+                                                                 physicsClientId=c),
+                                      pb.createVisualShape(pb.GEOM_BOX, halfExtents=h,
+                                                           rgbaColor=rgba, physicsClientId=c),
+                                      pos, physicsClientId=c))
+    frame = cam.render(c, noise=True)
+    return world, cam, empty, frame, ids
+
+
+def test_touching_objects_are_split():
+    world, cam, empty, frame, ids = _touching_world()
+    try:
+        from perception_node.frames import CameraModel
+
+        camera = CameraModel.from_camera_info(cam.camera_info())
+        bg = Background.from_captures(empty, camera)
+        seg = segment(frame.color, frame.depth, camera, bg)
+        assert seg.count == 4
+        iou, rows, cols = _ious(seg.masks(), frame, ids)
+        assert iou[rows, cols].min() >= 0.85, iou[rows, cols]
+    finally:
+        world.close()
