@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'coordinator = coordinator_node.coordinator_node:main',
             'bringup = coordinator_node.bringup:main',
+            'benchmark = coordinator_node.benchmark:main',
             'demo = coordinator_node.demo:main',
             'rearrange_client = coordinator_node.rearrange_client:main',
             'train_coordinator = coordinator_node.train_coordinator:main',

@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", type=Path, help="weights file (default models/ARCH.pt)")
     parser.add_argument("--epochs", type=int, help="override coordinator.yaml train.epochs")
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    parser.add_argument("--groups", type=int, help="use only the first N dataset groups")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = config.coordinator()
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=args.epochs))
-    graphs = load_graphs(args.data)
+    graphs = load_graphs(args.data, limit_groups=args.groups)
     train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     archs = ARCHS if args.arch == "all" else (args.arch,)
     summary = {}
@@ -66,7 +67,8 @@ def main(argv: list[str] | None = None) -> dict:
         torch.save({"model": model.state_dict(), "arch": arch}, out)
         card = {
             "arch": arch, "weights": out.name, "data": str(args.data),
-            "encoder": encoder_digest(), "train_graphs": len(train_g), "val_graphs": len(val_g),
+            "encoder": encoder_digest(), "groups_used": args.groups or "all",
+            "train_graphs": len(train_g), "val_graphs": len(val_g),
             "seed": cfg.train.seed, "epochs_run": result.epochs_run,
             "best_epoch": result.best_epoch, "train_seconds": round(time.monotonic() - t0, 1),
             "parameters": int(sum(p.numel() for p in model.parameters())),

@@ -130,7 +130,7 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
             loss.backward()
             optimiser.step()
-            total += float(loss) * batch.num_graphs
+            total += float(loss.detach()) * batch.num_graphs
             seen += batch.num_graphs
         val = evaluate(model, arch, val_batches, cfg, batched=True)
         row = {"epoch": epoch, "train_loss": total / max(1, seen), **{
