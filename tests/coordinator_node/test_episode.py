@@ -88,3 +88,23 @@ def test_matching_is_one_to_one():
     perm = [2, 0, 3, 1]
     corr = match_objects([goal[i] for i in perm], goal)
     assert corr.tolist() == perm
+
+
+class RefusingCell(DirectMoveCell):
+    """Test double: refuses every action on object o0, moves the others directly."""
+
+    def execute(self, decision, scene, goal):
+        if decision.object_id == "o0":
+            self.executed.append(decision)
+            return ActResult(False, "refused: test double")
+        return super().execute(decision, scene, goal)
+
+
+def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
+    rng = np.random.default_rng(4)
+    goal = Scene(_objects(rng, 3, 0.0))
+    cell = RefusingCell([SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects])
+    result = run_episode(goal, cell, FirstMovable())
+    chosen = [d.object_id for d in result.decisions]
+    assert chosen[:3] == ["o0", "o1", "o0"] and "o2" in chosen
+    assert not result.success and result.steps == 6

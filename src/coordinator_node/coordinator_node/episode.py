@@ -6,7 +6,10 @@ decide (object = argmax p_o, push if p_a > 0.5), send the decision to the actor,
 Where the observations come from and where decisions go is a ``Cell``: the in-process
 simulator for the benchmark, the ROS graph (perception topics, actor action) for the node.
 Objects already within tau are not offered to the policy: they never block another goal
-(goals do not overlap), so moving them can only cost.
+(goals do not overlap), so moving them can only cost. An object whose action the actor
+refused or failed is not offered again until another action succeeds (the policy is
+deterministic: it would repeat the same decision); objects are known across frames by their
+matched goal, since perception's ids are per frame.
 """
 
 from __future__ import annotations
@@ -128,6 +131,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     decisions: list[StepDecision] = []
     times: list[float] = []
     cost = 0.0
+    failed_goals: set[int] = set()  # goal indices whose last attempt failed
 
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
@@ -150,8 +154,12 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
+        movable = errors >= tau
+        retry = movable & ~np.isin(corr, list(failed_goals))
+        if retry.any():
+            movable = retry
         t0 = time.perf_counter()
-        index, push, p_o, p_a = policy.choose(scene, goal, corr, errors >= tau)
+        index, push, p_o, p_a = policy.choose(scene, goal, corr, movable)
         times.append(time.perf_counter() - t0)
         obj = scene.objects[index]
         target = goal.objects[corr[index]]
@@ -164,5 +172,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         result = cell.execute(decision, scene, target)
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
+        if result.success:
+            failed_goals.clear()
+        else:
+            failed_goals.add(int(corr[index]))
     return finish(False, f"step limit reached ({limit} steps = 2N) with objects still away "
                   f"from their goals", scene, corr)

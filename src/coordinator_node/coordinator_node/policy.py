@@ -16,6 +16,9 @@ from rearrange_common import config
 PACKAGE = "coordinator_node"
 
 
+SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
 def models_dir() -> Path:
     """share/coordinator_node/models when installed, else the package's source models/."""
     try:
@@ -26,7 +29,13 @@ def models_dir() -> Path:
             return share
     except (ImportError, LookupError, ValueError):
         pass
-    return Path(__file__).resolve().parents[1] / "models"
+    return SOURCE_MODELS
+
+
+def weights_path(arch: str) -> Path:
+    """The shipped weights of ``arch``: installed, or (before a rebuild) in the source tree."""
+    installed = models_dir() / f"{arch}.pt"
+    return installed if installed.is_file() else SOURCE_MODELS / f"{arch}.pt"
 
 
 def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray):
@@ -51,7 +60,7 @@ class LearnedPolicy:
         self.cfg = cfg or config.coordinator()
         self.arch = arch
         self.model = make_model(arch, self.cfg)
-        path = Path(weights) if weights else models_dir() / f"{arch}.pt"
+        path = Path(weights) if weights else weights_path(arch)
         if not path.is_file():
             raise FileNotFoundError(f"no {arch} weights at {path}: train them with "
                                     f"`train_coordinator --arch {arch}`")

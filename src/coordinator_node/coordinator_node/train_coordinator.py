@@ -19,11 +19,9 @@ import torch
 
 from coordinator_node.graph_data import encoder_digest, load_graphs, split_by_group
 from coordinator_node.models import ARCHS, make_model
-from coordinator_node.policy import models_dir
+from coordinator_node.policy import SOURCE_MODELS, models_dir
 from coordinator_node.training import evaluate, train
 from rearrange_common import config
-
-SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
 def write_card(path: Path, card: dict) -> None:
