@@ -22,7 +22,7 @@ trajectory:
 collision:
   link_padding: 0.004        # robot link boxes grown by this (contact margin for the sim)
   check_step_rad: 0.03       # joint-space resolution of trajectory collision checks
-  heightmap_cell: 0.01       # constraint point cloud -> columns of this footprint
+  heightmap_cell: 0.005      # constraint point cloud -> columns of this footprint (edges grow by < 1 cell)
   heightmap_min_points: 2    # points a cell needs to count (drops isolated noise)
   floor_depth: 0.05          # the table slab reaches this far below its top
   support_step: 0.006        # height change along a push path that counts as a discontinuity
@@ -45,7 +45,7 @@ grasp:
   min_held_width: 0.004      # a closed gripper wider than this holds something
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
   open_margin: 0.01          # open this much wider than the object on each side
-  completion: mirror         # shape completion: mirror | extrude | none
+  completion: extrude        # shape completion: extrude (rims down to the support) | mirror (+ reflection) | none
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)

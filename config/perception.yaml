@@ -62,14 +62,14 @@ data:
   # Rendered training crops and grids (perception_node.simdata), shared by both trainings.
   seed: 0
   train_objects: 200           # random training blocks / cylinders
-  procedural_objects: 400      # procedurally generated shapes and colours (no test object)
+  procedural_objects: 500      # procedurally generated shapes and colours (no test object)
   group_size: 6                # objects rendered together (occlusion, clutter)
   views: 8                     # renders of each group: poses, scenes, lighting, renderer
   val_fraction: 0.1            # objects held out for validation
 
 train_matching:
   seed: 0
-  epochs: 80
+  epochs: 50
   batch_objects: 48            # objects per batch, two views each
   lr: 0.002
   weight_decay: 0.0001

@@ -23,12 +23,12 @@ def _box_points(centre, size, z_bottom=0.0) -> np.ndarray:
 
 
 def _scene_points(layout) -> np.ndarray:
-    """Constraint points: the top faces of the layout's boxes, sampled every 5 mm."""
+    """Constraint points: the top faces of the layout's boxes, sampled every 2.5 mm."""
     out = []
     for b in layout.boxes:
         hx, hy = b.half_extents[:2]
-        xs = np.arange(-hx, hx, 0.005)
-        ys = np.arange(-hy, hy, 0.005)
+        xs = np.arange(-hx, hx, 0.0025)
+        ys = np.arange(-hy, hy, 0.0025)
         gx, gy = np.meshgrid(xs, ys)
         out.append(np.column_stack([gx.ravel() + b.centre[0], gy.ravel() + b.centre[1],
                                     np.full(gx.size, b.top)]))

@@ -244,7 +244,10 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
             "pick_place_trials": len(sp),
             "pick_place_success": _rate([t["gsp"]["success"] for t in sp]),
             "random_candidate_pick_place_success": _rate([t["random"]["success"] for t in sp]),
-            "push_trials": len(su), "push_success": _rate([t["success"] for t in su])}
+            "push_trials": sum(1 for t in su if t["pusher_fits"]),
+            "push_success": _rate([t["success"] for t in su if t["pusher_fits"]]),
+            "push_trials_direct_path": len(su),
+            "push_success_direct_path": _rate([t["success"] for t in su])}
     runs = gsp + rnd + pushes
     ok = [r for r in gsp if r["actor_success"]]
     return {
@@ -256,8 +259,14 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
         "gsp_minus_random_points": None if not picks else round(
             100 * (np.mean([r["success"] for r in gsp]) - np.mean([r["success"] for r in rnd])),
             1),
-        "push_trials": len(pushes),
-        "push_success": _rate([r["success"] for r in pushes]),
+        "push_trials": sum(1 for r in pushes if r["pusher_fits"]),
+        "push_success": _rate([r["success"] for r in pushes if r["pusher_fits"]]),
+        "push_note": ("push trials: a direct path on the true geometry (the expert's "
+                      "criterion) and room for the closed hand behind the object at the "
+                      "path's start, middle and end; *_direct_path counts all direct-path "
+                      "trials, including those no pusher pose fits"),
+        "push_trials_direct_path": len(pushes),
+        "push_success_direct_path": _rate([r["success"] for r in pushes]),
         "limit_violations": int(sum(r["limit_violations"] for r in runs)),
         "constraint_collisions": int(sum(1 for r in runs if r["constraint_contact_steps"])),
         "constraint_contact_steps": int(sum(r["constraint_contact_steps"] for r in runs)),
@@ -280,18 +289,22 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
 
 
 def print_table(summary: dict) -> None:
-    rows = [("scene", "pick-place (GSP)", "pick-place (random)", "push")]
+    rows = [("scene", "pick-place (GSP)", "pick-place (random)", "push", "push (direct path)")]
+
+    def f(v, n):
+        return "-" if v is None else f"{100 * v:.0f}% of {n}"
+
     for scene, s in summary["per_scene"].items():
-        def f(v, n):
-            return "-" if v is None else f"{100 * v:.0f}% of {n}"
         rows.append((scene, f(s["pick_place_success"], s["pick_place_trials"]),
                      f(s["random_candidate_pick_place_success"], s["pick_place_trials"]),
-                     f(s["push_success"], s["push_trials"])))
-    def g(v):
-        return "-" if v is None else f"{100 * v:.1f}%"
-    rows.append(("all", g(summary["pick_place_success"]),
-                 g(summary["random_candidate_pick_place_success"]), g(summary["push_success"])))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+                     f(s["push_success"], s["push_trials"]),
+                     f(s["push_success_direct_path"], s["push_trials_direct_path"])))
+    n = summary["pick_place_trials"]
+    rows.append(("all", f(summary["pick_place_success"], n),
+                 f(summary["random_candidate_pick_place_success"], n),
+                 f(summary["push_success"], summary["push_trials"]),
+                 f(summary["push_success_direct_path"], summary["push_trials_direct_path"])))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
     print(f"limit violations {summary['limit_violations']}, constraint collisions "
@@ -325,6 +338,22 @@ def _pushable(task) -> bool:
                                gt_scene) is None
 
 
+def _pusher_fits(task) -> tuple[bool, str]:
+    """On the true geometry: can the closed hand stand behind the object at the path's
+    start, middle and end (some pusher mode, IK and no constraint contact)?"""
+    from actor_node.collision import ConstraintScene
+    from rearrange_common import config
+    from sim_bridge import scenes as sc
+
+    o = task.objects[0]
+    gt_scene = ConstraintScene.from_scene_boxes(sc.scene_layout(task.scene,
+                                                                task.scene_params).boxes)
+    mode, why = _path_checker().choose_mode(_true_estimate(o.spec, o.start),
+                                            np.asarray(o.goal[:2]), gt_scene,
+                                            np.random.default_rng(0), config.sim().arm.park)
+    return mode is not None, why
+
+
 def run_scene(scene: str, index: int, trials: int, seed: int, gsp: str | None,
               renderer: str, position: int = 0) -> dict:
     """All trials of one scene in this process (a worker when --workers > 1)."""
@@ -340,7 +369,9 @@ def run_scene(scene: str, index: int, trials: int, seed: int, gsp: str | None,
             out["pick_place"].append(ev.pick_trial(task, [seed, index, j, 0]))
             bar.update(1)
         for j, task in enumerate(pushes):
-            out["push"].append(ev.push_trial(task, [seed, index, j, 1]))
+            trial = ev.push_trial(task, [seed, index, j, 1])
+            trial["pusher_fits"], trial["pusher_problem"] = _pusher_fits(task)
+            out["push"].append(trial)
             bar.update(1)
     out["ik_times"] = list(ev.motion.kin.timings)
     out["traj_times"] = list(ev.motion.traj.timings)

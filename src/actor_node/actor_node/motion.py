@@ -39,6 +39,7 @@ class Step:
     width: float = 0.0
     epsilon_inner: float = 0.0
     epsilon_outer: float = 0.0
+    guarded: bool = False  # a move that may stop early on contact (setting an object down)
 
 
 @dataclass
@@ -123,7 +124,11 @@ class Motion:
     def _run_step(self, robot: Robot, step: Step) -> tuple[bool, str, float | None]:
         g = self.gripper
         if step.kind == "move":
-            return (*self.move(robot, step.waypoints, step.speed, step.phase), None)
+            ok, msg = self.move(robot, step.waypoints, step.speed, step.phase)
+            if not ok and step.guarded and "refused" not in msg:
+                # Blocked on the way down: the object already stands on its support.
+                return True, f"stopped on contact ({msg})", None
+            return ok, msg, None
         if step.kind == "gripper_move":
             ok, width = robot.gripper_move(float(np.clip(step.width, 0.0, g.max_width)),
                                            g.speed)

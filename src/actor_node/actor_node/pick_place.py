@@ -276,7 +276,7 @@ class PickPlace:
         transfer = [q for q in (q_up, q_above) if q is not None]
         steps += [Step("move", "transfer", transfer),
                   Step("check_held", "transfer", width=cfg.min_held_width),
-                  Step("move", "place", descent, speed=cfg.approach_speed),
+                  Step("move", "place", descent, speed=cfg.approach_speed, guarded=True),
                   Step("gripper_move", "release", width=opening),
                   Step("move", "retreat", retreat, speed=cfg.approach_speed),
                   Step("move", "retreat", home)]

@@ -6,9 +6,11 @@ the object's centre towards the camera, by a different amount at every yaw. Plac
 pushing compare the current object with its goal, so both are summarised the same way, by the
 centre of the minimum-area rectangle around the points projected on the table, which the
 visible top and sides pin down for the prismatic and round objects of the cell. The shape
-completion mirrors the visible points through the vertical axis at that centre (the unseen
-back of a box or can is the mirror image of its front) and extrudes the outline down to the
-support, so grasp candidates and the GSP see a closed object.
+completion (``grasp.completion``) extrudes the rim of the footprint down to the support,
+closing the sides the camera does not see (the top of everything in the cell is seen);
+``mirror`` also reflects the visible points through the vertical axis at the centre, exact
+for boxes and cans but it doubles a mug's handle or an off-centre cap, so it is not the
+default. Grasp candidates and the GSP see the completed object.
 """
 
 from __future__ import annotations
@@ -45,8 +47,11 @@ class ObjectEstimate:
         return float(np.arctan2(self.axes[1, 1], self.axes[0, 1]))
 
     def extent_along(self, direction: np.ndarray) -> float:
-        """Half extent of the footprint rectangle along a horizontal unit direction."""
+        """How far the object reaches from its centre along a horizontal unit direction (its
+        points, not the rectangle: a can's rectangle reaches 41 % further on a diagonal)."""
         d = np.asarray(direction, dtype=float)[:2]
+        if len(self.points):
+            return float(np.abs((self.points[:, :2] - self.xy) @ d).max())
         return float(np.abs(self.axes.T @ d) @ self.half)
 
     def corners(self) -> np.ndarray:

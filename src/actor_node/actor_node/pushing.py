@@ -271,11 +271,20 @@ class Push:
                 mode = self._mode(est, target, scene, rng, robot)
                 q, hand = self._approach(robot, est, d, z, scene, rng, mode)
                 continue
-            direction = self._mpc(est, target, goal, d_goal, min(c.segment_length, dist))
             step = min(c.segment_length, dist)
-            nxt = pusher_pose(hand[:2, 3] + direction * step, z, direction, *mode)
-            wps = m.line(q, nxt, rng, "push segment")
-            m.clear(scene, [q, *wps], 0.0, "push segment")
+            # The MPC's ranking of the corrections; the first one that plans is taken. The
+            # hand keeps the push's yaw (a turning 21 cm hand would sweep into walls).
+            last: PlanningError | None = None
+            for direction in self._mpc(est, target, goal, d_goal, step):
+                nxt = pusher_pose(hand[:2, 3] + direction * step, z, d, *mode)
+                try:
+                    wps = m.line(q, nxt, rng, "push segment")
+                    m.clear(scene, [q, *wps], 0.0, "push segment")
+                    break
+                except PlanningError as err:
+                    last = err
+            else:
+                raise last
             ok, msg = m.move(robot, wps, c.speed, "push")
             if not ok:
                 raise PlanningError(f"segment {used + 1}: {msg}")
@@ -306,6 +315,13 @@ class Push:
         gap and the pusher's own half thickness along the push (wider when turned)."""
         half = self.cfg.pusher_half_width if mode[1] else self.cfg.pusher_half_thickness
         back = est.extent_along(d) + self.cfg.start_gap + half
+        z = self.push_height(est, d)
+        if est.top > z + self.grasp_cfg.palm_above_target:
+            # A tall object: the palm, wider than the fingers, is level with it and must
+            # come down behind it too (it then pushes first, as the facts note).
+            centre, palm = self.motion.collision.local["panda_hand"]
+            reach = (palm[1] + abs(centre[1])) if mode[1] else (palm[0] + abs(centre[0]))
+            back = max(back, est.extent_along(d) + reach + 0.005)
         return est.xy - d * back
 
     def _approach(self, robot: Robot, est: pc.ObjectEstimate, d: np.ndarray, z: float,
@@ -317,10 +333,20 @@ class Push:
         high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
         q_now = np.asarray(robot.joint_positions(), dtype=float)
         T_low = pusher_pose(start, z, d, *mode)
-        T_high = translate(T_low, [0.0, 0.0, max(0.0, high - z)])
-        q_high = m.ik(T_high, q_now, rng, "above the push start")
-        down = m.line(q_high, T_low, rng, "descent to the push start")
-        m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
+        last: PlanningError | None = None
+        for lift in (high - z, 0.5 * (high - z), 0.03):  # lower if the arm cannot reach
+            try:
+                T_high = translate(T_low, [0.0, 0.0, max(0.0, lift)])
+                q_high = m.ik(T_high, q_now, rng, "above the push start")
+                down = m.line(q_high, T_low, rng, "descent to the push start")
+                m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
+                m.clear(self._object_scene(est), [q_high, *down], 0.0,
+                        "descent onto the object")
+                break
+            except PlanningError as err:
+                last = err
+        else:
+            raise last
         steps = [Step("gripper_move", "approach", width=0.0),
                  Step("move", "approach", [q_high]),
                  Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]
@@ -328,6 +354,11 @@ class Push:
         if not res.success:
             raise PlanningError(res.message)
         return np.asarray(robot.joint_positions(), dtype=float), T_low
+
+    def _object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
+        """The pushed object's points as small cubes: the descent must miss it."""
+        pts = pc.clean(est.points, 0.004)
+        return ConstraintScene.from_cubes(pts[pts[:, 2] > est.bottom + 0.003], 0.001)
 
     def _backoff(self, robot: Robot, hand: np.ndarray, est: pc.ObjectEstimate,
                  scene: ConstraintScene, rng: np.random.Generator) -> None:
@@ -347,20 +378,22 @@ class Push:
             raise PlanningError(f"re-position: {msg}")
 
     def _mpc(self, est: pc.ObjectEstimate, target: np.ndarray, goal: np.ndarray | None,
-             d_goal: np.ndarray, step: float) -> np.ndarray:
-        """The push direction whose predicted object has the least voxel MSE to the goal."""
+             d_goal: np.ndarray, step: float) -> list[np.ndarray]:
+        """Push directions (the goal direction turned by each of ``mpc_angles_deg``), best
+        first by the voxel MSE between the predicted object - its points moved one segment
+        with the pusher - and the goal (the goal object's points, or the current points
+        moved to the target)."""
         centre = np.append(target, est.centre[2])
         goal_pts = goal if goal is not None else est.points + (centre - est.centre)
         goal_vox = pc.world_voxels(goal_pts, centre, self.cfg.voxel)
-        best, best_cost = d_goal, math.inf
+        scored = []
         for a in self.cfg.mpc_angles_deg:
             d = _rotate(d_goal, math.radians(a))
             moved = est.points + np.append(d * step, 0.0)
             cost = float(np.mean((pc.world_voxels(moved, centre, self.cfg.voxel)
                                   - goal_vox) ** 2))
-            if cost < best_cost - 1e-12 or (abs(cost - best_cost) <= 1e-12 and a == 0.0):
-                best, best_cost = d, cost
-        return best
+            scored.append((cost, abs(a), tuple(d)))
+        return [np.array(d) for _, _, d in sorted(scored)]
 
     def _leave(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator,
                est: pc.ObjectEstimate) -> bool:

@@ -21,15 +21,23 @@ from perception_node.frames import CameraModel
 
 
 def backproject(depth: np.ndarray, camera: CameraModel,
-                mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Optical-frame points (N, 3) of the valid pixels (of ``mask``), and their flat indices."""
+                mask: np.ndarray | None = None,
+                window: tuple[slice, slice] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Optical-frame points (N, 3) of the valid pixels (of ``mask``), and their flat indices
+    in the image. ``window`` (row and column slices) restricts the search to where the mask
+    is, which matters when each of several objects is back-projected."""
+    rays = camera.rays()
+    if window is not None:
+        depth, rays = depth[window], rays[window]
+        mask = None if mask is None else mask[window]
     valid = depth > 0
     if mask is not None:
         valid &= mask
-    idx = np.flatnonzero(valid)
-    rays = camera.rays().reshape(-1, 3)
-    pts = rays[idx] * depth.reshape(-1)[idx, None].astype(np.float64)
-    return pts, idx
+    rows, cols = np.nonzero(valid)
+    pts = rays[rows, cols] * depth[rows, cols, None].astype(np.float64)
+    if window is not None:
+        rows, cols = rows + (window[0].start or 0), cols + (window[1].start or 0)
+    return pts, rows * camera.width + cols
 
 
 def to_base(points_cam: np.ndarray, camera: CameraModel) -> np.ndarray:
@@ -113,8 +121,10 @@ def solid_grid(points: np.ndarray, side: float, n: int = 32,
     ijk = np.floor((pts - origin) / voxel).astype(np.int64)
     keep = np.all((ijk >= 0) & (ijk < n), axis=1)
     ijk = ijk[keep]
-    height = np.full((n, n), -1, dtype=np.int64)
-    np.maximum.at(height, (ijk[:, 0], ijk[:, 1]), ijk[:, 2])
+    seen = np.zeros((n, n, n), dtype=bool)
+    seen[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+    # The highest occupied voxel of each column (-1: nothing seen there).
+    height = np.where(seen.any(axis=2), n - 1 - np.argmax(seen[:, :, ::-1], axis=2), -1)
     closed = ndimage.grey_closing(height, size=(3, 3), mode="constant", cval=-1)
     # Closing may only fill holes, never lower or grow the outline beyond one voxel.
     height = np.where(height >= 0, height, closed)

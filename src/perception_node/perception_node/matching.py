@@ -50,12 +50,15 @@ def footprint_sides(points: np.ndarray) -> tuple[float, float, float]:
 
 
 def make_crop(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, points: np.ndarray,
-              fx: float, size: int = 64, margin: float = 1.15,
-              depth_range: float = 0.15) -> Crop:
-    """The square crop around the mask (``margin`` x its larger side), resized to ``size``."""
-    ys, xs = np.nonzero(mask)
+              fx: float, size: int = 64, margin: float = 1.15, depth_range: float = 0.15,
+              window: tuple[slice, slice] | None = None) -> Crop:
+    """The square crop around the mask (``margin`` x its larger side), resized to ``size``;
+    ``window`` (row, column slices holding the mask) saves searching the whole image."""
+    r0, c0 = (window[0].start or 0, window[1].start or 0) if window else (0, 0)
+    ys, xs = np.nonzero(mask[window] if window else mask)
     if len(ys) == 0:
         raise ValueError("make_crop: empty mask")
+    ys, xs = ys + r0, xs + c0
     cy, cx = (ys.min() + ys.max()) / 2.0, (xs.min() + xs.max()) / 2.0
     side = max(ys.max() - ys.min() + 1, xs.max() - xs.min() + 1) * margin
     side = max(int(np.ceil(side)), 8)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy import ndimage
 
 from perception_node import models
 from perception_node.constraints import Constraint
@@ -33,7 +34,7 @@ from perception_node.geometry import (
 )
 from perception_node.matching import MatchNet, correspondence, make_crop
 from perception_node.segmentation import Background, Segmentation, segment
-from perception_node.shape_encoder import ShapeAutoencoder, ShapeEncoder
+from perception_node.shape_encoder import ShapeEncoder
 from rearrange_common import config
 
 
@@ -105,10 +106,12 @@ def load_matcher(folder: str | None = None) -> MatchNet:
 
 
 def load_encoder(folder: str | None = None) -> ShapeEncoder:
+    """E_phi of the shipped autoencoder (the decoder is only needed for training)."""
     state = models.load_state("autoencoder", folder)
-    ae = ShapeAutoencoder(state["hparams"].get("code", 12))
-    ae.load_state_dict(state["state_dict"])
-    return ae.encoder.eval()
+    enc = ShapeEncoder(state["hparams"].get("code", 12))
+    enc.load_state_dict({k.removeprefix("encoder."): v for k, v in state["state_dict"].items()
+                         if k.startswith("encoder.")})
+    return enc.eval()
 
 
 class Perception:
@@ -189,9 +192,10 @@ class Perception:
         gcfg, mcfg = self.cfg.geometry, self.cfg.matching
         supports = [s for c in constraints for s in c.supports]
         masks, points, grids, crops, bases = [], [], [], [], []
+        windows = ndimage.find_objects(seg.labels + 1)
         for k in range(seg.count):
             mask = seg.labels == k
-            pts, _ = backproject(seg.depth, camera, mask)
+            pts, _ = backproject(seg.depth, camera, mask, windows[k])
             if len(pts) < 3:
                 continue
             pts = to_base(pts, camera)
@@ -201,7 +205,7 @@ class Perception:
             bases.append(base)
             grids.append(solid_grid(pts, gcfg.object_grid_side_m, gcfg.grid, base_z=base))
             crops.append(make_crop(color, seg.depth, mask, pts, camera.fx, mcfg.crop,
-                                   mcfg.crop_margin, mcfg.depth_range_m))
+                                   mcfg.crop_margin, mcfg.depth_range_m, windows[k]))
         if not masks:
             return []
         codes = self.encoder.encode_sparse(np.stack([g.occupancy for g in grids])).numpy()

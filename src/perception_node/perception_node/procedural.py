@@ -3,10 +3,11 @@
 The matching network and the shape autoencoder must work on everyday objects they never saw
 (the test set of config/objects.yaml is held out for evaluation). Training only on saturated
 blocks and cylinders would teach them that colour is vivid and shapes are convex prisms, so
-they also see random compounds of primitives - stacks, L/T shapes, arches, crosses, open boxes,
-domed cylinders, cylinder clusters - in muted and vivid colours. None of these is a test object:
-no generator here reproduces the flared rings, handles or curved bars of the test builders
-(sim_bridge.object_shapes), and dimensions are drawn at random.
+they also see boxes, cylinders and slabs of every size the 0.25 m grid holds, and random
+compounds of primitives - stacks, L/T shapes, arches, crosses, deep open boxes, domed
+cylinders, cylinder clusters, steps, bars and Vs - in muted and vivid colours. None of these
+is a test object: no generator here reproduces the flared rings, handles or curved bars of
+the test builders (sim_bridge.object_shapes), and dimensions are drawn at random.
 """
 
 from __future__ import annotations
@@ -121,9 +122,42 @@ def _wedge(rng: np.random.Generator) -> list[Part]:
     return parts
 
 
+def _block(rng: np.random.Generator) -> list[Part]:
+    """A box of any size the 0.25 m grid holds: the training blocks stop at 14 cm."""
+    x, y, h = _u(rng, 0.02, 0.22), _u(rng, 0.02, 0.16), _u(rng, 0.015, 0.22)
+    return [_box((x, y, h), (0, 0, h / 2))]
+
+
+def _drum(rng: np.random.Generator) -> list[Part]:
+    """A cylinder of any size the grid holds, from a coin-like disc to a tall tube."""
+    return [_cyl(_u(rng, 0.015, 0.10), _u(rng, 0.01, 0.22), 0.0)]
+
+
+def _slab(rng: np.random.Generator) -> list[Part]:
+    """A flat, wide box or disc (a board, a lid)."""
+    t = _u(rng, 0.006, 0.03)
+    if rng.random() < 0.5:
+        return [_box((_u(rng, 0.08, 0.22), _u(rng, 0.06, 0.18), t), (0, 0, t / 2))]
+    return [_cyl(_u(rng, 0.04, 0.11), t, 0.0)]
+
+
+def _bars(rng: np.random.Generator) -> list[Part]:
+    """A long bar lying flat, or two joined at an angle (a V)."""
+    w, h = _u(rng, 0.015, 0.04), _u(rng, 0.015, 0.04)
+    a = _u(rng, 0.08, 0.2)
+    parts = [_box((a, w, h), (a / 2, 0, h / 2))]
+    if rng.random() < 0.5:
+        theta = _u(rng, 0.4, 2.0)
+        b = _u(rng, 0.06, 0.16)
+        parts.append(_box((b, w, h), (b / 2 * np.cos(theta), b / 2 * np.sin(theta), h / 2),
+                          theta))
+    return parts
+
+
 GENERATORS: dict[str, Callable[[np.random.Generator], list[Part]]] = {
     "stack": _stack, "l_shape": _l_shape, "arch": _arch, "cross": _cross,
     "open_box": _open_box, "dome": _dome, "cluster": _cluster, "steps": _wedge,
+    "block": _block, "drum": _drum, "slab": _slab, "bars": _bars,
 }
 
 

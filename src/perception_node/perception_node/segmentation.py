@@ -20,6 +20,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -65,12 +66,41 @@ class Background:
         with warnings.catch_warnings():  # pixels with no return in any frame: NaN, fine
             warnings.simplefilter("ignore", RuntimeWarning)
             med = np.nanmedian(stack, axis=0)
-        depth = np.nan_to_num(med, nan=0.0).astype(np.float32)
+        return cls.from_depth(np.nan_to_num(med, nan=0.0).astype(np.float32), camera, cfg,
+                              seed)
+
+    @classmethod
+    def from_depth(cls, depth: np.ndarray, camera: CameraModel,
+                   cfg: config.PerceptionConfig | None = None, seed: int = 0) -> Background:
+        """The model of an already combined (filtered) empty-scene depth image."""
+        cfg = cfg or config.perception()
         cloud = organised_cloud(depth, camera).reshape(-1, 3)
         lo, hi = workspace_box()
-        inside = np.all((cloud >= lo) & (cloud <= hi), axis=1)
+        with np.errstate(invalid="ignore"):
+            inside = np.all((cloud >= lo) & (cloud <= hi), axis=1)
         constraints = extract_constraints(cloud[inside], cfg.constraints, seed)
         return cls(depth, camera, constraints)
+
+    def save(self, path: str | Path) -> None:
+        """Keep the empty-scene depth (and the intrinsics it was taken with) in an .npz, so
+        a cell captures its empty workspace once."""
+        c = self.camera
+        np.savez_compressed(path, depth=self.depth,
+                            intrinsics=np.array([c.width, c.height, c.fx, c.fy, c.cx, c.cy]))
+
+    @classmethod
+    def load(cls, path: str | Path, camera: CameraModel | None = None,
+             cfg: config.PerceptionConfig | None = None, seed: int = 0) -> Background:
+        """An empty-scene model saved by ``save``; refused if taken with other intrinsics."""
+        with np.load(path) as z:
+            depth, intr = z["depth"], z["intrinsics"]
+        camera = camera or CameraModel.from_config()
+        mine = np.array([camera.width, camera.height, camera.fx, camera.fy, camera.cx,
+                         camera.cy])
+        if not np.allclose(intr, mine, rtol=0, atol=1e-6):
+            raise PerceptionError(f"background {path}: taken with intrinsics {intr.tolist()},"
+                                  f" the camera has {mine.tolist()}")
+        return cls.from_depth(depth.astype(np.float32), camera, cfg, seed)
 
 
 @dataclass
@@ -220,31 +250,32 @@ def _edge_mask(jumps: tuple[np.ndarray, np.ndarray], chroma: np.ndarray, bright:
 
 
 def _grow(labels: np.ndarray, depth: np.ndarray, fg: np.ndarray, iterations: int = 12) -> None:
-    """Give unlabelled foreground pixels the label of the 4-neighbour closest in depth."""
+    """Give unlabelled foreground pixels the label of the 4-neighbour closest in depth, ring
+    by ring (in place; only the unlabelled pixels are visited)."""
     h, w = labels.shape
+    lab = labels.reshape(-1)
+    d = depth.reshape(-1)
+    todo = np.flatnonzero(fg.reshape(-1) & (lab == 0))
     for _ in range(iterations):
-        todo = fg & (labels == 0)
-        if not todo.any():
+        if len(todo) == 0:
             return
-        best = np.full(labels.shape, np.inf, dtype=np.float32)
-        pick = np.zeros_like(labels)
-        for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            nl = np.zeros_like(labels)
-            nd = np.zeros_like(depth)
-            ys = slice(max(dy, 0), h + min(dy, 0))
-            yd = slice(max(-dy, 0), h + min(-dy, 0))
-            xs = slice(max(dx, 0), w + min(dx, 0))
-            xd = slice(max(-dx, 0), w + min(-dx, 0))
-            nl[yd, xd] = labels[ys, xs]
-            nd[yd, xd] = depth[ys, xs]
-            diff = np.where(nl > 0, np.abs(nd - depth), np.inf)
-            better = todo & (diff < best)
+        r, c = np.divmod(todo, w)
+        best = np.full(len(todo), np.inf, dtype=np.float32)
+        pick = np.zeros(len(todo), dtype=lab.dtype)
+        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            rr, cc = r + dr, c + dc
+            inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            nb = np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1)
+            nl = np.where(inside, lab[nb], 0)
+            diff = np.where(nl > 0, np.abs(d[nb] - d[todo]), np.inf)
+            better = diff < best
             best[better] = diff[better]
             pick[better] = nl[better]
-        grow = todo & (pick > 0)
+        grow = pick > 0
         if not grow.any():
             return
-        labels[grow] = pick[grow]
+        lab[todo[grow]] = pick[grow]
+        todo = todo[~grow]
 
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -430,11 +461,11 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
                      for i in range(3)], axis=1)
     pairs, total, contin, _ = _borders(labels, jumps, n)
     uf = _UnionFind(n)
-    # 1. Fragments join the neighbour they are most depth-continuous with if the colours are
-    #    not far apart (shading, highlights; a speck below min_pixels joins regardless), or
-    #    failing that the same-coloured one they share most border with (a surface seen
-    #    edge-on). A thin sliver of another object loses its depth to the median filter,
-    #    so colour must veto.
+    # 1. Fragments join the neighbour they are most depth-continuous with if their common
+    #    border is mostly continuous and the colours are not far apart (shading,
+    #    highlights; a speck below min_pixels joins regardless), or failing that the
+    #    same-coloured one they share most border with (a surface seen edge-on). A thin
+    #    sliver of another object loses its depth to the median filter, so colour must veto.
     for i in np.argsort(size):
         if i == 0 or size[i] >= cfg.fragment_pixels or size[i] == 0:
             continue
@@ -444,8 +475,10 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
         others = np.where(pairs[:, 0] == i, pairs[:, 1], pairs[:, 0])
         own = csum[i] / size[i]
         diff = np.abs(csum[others] / np.maximum(size[others], 1)[:, None] - own).sum(axis=1)
-        tol = np.inf if size[i] < cfg.min_pixels else cfg.fragment_chroma
-        ok = touching & (contin >= 1) & (diff <= tol)
+        speck = size[i] < cfg.min_pixels
+        ok = touching & (contin >= 1) & (diff <= (np.inf if speck else cfg.fragment_chroma))
+        if not speck:  # mostly continuous: a piece of the surface, not an object behind it
+            ok &= contin >= cfg.merge_continuity * total
         if ok.any():
             j = int(np.argmax(np.where(ok, contin, -1.0)))
         else:

@@ -95,9 +95,9 @@ class ShapeDecoder(nn.Module):
         self.fc = nn.Linear(code, 64 * 4 * 4 * 4)
         self.layers = nn.Sequential(
             nn.ELU(), nn.Unflatten(1, (64, 4, 4, 4)),
-            nn.ConvTranspose3d(64, 32, 4, stride=2, padding=1), nn.ELU(),  # 8
-            nn.ConvTranspose3d(32, 16, 4, stride=2, padding=1), nn.ELU(),  # 16
-            nn.ConvTranspose3d(16, 1, 4, stride=2, padding=1))  # 32
+            nn.ConvTranspose3d(64, 48, 4, stride=2, padding=1), nn.ELU(),  # 8
+            nn.ConvTranspose3d(48, 24, 4, stride=2, padding=1), nn.ELU(),  # 16
+            nn.ConvTranspose3d(24, 1, 4, stride=2, padding=1))  # 32
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.layers(self.fc(z))

@@ -126,7 +126,7 @@ def _settings(n_train: int, n_proc: int, group: int, views: int, seed: int) -> d
             "depth_range_m": pcfg.matching.depth_range_m,
             "object_grid_side_m": pcfg.geometry.object_grid_side_m,
             "constraint_grid_side_m": pcfg.constraints.grid_side_m,
-            "median_kernel": pcfg.segmentation.median_kernel, "version": 1}
+            "median_kernel": pcfg.segmentation.median_kernel, "version": 2}
 
 
 def dataset_path(settings: dict) -> Path:
