@@ -46,8 +46,10 @@ grep -rlsE '/opt/python/cp311-cp311/(include/python3.11|lib/python3.11/site-pack
          -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$np_inc#g" "$f"
 done || true   # grep finds nothing once the files are fixed
 
-# 4. The colcon workspace.
+# 4. The colcon workspace. Links a symlink-install left to files since deleted (an old model
+#    checkpoint, say) would fail the copy step: drop them first.
 say "colcon build (ros2_ws)"
+[ -d ros2_ws/build ] && find ros2_ws/build ros2_ws/install -xtype l -delete 2>/dev/null || true
 (
   cd ros2_ws
   export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"

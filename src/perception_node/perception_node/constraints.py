@@ -67,38 +67,53 @@ def _bounds(points: np.ndarray) -> np.ndarray:
     return np.array([*points[:, :2].min(axis=0), *points[:, :2].max(axis=0)])
 
 
-def _planes(pts: np.ndarray, cfg: config.PerceptionConstraints, max_planes: int,
-            min_points: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Up to ``max_planes`` (unit normal, inlier points) found by repeated RANSAC."""
-    out = []
-    rest = _cloud(pts)
-    for _ in range(max_planes):
-        if len(rest.points) < max(3, min_points):
-            break
-        model, inliers = rest.segment_plane(cfg.plane_distance_m, 3, cfg.ransac_iterations)
-        if len(inliers) < min_points:
-            break
-        normal = np.asarray(model[:3], dtype=float)
-        normal /= np.linalg.norm(normal)
-        out.append((normal, np.asarray(rest.points)[inliers]))
-        rest = rest.select_by_index(inliers, invert=True)
-    return out
+def _surfaces(pts: np.ndarray, cfg: config.PerceptionConstraints
+              ) -> tuple[list[tuple[float, np.ndarray]], int]:
+    """Horizontal surfaces of an element, as (z, xy bounds), and its number of wall points.
+
+    Each point's normal (Open3D, from its neighbours) says whether it lies on an upward
+    face or a vertical one. Upward points are grouped by height (gaps over the RANSAC
+    distance split them) and kept if they fill their footprint like a surface does: a plane
+    fitted through the faces of several walls would collect only their rims.
+    """
+    pcd = _cloud(pts)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * cfg.voxel_m,
+                                                              max_nn=20))
+    nz = np.abs(np.asarray(pcd.normals)[:, 2])
+    up = pts[nz >= np.cos(np.radians(cfg.horizontal_tolerance_deg))]
+    walls = int(np.count_nonzero(nz <= np.sin(np.radians(cfg.horizontal_tolerance_deg))))
+    supports: list[tuple[float, np.ndarray]] = []
+    if len(up) == 0:
+        return supports, walls
+    up = up[np.argsort(up[:, 2])]
+    breaks = np.flatnonzero(np.diff(up[:, 2]) > cfg.plane_distance_m) + 1
+    cell = 2.0 * cfg.voxel_m
+    for level in np.split(up, breaks):
+        if len(level) < max(10, cfg.min_cluster_points // 4):
+            continue
+        lo, hi = level[:, :2].min(axis=0), level[:, :2].max(axis=0)
+        if np.any(hi - lo < 0.04):
+            continue  # a wall's top edge, not somewhere to stand
+        ij = np.floor((level[:, :2] - lo) / cell).astype(int)
+        cells = np.prod(ij.max(axis=0) + 1)
+        if len({(a, b) for a, b in ij}) < 0.4 * cells:
+            continue
+        supports.append((float(np.median(level[:, 2])), np.array([*lo, *hi])))
+    return supports, walls
 
 
-def _kind(pts: np.ndarray, planes: list[tuple[np.ndarray, np.ndarray]], table_z: float,
-          tol_deg: float) -> tuple[str, list[tuple[float, np.ndarray]]]:
-    """Classify an element by its planes: a floor low between higher walls is a bin, a raised
-    horizontal top a support, only vertical faces a wall."""
-    supports = [(float(np.median(p[:, 2])), _bounds(p)) for n, p in planes
-                if _horizontal(n, tol_deg)]
+def _kind(pts: np.ndarray, supports: list[tuple[float, np.ndarray]], walls: int,
+          table_z: float, cfg: config.PerceptionConstraints) -> str:
+    """A floor just above the table with walls rising above it is a bin, a raised
+    horizontal top a support, vertical faces only a wall."""
     top = float(np.percentile(pts[:, 2], 99))
-    walls = [p for n, p in planes if _vertical(n, tol_deg)]
+    has_walls = walls >= max(10, cfg.min_cluster_points // 4)
     if supports:
         lowest = min(z for z, _ in supports)
-        if lowest - table_z < 0.03 and top - lowest > 0.02 and walls:
-            return "bin", supports
-        return "support", supports
-    return ("wall" if walls else "structure"), supports
+        if lowest - table_z < 0.03 and top - lowest > 0.02 and has_walls:
+            return "bin"
+        return "support"
+    return "wall" if has_walls else "structure"
 
 
 def extract_constraints(points: np.ndarray, cfg: config.PerceptionConstraints | None = None,
@@ -143,8 +158,8 @@ def extract_constraints(points: np.ndarray, cfg: config.PerceptionConstraints | 
                                                                           3)))
         counts: dict[str, int] = {}
         for g in groups:
-            planes = _planes(g, cfg, 6, max(10, cfg.min_cluster_points // 2))
-            kind, supports = _kind(g, planes, table_z, cfg.horizontal_tolerance_deg)
+            supports, walls = _surfaces(g, cfg)
+            kind = _kind(g, supports, walls, table_z, cfg)
             counts[kind] = counts.get(kind, 0) + 1
             out.append(Constraint(f"{kind}_{counts[kind] - 1}", kind,
                                   subsample(g, cfg.max_points), supports))
