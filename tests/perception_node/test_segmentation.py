@@ -50,7 +50,8 @@ def test_observation_has_every_ingredient(bins_scene):
         assert o.node_feature.shape == (15,) and np.all(np.isfinite(o.node_feature))
         assert o.voxels.occupancy.shape == (32, 32, 32) and o.voxels.occupancy.any()
         assert o.points.shape[1] == 3 and o.pixel_count > 100
-        assert o.support_z == pytest.approx(0.0, abs=0.02) or o.support_z > 0.0
+        # Each stands on the table (z = 0) or a bin floor (z = 0.01).
+        assert min(abs(o.support_z), abs(o.support_z - 0.01)) < 0.004, o.support_z
     assert len(obs.constraints) == 3
     for c in obs.constraints:
         assert c.shape_code.shape == (12,) and len(c.points) > 50

@@ -119,7 +119,8 @@ def perceived_errors(scene: Scene, goal: Scene, corr: np.ndarray) -> np.ndarray:
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision: Callable[[StepDecision], None] | None = None,
                 should_stop: Callable[[], bool] | None = None,
-                task_cfg: config.TaskConfig | None = None) -> EpisodeResult:
+                task_cfg: config.TaskConfig | None = None,
+                observe_retries: int = 2) -> EpisodeResult:
     """Rearrange until the perceived scene matches ``goal`` or the step budget runs out."""
     task_cfg = task_cfg or config.task()
     tau, costs = task_cfg.success.tau_m, task_cfg.costs
@@ -141,6 +142,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
 
     for step in range(limit + 1):
         scene = cell.observe()
+        for _ in range(observe_retries):  # one flickering segmentation is not a failure
+            if len(scene.objects) == n:
+                break
+            scene = cell.observe()
         if len(scene.objects) != n:
             corr = match_objects(scene.objects, goal.objects)
             return finish(False, f"the scene shows {len(scene.objects)} objects but the goal "

@@ -136,6 +136,11 @@ class Perception:
             self.set_background(background)
 
     # ---- the empty scene ----------------------------------------------------------------
+    @property
+    def constraints(self) -> list[ConstraintObservation]:
+        """The constraint nodes of the current empty-scene model (empty without one)."""
+        return list(self._constraints)
+
     def set_background(self, background: Background | Sequence[np.ndarray]) -> None:
         """Use an empty-scene model, or build one from empty-scene depth frames."""
         if not isinstance(background, Background):
