@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from actor_node.executor import Actor, Decision
+from actor_node.trajectories import PlanningError, TrajectoryGenerator
 from rearrange_common import config
 from rearrange_interfaces.action import ExecuteDecision, FollowJointTrajectory, Grasp, Move
 from rearrange_interfaces.msg import GraspEpsilon, Observation
@@ -114,6 +115,8 @@ class ActorNode(Node):
         self.io_group = ReentrantCallbackGroup()
         self.core = Actor()
         self.robot = RosRobot(self)
+        self.trajectories = TrajectoryGenerator()
+        self.observe_q = np.asarray(config.sim().arm.park, dtype=float)
         self.active_goal = None
         self._state_lock = threading.Condition()
         self._joints: JointState | None = None
@@ -186,6 +189,20 @@ class ActorNode(Node):
 
         return observe
 
+    def _return_to_observation_pose(self) -> None:
+        """End every decision with the arm out of the camera's view, so the next observation
+        sees only the objects (the coordinator re-observes right after)."""
+        try:
+            q = self.joint_positions()
+            if np.abs(q - self.observe_q).max() < 0.02:
+                return
+            t = self.trajectories.joint_move(q, self.observe_q, label="observe")
+            ok, message = self.robot.execute(t.times, t.q, t.qd, t.qdd)
+            if not ok:
+                self.get_logger().warn(f"could not return to the observation pose: {message}")
+        except (RuntimeError, PlanningError) as err:
+            self.get_logger().warn(f"could not return to the observation pose: {err}")
+
     # ---- the action -------------------------------------------------------------------------
     def _accept(self, _goal) -> GoalResponse:
         return GoalResponse.REJECT if self._busy.locked() else GoalResponse.ACCEPT
@@ -227,6 +244,8 @@ class ActorNode(Node):
             except RuntimeError as err:  # a robot action timed out or vanished
                 out = None
                 result.message = f"failed: {err}"
+            if not goal_handle.is_cancel_requested:
+                self._return_to_observation_pose()
             if out is not None:
                 result.success, result.message = out.success, out.message
                 result.planning_seconds = float(out.planning_seconds)
