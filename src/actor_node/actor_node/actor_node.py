@@ -11,16 +11,13 @@ cancelled, which holds the arm where it is).
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -28,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from actor_node.executor import Actor, Decision
 from actor_node.trajectories import PlanningError, TrajectoryGenerator
 from rearrange_common import config
+from rearrange_common.node_main import spin_node
 from rearrange_interfaces.action import ExecuteDecision, FollowJointTrajectory, Grasp, Move
 from rearrange_interfaces.msg import GraspEpsilon, Observation
 
@@ -260,23 +258,7 @@ class ActorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ActorNode()
-        executor = MultiThreadedExecutor(num_threads=6)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (FileNotFoundError, config.ConfigError) as err:
-        print(f"actor: {err}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    spin_node(ActorNode, "actor", 6, args)
 
 
 if __name__ == "__main__":

@@ -10,16 +10,13 @@ blocks the clients and subscriptions it depends on.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from coordinator_node.episode import (
@@ -33,6 +30,7 @@ from coordinator_node.episode import (
 from coordinator_node.goal_input import GoalInputError, goal_request_images
 from coordinator_node.policy import LearnedPolicy
 from rearrange_common import config
+from rearrange_common.node_main import spin_node
 from rearrange_interfaces.action import ExecuteDecision
 from rearrange_interfaces.msg import Decision, ObjectObservation, Observation
 from rearrange_interfaces.srv import ObserveGoal, Rearrange
@@ -200,23 +198,7 @@ class CoordinatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CoordinatorNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (FileNotFoundError, config.ConfigError) as err:
-        print(f"coordinator: {err}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    spin_node(CoordinatorNode, "coordinator", 4, args)
 
 
 if __name__ == "__main__":

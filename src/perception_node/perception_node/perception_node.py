@@ -13,15 +13,12 @@ messages.
 from __future__ import annotations
 
 import array
-import sys
 import threading
 from collections import deque
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, Vector3
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -31,6 +28,7 @@ from perception_node.frames import CameraModel, PerceptionError
 from perception_node.pipeline import Observation as CoreObservation
 from perception_node.pipeline import Perception
 from rearrange_common import config
+from rearrange_common.node_main import spin_node
 from rearrange_common.ros_images import ImageError, depth_to_metres, image_to_numpy
 from rearrange_interfaces.msg import ConstraintObservation, ObjectObservation, Observation
 from rearrange_interfaces.srv import ObserveGoal
@@ -215,23 +213,7 @@ class PerceptionNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PerceptionNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (FileNotFoundError, config.ConfigError) as err:
-        print(f"perception: {err}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    spin_node(PerceptionNode, "perception", 4, args)
 
 
 if __name__ == "__main__":

@@ -10,19 +10,17 @@ file only converts messages.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from rearrange_common import config
+from rearrange_common.node_main import spin_node
 from rearrange_common.ros_images import camera_info_msg, numpy_to_image
 from rearrange_interfaces.action import FollowJointTrajectory, Grasp, Move
 from rearrange_interfaces.srv import GetGroundTruth, LoadTask
@@ -114,6 +112,10 @@ class SimBridgeNode(Node):
         self.get_logger().info(
             f"sim_bridge ready: camera on {names.color_topic} at {param('camera_rate_hz')} Hz, "
             f"real-time factor {param('real_time_factor')}")
+
+    def destroy_node(self) -> None:
+        self.sim.close()
+        super().destroy_node()
 
     # ---- publishers -----------------------------------------------------------------------
     def publish_camera(self) -> None:
@@ -241,24 +243,7 @@ class SimBridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimBridgeNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except config.ConfigError as err:
-        print(f"sim_bridge: bad configuration: {err}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.sim.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    spin_node(SimBridgeNode, "sim_bridge", 4, args)
 
 
 if __name__ == "__main__":
