@@ -109,6 +109,8 @@ class CoordinatorNode(Node):
                                   callback_group=io_group)
         self.create_service(Rearrange, names.rearrange_service, self.rearrange,
                             callback_group=MutuallyExclusiveCallbackGroup())
+        if self.policy.warning:
+            self.get_logger().warn(self.policy.warning)
         self.get_logger().info(f"coordinator ready: {names.rearrange_service} with {arch} "
                                f"({self.policy.card.get('weights', 'weights loaded')})")
 

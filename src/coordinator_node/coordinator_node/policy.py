@@ -69,6 +69,14 @@ class LearnedPolicy:
         self.model.eval()
         card = path.with_suffix(".json")
         self.card = json.loads(card.read_text()) if card.is_file() else {}
+        self.warning = ""
+        trained_on = self.card.get("encoder")
+        if trained_on:
+            from coordinator_node.graph_data import encoder_digest
+
+            if encoder_digest() != trained_on:
+                self.warning = (f"{arch} was trained on shape codes of encoder {trained_on}, but "
+                                f"the shipped encoder is {encoder_digest()}: retrain it")
 
     def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
                movable: np.ndarray) -> tuple[int, bool, float, float]:
