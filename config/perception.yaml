@@ -28,6 +28,7 @@ segmentation:
   max_object_extent_m: 0.35    # ... them on it or on the occluder, and their joint size
   fallback_plane_distance_m: 0.008   # no empty scene: table-plane inlier distance
   fallback_min_plane_points: 4000    # ... and the size of a plane that counts as a constraint
+  fallback_min_extent_m: 0.25        # ... and its length (the largest test object: 0.21 m)
 
 constraints:
   # Planes fitted (Open3D RANSAC) to the empty-scene cloud become constraint nodes.

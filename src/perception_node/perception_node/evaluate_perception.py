@@ -22,6 +22,7 @@ identities are used only for scoring:
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
@@ -34,8 +35,8 @@ from tqdm import tqdm
 
 from perception_node import models
 from perception_node.frames import CameraModel
-from perception_node.pipeline import Observation, Perception, load_encoder, match
-from perception_node.shape_encoder import ShapeAutoencoder, iou
+from perception_node.pipeline import Observation, Perception, load_autoencoder, match
+from perception_node.shape_encoder import iou
 from rearrange_common import config
 from sim_bridge import sampler, scenes, tasks
 from sim_bridge.camera import SimCamera
@@ -115,7 +116,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--models", default=None, help="weights folder (default: installed)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--update-cards", action="store_true",
-                    help="write the test metrics into the model cards in --models/source")
+                    help="write the test metrics into the model cards of the evaluated weights")
     return ap.parse_args(argv)
 
 
@@ -133,12 +134,10 @@ def main(argv: list[str] | None = None) -> int:
     world.park()
     cam = SimCamera(renderer=renderer, seed=args.seed)
     camera = CameraModel.from_camera_info(cam.camera_info())
+    weights = {name: models.find_weights(name, args.models) for name in models.FILES}
+    digests = {name: _sha(path) for name, path in weights.items()}
     perception = Perception(camera, models_dir=args.models, seed=args.seed)
-    state = models.load_state("autoencoder", args.models)
-    ae = ShapeAutoencoder(state["hparams"].get("code", 12))
-    ae.load_state_dict(state["state_dict"])
-    ae.eval()
-    load_encoder(args.models)  # fail early with the weights message if missing
+    ae = load_autoencoder(args.models)
     noise = not args.no_noise
     results, everything = {}, {"frames": [], "pairs": [], "ae": [], "lat": []}
     failures = []
@@ -199,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
                      "renderer": renderer, "noise": noise,
                      "background": not args.no_background, "object_set": "test",
                      "torch_threads": torch.get_num_threads(),
+                     "weights": {n: {"file": str(p), "sha256": digests[n]}
+                                 for n, p in weights.items()},
                      "seconds": round(time.time() - t_start, 1)},
         "overall": overall, "per_scene": results, "failures": failures,
     }
@@ -208,18 +209,28 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {args.json}")
     if args.update_cards:
-        _update_cards(report, Path(args.models) if args.models else models.SOURCE_MODELS)
+        _update_cards(report, weights, digests)
     return 0
 
 
-def _update_cards(report: dict, folder: Path) -> None:
-    """Add the test-set figures to both model cards (JSON and Markdown)."""
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _update_cards(report: dict, weights: dict[str, Path], digests: dict[str, str]) -> None:
+    """Add the test-set figures to the model cards (JSON and Markdown) of the weights that
+    were evaluated - never to a file replaced while the evaluation ran."""
     o = report["overall"]
     test = {"matching": {"test_matching_accuracy": o["matching_accuracy"],
                          "test_matching_object_accuracy": o["matching_object_accuracy"]},
             "autoencoder": {"test_ae_iou": o["ae_iou"]}}
     for name, metrics in test.items():
-        path = folder / models.FILES[name]
+        path = weights[name]
+        if _sha(path) != digests[name]:
+            print(f"{path} changed during the evaluation: its card is left alone",
+                  file=sys.stderr)
+            continue
+        folder = path.parent
         state = torch.load(path, map_location="cpu", weights_only=True)
         card = state["card"]
         card["test_evaluation"] = {**metrics, "command": report["command"],

@@ -6,9 +6,10 @@ mask) is embedded into R^10 by one shared CNN, trained with a contrastive loss s
 views of one object lie close and different objects at least a margin apart. A crop resized to
 64 x 64 has lost its size, so the net also gets four numbers measured on the back-projected
 points (height, long and short side of the footprint, the crop's metric side): a tuna can and
-a soup can of one colour differ mainly in size. The paper associates each goal with its
-nearest current object; two goals can then claim one object, so the L2 distances are made a
-one-to-one assignment with the Hungarian method (scipy.optimize.linear_sum_assignment).
+a soup can of one colour differ mainly in size; and three colour statistics of the mask.
+The paper associates each goal with its nearest current object; two goals can then claim one
+object, so the L2 distances are made a one-to-one assignment with the Hungarian method
+(scipy.optimize.linear_sum_assignment).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import torch
 from scipy.optimize import linear_sum_assignment
 from torch import nn
 
-N_EXTRAS = 4
+N_EXTRAS = 7
+"""Numbers beside the image: 4 metric sizes and 3 colour statistics (see ``net_extras``)."""
 
 
 @dataclass
@@ -83,12 +85,27 @@ def make_crop(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, points: np
     return Crop(rgb, rel, mk, extras)
 
 
+def net_extras(metric: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The numbers the net gets beside the image: the metric sizes in decimetres, and the
+    mask's mean chromaticity (r, g) and brightness. Pooled convolution features blur a
+    crop's colour with its shape; given directly, a dark tray and a pale plate of the same
+    size cannot look alike."""
+    m = mask.astype(bool)
+    px = rgb[m] if m.any() else np.zeros((1, 3), np.float32)
+    chroma = (px / (px.sum(axis=1, keepdims=True) + 1e-3)).mean(axis=0)
+    bright = px.max(axis=1).mean()
+    return np.concatenate([np.asarray(metric, np.float32) * 10.0,
+                           np.array([chroma[0], chroma[1], bright], np.float32) * 3.0])
+
+
 def crop_tensor(crops: list[Crop]) -> tuple[torch.Tensor, torch.Tensor]:
-    """(B, 5, S, S) images and (B, 4) extras for the network."""
-    img = np.stack([np.concatenate([c.rgb.astype(np.float32) / 255.0,
-                                    c.depth[..., None], c.mask[..., None].astype(np.float32)],
-                                   axis=-1) for c in crops])
-    ext = np.stack([c.extras for c in crops]) * 10.0  # decimetres: order one
+    """(B, 5, S, S) images and (B, N_EXTRAS) extras for the network."""
+    rgbs = [c.rgb.astype(np.float32) / 255.0 for c in crops]
+    img = np.stack([np.concatenate([rgb, c.depth[..., None],
+                                    c.mask[..., None].astype(np.float32)], axis=-1)
+                    for rgb, c in zip(rgbs, crops, strict=True)])
+    ext = np.stack([net_extras(c.extras, rgb, c.mask) for rgb, c in zip(rgbs, crops,
+                                                                        strict=True)])
     return (torch.from_numpy(img).permute(0, 3, 1, 2).contiguous(),
             torch.from_numpy(ext.astype(np.float32)))
 
@@ -96,19 +113,22 @@ def crop_tensor(crops: list[Crop]) -> tuple[torch.Tensor, torch.Tensor]:
 class MatchNet(nn.Module):
     """The Siamese branch: crop + extras -> unit vector in R^10."""
 
-    def __init__(self, embedding: int = 10) -> None:
+    def __init__(self, embedding: int = 10, n_extras: int = N_EXTRAS) -> None:
+        """``n_extras``: how many of the ``net_extras`` numbers the head reads (4: the
+        metric sizes only, as the first shipped weights)."""
         super().__init__()
+        self.n_extras = n_extras
         self.features = nn.Sequential(
             nn.Conv2d(5, 32, 5, stride=2, padding=2), nn.ReLU(),  # 32
             nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),  # 16
             nn.Conv2d(64, 96, 3, stride=2, padding=1), nn.ReLU(),  # 8
             nn.Conv2d(96, 128, 3, stride=2, padding=1), nn.ReLU(),  # 4
             nn.AdaptiveAvgPool2d(1), nn.Flatten())
-        self.head = nn.Sequential(nn.Linear(128 + N_EXTRAS, 128), nn.ReLU(),
+        self.head = nn.Sequential(nn.Linear(128 + n_extras, 128), nn.ReLU(),
                                   nn.Linear(128, embedding))
 
     def forward(self, img: torch.Tensor, extras: torch.Tensor) -> torch.Tensor:
-        h = self.head(torch.cat([self.features(img), extras], dim=1))
+        h = self.head(torch.cat([self.features(img), extras[:, :self.n_extras]], dim=1))
         return nn.functional.normalize(h, dim=1)
 
     @torch.inference_mode()

@@ -34,7 +34,7 @@ from perception_node.geometry import (
 )
 from perception_node.matching import MatchNet, correspondence, make_crop
 from perception_node.segmentation import Background, Segmentation, segment
-from perception_node.shape_encoder import ShapeEncoder
+from perception_node.shape_encoder import ShapeAutoencoder, ShapeEncoder
 from rearrange_common import config
 
 
@@ -100,9 +100,15 @@ class Observation:
 
 def load_matcher(folder: str | None = None) -> MatchNet:
     state = models.load_state("matching", folder)
-    net = MatchNet(state["hparams"].get("embedding", 10))
+    net = MatchNet(state["hparams"].get("embedding", 10), state["hparams"].get("extras", 4))
     net.load_state_dict(state["state_dict"])
     return net.eval()
+
+
+def load_autoencoder(folder: str | None = None) -> ShapeAutoencoder:
+    """The whole shipped autoencoder (evaluation: reconstruction IoU)."""
+    return ShapeAutoencoder.from_state_dict(models.load_state("autoencoder", folder)
+                                            ["state_dict"]).eval()
 
 
 def load_encoder(folder: str | None = None) -> ShapeEncoder:
@@ -112,6 +118,42 @@ def load_encoder(folder: str | None = None) -> ShapeEncoder:
     enc.load_state_dict({k.removeprefix("encoder."): v for k, v in state["state_dict"].items()
                          if k.startswith("encoder.")})
     return enc.eval()
+
+
+@dataclass
+class ObjectGeometry:
+    """What the base-frame points of one object give: its support, grid, location, size."""
+
+    support_z: float
+    voxels: VoxelGrid
+    centroid: np.ndarray
+    extents: np.ndarray
+
+
+def object_geometry(points: np.ndarray, supports: Sequence[tuple[float, np.ndarray]],
+                    cfg: config.PerceptionConfig | None = None) -> ObjectGeometry:
+    """The one definition of an object's grid, 3-D location z and extents from its visible
+    base-frame points (training-data generators should call this too): the 2.5-D solid down
+    to the support it stands on, z = the mean of the solid's voxel centres (near the volume
+    centroid, unlike the mean of the visible points, which leans towards the camera)."""
+    g = (cfg or config.perception()).geometry
+    base = support_height(points, supports, g.support_tolerance_m)
+    grid = solid_grid(points, g.object_grid_side_m, g.grid, base_z=base)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    lo[2] = min(lo[2], base)
+    centres = grid.centres()
+    centroid = centres.mean(axis=0) if len(centres) else (lo + hi) / 2
+    return ObjectGeometry(float(base), grid, centroid, hi - lo)
+
+
+def constraint_grid(points: np.ndarray, kind: str, table_z: float | None,
+                    cfg: config.PerceptionConfig | None = None) -> VoxelGrid:
+    """The one definition of a constraint element's grid: the 2.5-D solid of its points
+    down to the table (a bin or a shelf is solid to the table as far as anything on it is
+    concerned; the table itself is its top) in the constraints.grid_side_m cube."""
+    cfg = cfg or config.perception()
+    return solid_grid(points, cfg.constraints.grid_side_m, cfg.geometry.grid,
+                      base_z=None if kind == "table" else table_z)
 
 
 class Perception:
@@ -154,12 +196,8 @@ class Perception:
         """Points, grid and code of each constraint element."""
         if not constraints:
             return []
-        ccfg, n = self.cfg.constraints, self.cfg.geometry.grid
         table_z = min((s[0] for c in constraints for s in c.supports), default=None)
-        grids = []
-        for c in constraints:
-            base = None if c.kind == "table" else table_z
-            grids.append(solid_grid(c.points, ccfg.grid_side_m, n, base_z=base))
+        grids = [constraint_grid(c.points, c.kind, table_z, self.cfg) for c in constraints]
         codes = self.encoder.encode_sparse(np.stack([g.occupancy for g in grids])).numpy()
         return [ConstraintObservation(c.id, c.kind, c.points, c.centroid, c.extents, g,
                                       code.astype(np.float32), c.supports)
@@ -196,7 +234,7 @@ class Perception:
         """Points, grid, code and match feature of every segmented instance."""
         gcfg, mcfg = self.cfg.geometry, self.cfg.matching
         supports = [s for c in constraints for s in c.supports]
-        masks, points, grids, crops, bases = [], [], [], [], []
+        masks, points, geoms, crops = [], [], [], []
         windows = ndimage.find_objects(seg.labels + 1)
         for k in range(seg.count):
             mask = seg.labels == k
@@ -204,28 +242,20 @@ class Perception:
             if len(pts) < 3:
                 continue
             pts = to_base(pts, camera)
-            base = support_height(pts, supports, gcfg.support_tolerance_m)
             masks.append(mask)
             points.append(pts)
-            bases.append(base)
-            grids.append(solid_grid(pts, gcfg.object_grid_side_m, gcfg.grid, base_z=base))
+            geoms.append(object_geometry(pts, supports, self.cfg))
             crops.append(make_crop(color, seg.depth, mask, pts, camera.fx, mcfg.crop,
                                    mcfg.crop_margin, mcfg.depth_range_m, windows[k]))
         if not masks:
             return []
-        codes = self.encoder.encode_sparse(np.stack([g.occupancy for g in grids])).numpy()
+        codes = self.encoder.encode_sparse(np.stack([g.voxels.occupancy for g in geoms]))
         feats = self.matcher.embed(crops)
-        out = []
-        for k, (mask, pts, grid, base) in enumerate(zip(masks, points, grids, bases,
-                                                         strict=True)):
-            lo, hi = pts.min(axis=0), pts.max(axis=0)
-            lo[2] = min(lo[2], base)
-            centres = grid.centres()
-            centroid = centres.mean(axis=0) if len(centres) else (lo + hi) / 2
-            out.append(ObjectObservation(
-                f"object_{k}", mask, subsample(pts, gcfg.max_points), centroid, hi - lo, grid,
-                codes[k].astype(np.float32), feats[k].astype(np.float32), float(base)))
-        return out
+        return [ObjectObservation(f"object_{k}", mask, subsample(pts, gcfg.max_points),
+                                  g.centroid, g.extents, g.voxels,
+                                  codes[k].numpy().astype(np.float32),
+                                  feats[k].astype(np.float32), g.support_z)
+                for k, (mask, pts, g) in enumerate(zip(masks, points, geoms, strict=True))]
 
 
 def match(current: Observation, goal: Observation) -> list[tuple[int, int, float]]:

@@ -185,7 +185,7 @@ def _fallback(depth: np.ndarray, camera: CameraModel, cfg: config.PerceptionConf
         for k in range(labels.max() + 1):
             piece = plane_pts[labels == k]
             extent = piece.max(axis=0) - piece.min(axis=0)
-            if len(piece) < ccfg.min_cluster_points or extent.max() < 0.3:
+            if len(piece) < ccfg.min_cluster_points or extent.max() < seg.fallback_min_extent_m:
                 continue  # an object's face, not structure
             constraint_pts.append(piece)
             lo_b, hi_b = piece.min(axis=0) - 0.01, piece.max(axis=0) + 0.01

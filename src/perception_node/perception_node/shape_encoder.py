@@ -87,17 +87,24 @@ class ShapeEncoder(nn.Module):
         return out
 
 
-class ShapeDecoder(nn.Module):
-    """12-d code -> (B, 1, 32, 32, 32) occupancy logits."""
+DECODER_CHANNELS = (64, 48, 24)
 
-    def __init__(self, code: int = 12) -> None:
+
+class ShapeDecoder(nn.Module):
+    """12-d code -> (B, 1, 32, 32, 32) occupancy logits: a 4^3 map of ``channels[0]`` and
+    three stride-2 transposed convolutions (4 -> 8 -> 16 -> 32)."""
+
+    def __init__(self, code: int = 12, channels: tuple[int, int, int] = DECODER_CHANNELS
+                 ) -> None:
         super().__init__()
-        self.fc = nn.Linear(code, 64 * 4 * 4 * 4)
+        c0, c1, c2 = channels
+        self.channels = tuple(channels)
+        self.fc = nn.Linear(code, c0 * 4 * 4 * 4)
         self.layers = nn.Sequential(
-            nn.ELU(), nn.Unflatten(1, (64, 4, 4, 4)),
-            nn.ConvTranspose3d(64, 48, 4, stride=2, padding=1), nn.ELU(),  # 8
-            nn.ConvTranspose3d(48, 24, 4, stride=2, padding=1), nn.ELU(),  # 16
-            nn.ConvTranspose3d(24, 1, 4, stride=2, padding=1))  # 32
+            nn.ELU(), nn.Unflatten(1, (c0, 4, 4, 4)),
+            nn.ConvTranspose3d(c0, c1, 4, stride=2, padding=1), nn.ELU(),  # 8
+            nn.ConvTranspose3d(c1, c2, 4, stride=2, padding=1), nn.ELU(),  # 16
+            nn.ConvTranspose3d(c2, 1, 4, stride=2, padding=1))  # 32
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         return self.layers(self.fc(z))
@@ -106,13 +113,26 @@ class ShapeDecoder(nn.Module):
 class ShapeAutoencoder(nn.Module):
     """Encoder + decoder, trained to reconstruct object grids."""
 
-    def __init__(self, code: int = 12) -> None:
+    def __init__(self, code: int = 12, channels: tuple[int, int, int] = DECODER_CHANNELS
+                 ) -> None:
         super().__init__()
         self.encoder = ShapeEncoder(code)
-        self.decoder = ShapeDecoder(code)
+        self.decoder = ShapeDecoder(code, channels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.decoder(self.encoder(x))
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, torch.Tensor]) -> ShapeAutoencoder:
+        """The autoencoder a saved state dict belongs to (decoder widths read off its
+        tensors, so weights from an earlier, narrower decoder still load)."""
+        code = int(state["encoder.layers.7.weight"].shape[0])
+        channels = (int(state["decoder.fc.weight"].shape[0]) // 64,
+                    int(state["decoder.layers.2.weight"].shape[1]),
+                    int(state["decoder.layers.4.weight"].shape[1]))
+        model = cls(code, channels)
+        model.load_state_dict(state)
+        return model
 
 
 def layer_shapes(model: ShapeEncoder) -> list[tuple[str, tuple[int, ...]]]:

@@ -26,7 +26,7 @@ from torch import nn
 from tqdm import tqdm
 
 from perception_node import models, simdata
-from perception_node.shape_encoder import ShapeAutoencoder, iou
+from perception_node.shape_encoder import DECODER_CHANNELS, ShapeAutoencoder, iou
 from perception_node.train_matching import split
 from rearrange_common import config
 
@@ -78,6 +78,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--train-objects", type=int, default=d.train_objects)
     ap.add_argument("--procedural-objects", type=int, default=d.procedural_objects)
     ap.add_argument("--views", type=int, default=d.views)
+    ap.add_argument("--decoder-channels", type=int, nargs=3, default=list(DECODER_CHANNELS),
+                    help="decoder widths at 4^3, 8^3, 16^3 (the encoder is fixed)")
     ap.add_argument("--max-grids", type=int, default=0,
                     help="use at most this many training grids per epoch (0: all)")
     ap.add_argument("--data", type=Path, default=None, help="dataset .npz (default: cache)")
@@ -109,12 +111,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{len(train_grids)} training grids ({len(cons)} of constraints), "
           f"{len(val_grids)} validation grids of held-out objects")
     torch.manual_seed(args.seed)
-    model = ShapeAutoencoder(cfg.shape.code).to(memory_format=torch.channels_last_3d)
+    model = ShapeAutoencoder(cfg.shape.code, tuple(args.decoder_channels)).to(
+        memory_format=torch.channels_last_3d)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=tcfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.epochs)
     ckpt_path = args.work / "autoencoder.ckpt"
     run_key = {"data": str(data_path), "seed": args.seed, "epochs": args.epochs,
-               "batch": args.batch, "lr": args.lr, "max_grids": args.max_grids}
+               "batch": args.batch, "lr": args.lr, "max_grids": args.max_grids,
+               "decoder_channels": list(args.decoder_channels)}
     start, history = 0, []
     ckpt = None if args.restart else models.load_checkpoint(ckpt_path)
     if ckpt and ckpt.get("run") == run_key:
@@ -168,7 +172,10 @@ def main(argv: list[str] | None = None) -> int:
                     if history else None,
                     "final_loss": round(history[-1]["loss"], 4) if history else None},
     }
-    path = models.save_model("autoencoder", model, {"code": cfg.shape.code}, card, args.out)
+    path = models.save_model("autoencoder", model, {"code": cfg.shape.code,
+                                                    "decoder_channels":
+                                                    list(model.decoder.channels)},
+                             card, args.out)
     summary = {"weights": str(path), **card}
     print(json.dumps(summary, indent=2))
     if args.json:

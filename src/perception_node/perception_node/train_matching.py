@@ -26,7 +26,13 @@ import torch
 from tqdm import tqdm
 
 from perception_node import models, simdata
-from perception_node.matching import MatchNet, contrastive_loss, correspondence
+from perception_node.matching import (
+    N_EXTRAS,
+    MatchNet,
+    contrastive_loss,
+    correspondence,
+    net_extras,
+)
 from rearrange_common import config
 
 _KERNEL = np.ones((3, 3), np.uint8)
@@ -57,7 +63,7 @@ def augment(data: simdata.Dataset, idx: np.ndarray, rng: np.random.Generator,
             ext = ext * (1.0 + rng.normal(0, 0.05, ext.shape))
         m = mask[..., None].astype(np.float32)
         imgs.append(np.concatenate([rgb * m, depth[..., None] * m, m], axis=-1))
-        exts.append(ext * 10.0)
+        exts.append(net_extras(ext, rgb, mask))
     img = torch.from_numpy(np.stack(imgs).astype(np.float32)).permute(0, 3, 1, 2).contiguous()
     return img, torch.from_numpy(np.stack(exts).astype(np.float32))
 
@@ -204,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
         | {"final_loss": round(history[-1]["loss"], 4) if history else None},
     }
     path = models.save_model("matching", net, {"embedding": cfg.matching.embedding,
-                                               "crop": cfg.matching.crop}, card, args.out)
+                                               "crop": cfg.matching.crop,
+                                               "extras": N_EXTRAS}, card, args.out)
     summary = {"weights": str(path), **card}
     print(json.dumps(summary, indent=2))
     if args.json:
