@@ -88,6 +88,9 @@ class PerceptionNode(Node):
         self.declare_parameter("publish_observations", True)
         self.tolerance = float(self.get_parameter("sync_tolerance_s").value)
         self.core = Perception()
+        # The worker, the goal service and the background capture all use the core; a frame
+        # perceived while the background is being replaced would mix the two models.
+        self._core_lock = threading.Lock()
         self._lock = threading.Condition()
         self._colors: deque[Image] = deque(maxlen=5)
         self._depths: deque[Image] = deque(maxlen=5)
@@ -164,7 +167,8 @@ class PerceptionNode(Node):
             return
         if not self.get_parameter("publish_observations").value:
             return
-        obs = self.core.observe(color, depth, info)
+        with self._core_lock:
+            obs = self.core.observe(color, depth, info)
         self.obs_pub.publish(observation_msg(obs, color_msg.header))
 
     # ---- services ---------------------------------------------------------------------------
@@ -172,7 +176,8 @@ class PerceptionNode(Node):
         try:
             color, depth = frame_arrays(request.color, request.depth)
             info = request.camera_info if request.camera_info.width else None
-            obs = self.core.observe(color, depth, info)
+            with self._core_lock:
+                obs = self.core.observe(color, depth, info)
             if not obs.objects:
                 raise PerceptionError("no objects found in the goal image")
             response.observation = observation_msg(obs, request.color.header)
@@ -193,8 +198,9 @@ class PerceptionNode(Node):
             return response
         try:
             camera = CameraModel.from_camera_info(self._info)
-            self.core.camera = camera
-            self.core.set_background(self._background_depths)
+            with self._core_lock:
+                self.core.camera = camera
+                self.core.set_background(self._background_depths)
         except PerceptionError as err:
             response.success, response.message = False, f"background rejected: {err}"
             return response

@@ -52,6 +52,15 @@ class GroupSpec:
     pairs: int
 
 
+@dataclass(frozen=True)
+class Draw:
+    """What groups are drawn from: the training set by default (expert.yaml dataset.scenes,
+    random training objects); held-out data takes the test objects and other scenes."""
+
+    scenes: tuple[str, ...]
+    object_set: str = "train"
+
+
 class GroupError(RuntimeError):
     """No layout / object set gave enough valid configurations within the tries."""
 
@@ -94,14 +103,15 @@ def _init_worker() -> None:
                  model=CameraModel.from_config())
 
 
-def _sample_configurations(rng: np.random.Generator, k: int, stats: SamplerStats) -> tuple:
+def _sample_configurations(rng: np.random.Generator, k: int, stats: SamplerStats,
+                           draw: Draw) -> tuple:
     """A random layout and object set with k settled, visible configurations."""
     cfg = config.expert().dataset
     for _ in range(cfg.group_tries):
-        scene = str(rng.choice(cfg.scenes))
+        scene = str(rng.choice(draw.scenes))
         params = scenes.scene_params(scene, rng)
         n = int(rng.integers(cfg.objects.low, cfg.objects.high + 1))
-        specs = ob.train_objects(rng, n)
+        specs = ob.choose_objects(draw.object_set, n, rng)
         client = make_client()
         try:
             instance = scenes.build_scene(client, scene, params=params)
@@ -271,15 +281,16 @@ def _label_pairs(rng: np.random.Generator, scene: str, params: dict, specs: list
     return arrays, plans, skipped
 
 
-def make_group(spec: GroupSpec, out: Path, seed: int) -> dict:
+def make_group(spec: GroupSpec, out: Path, seed: int, draw: Draw | None = None) -> dict:
     """Sample, render and label one group, and write its file; returns its summary."""
+    draw = draw or Draw(tuple(config.expert().dataset.scenes))
     if not _CELL:
         _init_worker()
     t0 = time.perf_counter()
     rng = np.random.default_rng([seed, spec.index])
     stats = SamplerStats()
     try:
-        scene, params, specs, configs = _sample_configurations(rng, spec.images, stats)
+        scene, params, specs, configs = _sample_configurations(rng, spec.images, stats, draw)
     except GroupError as err:
         return {"group": spec.index, "error": str(err)}
     t1 = time.perf_counter()
@@ -298,6 +309,7 @@ def make_group(spec: GroupSpec, out: Path, seed: int) -> dict:
         "version": ds.DATASET_VERSION, "group": spec.index, "seed": [seed, spec.index],
         "scene": scene, "scene_params": params, "images": len(configs),
         "object_ids": [s.name for s in specs], "specs": [s.to_dict() for s in specs],
+        "object_set": draw.object_set,
         "surfaces": surfaces,
         "constraint_names": list(dict.fromkeys(b.group for b in layout.boxes)),
         "camera": {"width": camera.width, "height": camera.height,
@@ -317,7 +329,7 @@ def make_group(spec: GroupSpec, out: Path, seed: int) -> dict:
             "pairs": int(len(arrays["pair"])), "seconds": meta["seconds"]["total"]}
 
 
-def _run(args: tuple[GroupSpec, Path, int]) -> dict:
+def _run(args: tuple[GroupSpec, Path, int, Draw]) -> dict:
     return make_group(*args)
 
 
@@ -418,12 +430,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="dataset folder")
     parser.add_argument("--workers", type=int, default=2, help="processes (one cell each)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--scenes", help="comma-separated scenes to draw layouts from "
+                        "(default: expert.yaml dataset.scenes; held-out: add pantry,novel)")
+    parser.add_argument("--object-set", choices=("train", "test"), default="train",
+                        help="random training objects, or the everyday test objects")
     parser.add_argument("--images-per-group", type=int,
                         help="override expert.yaml dataset.images_per_group")
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error("--workers must be at least 1")
     cfg = config.expert().dataset
+    draw = Draw(tuple(args.scenes.split(",")) if args.scenes else tuple(cfg.scenes),
+                args.object_set)
+    unknown = sorted(set(draw.scenes) - set(scenes.SCENES))
+    if unknown:
+        parser.error(f"unknown scenes {unknown} (known: {', '.join(scenes.SCENES)})")
     try:
         groups = plan_groups(args.images, args.pairs, args.images_per_group
                              or cfg.images_per_group)
@@ -435,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
                       "finished": len(groups) - len(pending), "out": str(args.out)}),
           file=sys.stderr)
     t0 = time.perf_counter()
-    jobs = [(g, args.out, args.seed) for g in pending]
+    jobs = [(g, args.out, args.seed, draw) for g in pending]
     errors = []
     bar = tqdm(total=len(jobs), desc="groups", file=sys.stderr, smoothing=0.05)
     if args.workers == 1:
