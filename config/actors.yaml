@@ -57,19 +57,25 @@ push:
   segment_length: 0.015      # facts: 1.5 cm segments
   speed: 0.05                # m/s along a segment
   reposition_angle_deg: 25.0  # pusher-to-object angle that triggers a re-position
-  backoff: 0.03              # re-position: back this far, then up and around
-  lift: 0.06                 # ... this high above the object's top
+  backoff: 0.015             # leaving the object: back this far from it ...
+  lift: 0.06                 # ... and up this much (re-approach: this high above its top)
   start_gap: 0.02            # pusher starts this far behind the object
+  start_step: 0.005          # ... then this much further back at a time until the arm clears the object's points
+  max_start_back: 0.12       # ... at most this much further (the palm and link 7 behind a tall object)
   pusher_half_thickness: 0.010  # closed fingers along the push direction
   pusher_half_width: 0.018      # ... and across it
   min_tip_clearance: 0.01    # fingertips this far above the support when pushing low objects
   palm_clearance: 0.006      # palm bottom this far above the object's top where possible
   goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
-  max_pushes: 6              # straight pushes (each re-planned from a fresh observation)
+  max_pushes: 10             # straight pushes (each re-planned from a fresh observation; a re-position ends one)
   max_segments: 60           # segments over all pushes
   mpc_angles_deg: [-30.0, -15.0, 0.0, 15.0, 30.0]  # candidate corrections per segment
   voxel: 0.01                # voxel size of the MSE between the object and its goal
-  min_visible_fraction: 0.4  # fewer points than this share of the first view: not trusted
+  min_visible_fraction: 0.15  # fewer points than this share of the push's first view: the prediction stands in
+  track_iterations: 20       # ICP iterations fitting the first view to a partial one after each segment
+  track_gate: 0.02           # ... pairs further apart than this are left out
+  track_max_residual: 0.004  # ... a fit whose median distance exceeds this is not trusted
+  self_filter_margin: 0.006  # observed points this close to the arm's link boxes are the arm's, not the object's
   max_distance_from_base: 0.65  # facts: a wide box flipped at 0.70 m
 
 train:

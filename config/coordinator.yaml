@@ -3,20 +3,22 @@ graph:
   shape_code_dim: 12          # E_phi(V)
   location_dim: 3             # z, robot base frame (metres)
 model:
-  hidden: 32                  # 8 message functions x 3 layers must train in minutes on 2 cores
+  hidden: 64                  # 8 message functions x 3 layers, trains in minutes on 2 cores
   heads: 1
+  conv: gatv2                 # gatv2 | gat: GAT's static attention cannot single out the
+                              # object on a goal (val. object selection 0.90 vs 0.98, 60 groups)
   layers: 3                   # three graph-attention layers (paper)
-  head_hidden: 32             # the two MLP heads on the current nodes
+  head_hidden: 64             # the two MLP heads on the current nodes
   dropout: 0.0
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)
 train:
-  epochs: 12
-  batch_size: 512
+  epochs: 30
+  batch_size: 128
   lr: 0.003
   weight_decay: 0.0001
-  patience: 3                 # early stopping on validation loss
+  patience: 5                 # early stopping on validation loss
   val_fraction: 0.1
   seed: 0
 decision:

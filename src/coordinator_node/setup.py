@@ -27,6 +27,7 @@ setup(
             'benchmark = coordinator_node.benchmark:main',
             'demo = coordinator_node.demo:main',
             'rearrange_client = coordinator_node.rearrange_client:main',
+            'record_regression = coordinator_node.record_regression:main',
             'train_coordinator = coordinator_node.train_coordinator:main',
             'evaluate_coordinator = coordinator_node.evaluate_coordinator:main',
         ],

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from actor_node.collision import ConstraintScene
+from actor_node.collision import ConstraintScene, yaw_box
 from actor_node.pushing import Push
 from sim_bridge import scenes
 
@@ -92,3 +92,115 @@ def test_a_goal_beyond_the_safe_push_distance_is_refused(push):
     est = push.estimate(_box_points((0.5, 0.0), (0.04, 0.04, 0.04)), scene)
     why = push.path_problem(est, np.array([0.72, 0.0]), scene)
     assert why is not None and "beyond" in why
+
+
+# ---- the descent behind a perceived object -------------------------------------------------
+
+CAMERA_XY = np.array([1.15, 0.0])  # config/cell.yaml: the eye opposite the robot
+
+
+def _perceived_box(centre, size) -> np.ndarray:
+    """What the camera sees of an upright box on the table: its top and the sides that face
+    the camera, nothing of the sides turned away (every 5 mm)."""
+    hx, hy, h = np.asarray(size, dtype=float) / 2.0 * [1.0, 1.0, 2.0]
+    s = 0.005
+    gx, gy = np.arange(-hx, hx + 1e-9, s), np.arange(-hy, hy + 1e-9, s)
+    gz = np.arange(0.0, h + 1e-9, s)
+    parts = [np.array([[x, y, h] for x in gx for y in gy])]
+    to_cam = CAMERA_XY - np.asarray(centre[:2])
+    for axis, half, other in ((0, hx, gy), (1, hy, gx)):
+        side = np.sign(to_cam[axis])
+        face = [[0.0, 0.0, z] for z in gz for _ in other]
+        face = np.array(face)
+        face[:, axis] = side * half
+        face[:, 1 - axis] = np.tile(other, len(gz))
+        parts.append(face)
+    return np.concatenate(parts) + [centre[0], centre[1], 0.0]
+
+
+class _StillRobot:
+    """A Robot whose arm goes where it is told and whose object never moves."""
+
+    def __init__(self, q) -> None:
+        self.q = np.asarray(q, dtype=float)
+        self.finals: list[np.ndarray] = []
+
+    def joint_positions(self):
+        return self.q.copy()
+
+    def gripper_width(self):
+        return 0.0
+
+    def execute(self, times, q, qd, qdd):
+        self.q = np.asarray(q[-1], dtype=float)
+        self.finals.append(self.q.copy())
+        return True, "done"
+
+    def gripper_move(self, width, speed):
+        return True, 0.0
+
+    def gripper_grasp(self, width, speed, force, epsilon_inner, epsilon_outer):
+        return False, 0.0
+
+
+@pytest.mark.parametrize("centre,size,target", [
+    ((0.45, 0.25), (0.06, 0.16, 0.21), (0.45, 0.10)),   # a tall box along its long side
+    ((0.50, -0.20), (0.06, 0.09, 0.12), (0.40, -0.20)),  # from the side the camera sees
+    ((0.45, 0.10), (0.05, 0.05, 0.08), (0.55, 0.15)),   # from the hidden side
+])
+def test_the_pusher_comes_down_behind_a_perceived_box(centre, size, target):
+    """Perceived points (top and camera-facing sides): the approach plans, ends with no
+    part of the arm inside the true box, and the pusher stands behind the object by at
+    least the start gap beyond the points' extent along the push."""
+    import dataclasses
+
+    from rearrange_common import config
+
+    push = Push()
+    push.cfg = dataclasses.replace(push.cfg, max_pushes=1, max_segments=1)
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    pts = _perceived_box(centre, size)
+    robot = _StillRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.asarray(target), scene, np.random.default_rng(0),
+                   points=pts)
+    assert "descent onto the object" not in res.message
+    assert "refused" not in res.message, res.message
+    assert res.details.get("segments", 0) >= 1, res.message
+    est = push.estimate(pts, scene)
+    d = (np.asarray(target) - est.xy) / np.linalg.norm(np.asarray(target) - est.xy)
+    true_box = ConstraintScene([yaw_box("box", (*centre, size[2] / 2), np.asarray(size) / 2)])
+    approach = robot.finals[1]  # above the start, then down to it
+    assert push.motion.collision.collision(true_box, approach, 0.0) is None
+    behind = float((est.xy - push.motion.pose(approach)[:2, 3]) @ d)
+    assert behind >= est.extent_along(d) + push.cfg.start_gap - 1e-6
+
+
+def test_tracking_a_partly_hidden_box_finds_its_centre():
+    """With the arm hiding half of it, the rectangle around the visible points is off by
+    centimetres; fitting the push's first full view to them is not."""
+    from actor_node import pointcloud as pc
+
+    full = _perceived_box((0.5, 0.1), (0.06, 0.12, 0.08))
+    model = pc.estimate(full)
+    truth = pc.moved(model, np.array([0.02, -0.012]), np.radians(6.0))
+    visible = truth.points[truth.points[:, 1] < truth.xy[1] - 0.01]  # the far half is hidden
+    naive = pc.estimate(visible)
+    fit, residual = pc.track(model, visible, np.array([0.015, 0.0]), 20, 0.02)
+    assert np.linalg.norm(naive.xy - truth.xy) > 0.02
+    assert np.linalg.norm(fit.xy - truth.xy) < 0.003
+    assert residual < 0.003
+
+
+def test_the_arm_is_cut_out_of_a_view_of_the_object(push):
+    """Points on the hand standing behind a box are the arm's; the box's own stay."""
+    from rearrange_common import config
+
+    box = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.06))
+    est = push.estimate(box, ConstraintScene.from_scene_boxes(
+        scenes.scene_layout("tabletop").boxes))
+    _, q = push.start_pose(est, np.array([1.0, 0.0]), q_seed=config.sim().arm.park)
+    hand = push.motion.pose(q)[:3, 3]
+    on_hand = hand + np.random.default_rng(0).uniform(-0.008, 0.008, (50, 3))
+    arm = push.motion.collision.inside(np.concatenate([box, on_hand]), q, 0.0,
+                                       push.cfg.self_filter_margin)
+    assert arm[len(box):].all() and not arm[:len(box)].any()

@@ -2,6 +2,10 @@
 
 The robot is a set of boxes, one per link, fitted to the URDF's collision meshes in the link
 frames (padded by ``collision.link_padding``) and placed by Pinocchio forward kinematics;
+link 7's box is fitted in the hand's orientation instead (``BOX_FRAME``): its mesh is a
+cylinder with a bump along the hand's y, so the box in its own frame reaches 9 cm ahead of
+the hand on a diagonal where the metal reaches 4.4 cm, and a pusher behind a tall object
+would have to stand twice as far back as it needs to;
 the two finger boxes follow the commanded opening, and a grasped object rides along as a box
 in the grasp frame. Boxes rather than meshes: the check runs for every grasp candidate and
 every few centiradians of every trajectory, and a box per link costs ~40 us per
@@ -32,6 +36,9 @@ from rearrange_common import config
 LINKS = ("panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
          "panda_link6", "panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger")
 HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+BOX_FRAME = {"panda_link7": "panda_hand_joint"}
+"""Links whose box is fitted in the orientation of the named fixed joint's child (the joint's
+rpy, read from the URDF) rather than in the link's own frame."""
 FINGER_SIDE = {"panda_leftfinger": 1.0, "panda_rightfinger": -1.0}
 
 
@@ -83,9 +90,20 @@ def _obj_vertices(path: str) -> np.ndarray:
     return np.asarray(mesh.vertices)
 
 
+def _joint_rotation(root: ET.Element, joint: str) -> np.ndarray:
+    """The rotation of a URDF joint's origin (its rpy)."""
+    from scipy.spatial.transform import Rotation
+
+    el = root.find(f"joint[@name='{joint}']/origin")
+    rpy = [float(x) for x in (el.get("rpy", "0 0 0") if el is not None else "0 0 0").split()]
+    return Rotation.from_euler("xyz", rpy).as_matrix()
+
+
 @functools.cache
-def link_boxes(urdf: str | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per link: (centre, half extents) of its collision mesh's box in the link frame."""
+def link_boxes(urdf: str | None = None
+               ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per link: (centre, half extents, rotation) of its collision mesh's box in the link
+    frame; the rotation is the identity except for the ``BOX_FRAME`` links."""
     path = urdf or os.path.join(pybullet_data.getDataPath(), PANDA_URDF)
     root = ET.parse(path).getroot()
     out = {}
@@ -111,8 +129,10 @@ def link_boxes(urdf: str | None = None) -> dict[str, tuple[np.ndarray, np.ndarra
             pts.append(v)
         if pts:
             v = np.concatenate(pts)
-            lo, hi = v.min(axis=0), v.max(axis=0)
-            out[name] = ((lo + hi) / 2.0, (hi - lo) / 2.0)
+            R = _joint_rotation(root, BOX_FRAME[name]) if name in BOX_FRAME else np.eye(3)
+            local = v @ R  # the vertices in the box's axes
+            lo, hi = local.min(axis=0), local.max(axis=0)
+            out[name] = (R @ ((lo + hi) / 2.0), (hi - lo) / 2.0, R)
     missing = set(LINKS) - set(out)
     if missing:
         raise RuntimeError(f"{path}: no collision mesh for {sorted(missing)}")
@@ -131,9 +151,11 @@ class RobotCollisionModel:
         pad = self.cfg.link_padding
         self.frame_ids = {n: kinematics.model.getFrameId(n) for n in LINKS}
         self.local: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.rotation: dict[str, np.ndarray] = {}
         hand_to_target = kinematics.model.frames[kinematics.frame_id].placement
         target_z = float(hand_to_target.translation[2])
-        for name, (centre, half) in link_boxes().items():
+        for name, (centre, half, rotation) in link_boxes().items():
+            self.rotation[name] = rotation
             centre, half = centre.copy(), half + pad
             if name in FINGER_SIDE:
                 # The measured fingertip reach below the grasp frame (facts), not the mesh's.
@@ -171,6 +193,7 @@ class RobotCollisionModel:
             if name in FINGER_SIDE:  # each finger slides out by half the opening
                 offset[1] += FINGER_SIDE[name] * width / 2.0
             pose = T.copy()
+            pose[:3, :3] = T[:3, :3] @ self.rotation[name]
             pose[:3, 3] = T[:3, :3] @ offset + T[:3, 3]
             self.objects[name].setTransform(_tf(pose))
         if self._attached is not None:
@@ -187,6 +210,20 @@ class RobotCollisionModel:
             T[:3, 3] = obj.getTranslation()
             out[name] = Box(name, T, self.local[name][1])
         return out
+
+    def inside(self, points: np.ndarray, q, width: float, margin: float) -> np.ndarray:
+        """Mask of the points within ``margin`` of the robot's link boxes (unpadded) at
+        ``q``: the arm's own pixels in a view, which a segmentation may merge with the
+        object the hand touches."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        self.place(q, width)
+        hit = np.zeros(len(pts), dtype=bool)
+        grow = margin - self.cfg.link_padding
+        for name, obj in self.objects.items():
+            R, t = obj.getRotation(), obj.getTranslation()
+            local = (pts - t) @ R
+            hit |= np.all(np.abs(local) <= self.local[name][1] + grow, axis=1)
+        return hit
 
     def collision(self, scene: ConstraintScene, q, width: float) -> str | None:
         """'<link> hits <constraint>' at ``q``, or None when clear."""

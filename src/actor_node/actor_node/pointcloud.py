@@ -193,3 +193,52 @@ def world_voxels(points: np.ndarray, centre: np.ndarray, voxel: float,
     """Occupancy of points in a world-aligned cube of ``size`` voxels around ``centre``: the
     grids whose MSE the push MPC compares (paper Sec. IV-D)."""
     return voxelize(np.asarray(points) - np.asarray(centre), size, voxel * size)
+
+
+def moved(est: ObjectEstimate, shift: np.ndarray, yaw: float = 0.0) -> ObjectEstimate:
+    """``est`` turned by ``yaw`` about its vertical axis, then shifted by ``shift`` (x, y)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    pts = est.points.copy()
+    pts[:, :2] = (pts[:, :2] - est.xy) @ R.T + est.xy + shift
+    centre = est.centre.copy()
+    centre[:2] += shift
+    return ObjectEstimate(centre, est.bottom, est.top, R @ est.axes, est.half, pts)
+
+
+def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations: int,
+          gate: float) -> tuple[ObjectEstimate, float]:
+    """Where the object of ``model`` (a full view) is now, from a partial view ``seen``:
+    a planar rigid fit (x, y, yaw; point-to-point ICP from the seen points to their nearest
+    model points, pairs further than ``gate`` left out), started at the shift ``guess``.
+    Returns (the model moved there, median distance of the seen points to it).
+
+    Why not ``estimate(seen)``: with the arm in front of it the camera sees only part of
+    the object, and the rectangle around that part is off its centre by centimetres; the
+    part still lies on the object, so fitting the whole model to it is not.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = clean(seen)
+    if len(pts) < 5:
+        raise ValueError(f"only {len(pts)} valid object points: cannot track the object")
+    shift, yaw = np.asarray(guess, dtype=float)[:2].copy(), 0.0
+    for _ in range(iterations):
+        cur = moved(model, shift, yaw)
+        dist, idx = cKDTree(cur.points).query(pts)
+        keep = dist <= gate
+        if keep.sum() < 5:
+            break
+        a = cur.points[idx[keep], :2] - cur.xy  # model side, about its centre
+        b = pts[keep, :2] - cur.xy
+        ma, mb = a.mean(axis=0), b.mean(axis=0)
+        h = (a - ma).T @ (b - mb)
+        dyaw = float(np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1]))
+        c, s = np.cos(dyaw), np.sin(dyaw)
+        dt = mb - np.array([[c, -s], [s, c]]) @ ma
+        shift, yaw = shift + dt, yaw + dyaw
+        if np.linalg.norm(dt) < 1e-4 and abs(dyaw) < 1e-4:
+            break
+    out = moved(model, shift, yaw)
+    dist, _ = cKDTree(out.points).query(pts)
+    return out, float(np.median(dist))

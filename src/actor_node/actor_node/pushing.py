@@ -10,15 +10,18 @@ constraints); the goal must be within ``push.max_distance_from_base`` (facts: a 
 flipped beyond it).
 
 The loop (settings from shared/reference/pybullet-panda-facts.md): the pusher stands
-``start_gap`` behind the object, at mid-height or high enough for the palm to clear a short
-object, hand x along the push; each segment is ``segment_length`` at ``speed``. After each
-one the object is re-observed; the next direction is the candidate (the goal direction
-turned by each of ``mpc_angles_deg``) whose predicted result - the object's points moved
-with the pusher - has the least voxel MSE to the goal, and when the object has slid off the
-pusher line by more than ``reposition_angle_deg`` the hand backs off, lifts, goes round and
-comes down behind it again. A view the arm hides too much of is not trusted (the prediction
-stands in); each push ends with the arm out of view and a fresh look, and pushes repeat
-until the object is within ``goal_tolerance`` or the budget is spent.
+``start_gap`` behind the object's points along the push (further, in ``start_step`` steps,
+until no link at the push height touches them: the palm and link 7 behind a tall object),
+at mid-height, high enough for the palm to clear a short object, or as low as the
+fingertips allow where the palm touches anyway (less tipping), hand x along the push; each
+segment is ``segment_length`` at ``speed``. After each one the object is re-observed, the
+arm's own points dropped, and the push's first full view fitted to what is seen
+(``pointcloud.track``: the arm hides part of it); the next direction is the candidate (the
+goal direction turned by each of ``mpc_angles_deg``) whose predicted result - the object's
+points moved with the pusher - has the least voxel MSE to the goal. When the object has
+slid off the pusher line by more than ``reposition_angle_deg`` the push ends: the arm
+leaves the view, the object is looked at afresh and the next push comes down behind it
+again; pushes repeat until the object is within ``goal_tolerance`` or the budget is spent.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import math
 import time
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene, yaw_box
@@ -35,10 +39,6 @@ from actor_node.pick_place import ActionResult, footprint_grid, support_under
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
-
-MAX_REPOSITIONS = 8
-"""Re-positions allowed within one push before it gives up."""
-
 
 MODES = ((False, False), (True, False), (False, True), (True, True))
 """Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
@@ -100,9 +100,11 @@ class Push:
         length = float(np.linalg.norm(target - start))
         d = _unit(target - start)
         z0 = est.bottom
+        offsets = self.footprint(est)
         for s in np.linspace(0.0, 1.0, max(2, int(length / 0.01) + 1)):
             xy = start + s * (target - start)
-            h = scene.heights(footprint_grid(est, xy))
+            under = xy + offsets
+            h = scene.heights(under)
             seen = np.isfinite(h)
             if not seen.any():  # under the object itself, or hidden: nothing to judge
                 continue
@@ -110,13 +112,12 @@ class Push:
             if h.max() > z0 + self.step_tol:
                 k = int(np.argmax(h))
                 return (f"path blocked: the footprint meets a constraint {100 * (h[k] - z0):.1f}"
-                        f" cm above its support at {np.round(footprint_grid(est, xy)[k], 3)}"
+                        f" cm above its support at {np.round(under[k], 3)}"
                         f" (a step up, wall or edge)")
             if h.min() < z0 - self.step_tol:
                 k = int(np.argmin(h))
                 return (f"path crosses a height discontinuity: the support drops "
-                        f"{100 * (z0 - h[k]):.1f} cm at "
-                        f"{np.round(footprint_grid(est, xy)[k], 3)} (a shelf edge)")
+                        f"{100 * (z0 - h[k]):.1f} cm at {np.round(under[k], 3)} (a shelf edge)")
         along, across = est.extent_along(d), est.extent_along(np.array([-d[1], d[0]]))
         z_lo, z_hi = z0 + self.step_tol, est.top + 0.01
         swept = yaw_box("swept footprint", (*(start + target) / 2.0, (z_lo + z_hi) / 2.0),
@@ -127,6 +128,21 @@ class Push:
             return f"path blocked: {hit}"
         return None
 
+    @staticmethod
+    def footprint(est: pc.ObjectEstimate) -> np.ndarray:
+        """Offsets from the object's centre to points of its footprint: the rectangle's grid
+        kept inside the convex outline of its points, plus that outline (a round object's
+        rectangle reaches 41 % further on the diagonals, over edges it never crosses)."""
+        xy = est.points[:, :2]
+        grid = footprint_grid(est, est.xy, 7)
+        try:
+            hull = ConvexHull(xy)
+        except (QhullError, ValueError):
+            return grid - est.xy
+        eq = hull.equations  # a x + b y + c <= 0 inside
+        inside = np.all(grid @ eq[:, :2].T + eq[:, 2] <= 1e-9, axis=1)
+        return np.concatenate([grid[inside], xy[hull.vertices]]) - est.xy
+
     def choose_mode(self, est: pc.ObjectEstimate, target: np.ndarray,
                     scene: ConstraintScene, rng: np.random.Generator, q_seed=None
                     ) -> tuple[tuple[bool, bool] | None, str]:
@@ -136,7 +152,12 @@ class Push:
         z = self.push_height(est, d)
         reasons = []
         for mode in MODES:
-            back = est.xy - self._start_xy(est, d, mode)
+            try:
+                start, _ = self.start_pose(est, d, mode, rng, q_seed)
+            except PlanningError as err:
+                reasons.append(str(err))
+                continue
+            back = est.xy - start
             why = None
             q = q_seed
             for what, xy in (("start", est.xy - back), ("middle", (est.xy + target) / 2 - back),
@@ -157,7 +178,11 @@ class Push:
 
     def push_height(self, est: pc.ObjectEstimate, direction: np.ndarray) -> float:
         """Grasp-frame height: mid-height, fingertips above the support, and, where it does
-        not push an object above its tipping height, high enough for the palm to clear it."""
+        not push an object above its tipping height, high enough for the palm to clear it.
+        Where the palm would touch the object at mid-height anyway (a tall object), as low
+        as the fingertips allow: the palm then pushes too, and the lower the whole contact,
+        the less the push tips the object (friction x contact height against its half
+        depth, facts)."""
         g, c = self.grasp_cfg, self.cfg
         z_lo = est.bottom + g.finger_below_target + c.min_tip_clearance
         z = max(z_lo, est.centre[2])
@@ -165,8 +190,41 @@ class Push:
         if z_palm > z and z_palm - est.bottom <= max(est.extent_along(direction),
                                                      est.height / 2.0) \
                 and z_palm - g.finger_below_target < est.top - 0.008:
-            z = z_palm
+            return z_palm
+        if est.top > z + g.palm_above_target:
+            return z_lo
         return z
+
+    def start_pose(self, est: pc.ObjectEstimate, d: np.ndarray,
+                   mode: tuple[bool, bool] = (False, False),
+                   rng: np.random.Generator | None = None, q_seed=None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pusher (grasp frame) starts, and the arm there: (xy, q).
+
+        Behind the object by the start gap beyond its points' extent along the push and the
+        pusher's own half thickness (wider when turned); then, in ``start_step`` steps up
+        to ``max_start_back`` further, until no part of the arm at the push height touches
+        the object's points (on a tall object the palm and link 7, wider than the fingers,
+        are level with it and must come down behind it too; they then push first)."""
+        c = self.cfg
+        rng = rng if rng is not None else np.random.default_rng(0)
+        half = c.pusher_half_width if mode[1] else c.pusher_half_thickness
+        back = est.extent_along(d) + c.start_gap + half
+        z = self.push_height(est, d)
+        obj = self.object_scene(est)
+        why = "no IK solution"
+        for extra in np.arange(0.0, c.max_start_back + 1e-9, c.start_step):
+            xy = est.xy - d * (back + extra)
+            res = self.motion.kin.ik(se3(pusher_pose(xy, z, d, *mode)), seed=q_seed, rng=rng)
+            if not res.success:
+                why = f"unreachable behind the object at {np.round(xy, 3).tolist()}"
+                continue
+            hit = self.motion.collision.collision(obj, res.q, 0.0)
+            if hit is None:
+                return xy, res.q
+            why = f"{hit} at the push start"
+        raise PlanningError(f"no push start within {c.max_start_back} m behind the object "
+                            f"({why})")
 
     # ---- execution --------------------------------------------------------------------------
     def run(self, robot: Robot, observe: Observe, target: np.ndarray, scene: ConstraintScene,
@@ -220,7 +278,7 @@ class Push:
                 message = "could not return to the observation pose"
                 break
             try:
-                est = self.estimate(observe(), scene)
+                est = self.estimate(self._look(robot, observe), scene)
                 n_full = len(est.points)
             except ValueError as err:
                 message = f"object lost from view: {err}"
@@ -233,6 +291,17 @@ class Push:
                                 planning, exec_s, details)
         return ActionResult(False, message or f"budget spent {error * 1000:.0f} mm from the "
                             "goal", "push", planning, exec_s, details)
+
+    def _look(self, robot: Robot, observe: Observe) -> np.ndarray:
+        """A fresh view of the object without the arm's own points (see
+        ``RobotCollisionModel.inside``): with the hand on the object, its pixels may come
+        back as part of the object and would move its estimate onto the arm."""
+        pts = np.asarray(observe(), dtype=float).reshape(-1, 3)
+        if len(pts) == 0:
+            return pts
+        arm = self.motion.collision.inside(pts, robot.joint_positions(), robot.gripper_width(),
+                                           self.cfg.self_filter_margin)
+        return pts[~arm]
 
     def estimate(self, points: np.ndarray, scene: ConstraintScene) -> pc.ObjectEstimate:
         """The object from its points, its bottom on the support found next to it."""
@@ -249,7 +318,7 @@ class Push:
         z = self.push_height(est, d)
         mode = self._mode(est, target, scene, rng, robot)
         q, hand = self._approach(robot, est, d, z, scene, rng, mode)
-        used, repositions = 0, 0
+        model, used = est, 0
         total = max(1e-6, float(np.linalg.norm(target - est.xy)))
         while used < budget:
             err = target - est.xy
@@ -261,16 +330,7 @@ class Push:
             angle = abs(math.degrees(math.atan2(np.cross(_unit(contact), d_goal),
                                                 float(_unit(contact) @ d_goal))))
             if angle > c.reposition_angle_deg:
-                repositions += 1
-                if repositions > MAX_REPOSITIONS:
-                    raise PlanningError(f"the object keeps sliding off the pusher "
-                                        f"({MAX_REPOSITIONS} re-positions)")
-                d = d_goal
-                z = self.push_height(est, d)
-                self._backoff(robot, hand, est, scene, rng)
-                mode = self._mode(est, target, scene, rng, robot)
-                q, hand = self._approach(robot, est, d, z, scene, rng, mode)
-                continue
+                break  # re-position: the next push starts behind it again, from a full view
             step = min(c.segment_length, dist)
             # The MPC's ranking of the corrections; the first one that plans is taken. The
             # hand keeps the push's yaw (a turning 21 cm hand would sweep into walls).
@@ -292,16 +352,24 @@ class Push:
             q, hand = np.asarray(robot.joint_positions(), dtype=float), nxt
             if progress:
                 progress("push", min(1.0, 1.0 - dist / total))
-            predicted = pc.ObjectEstimate(est.centre + np.append(direction * step, 0.0),
-                                          est.bottom, est.top, est.axes, est.half,
-                                          est.points + np.append(direction * step, 0.0))
-            try:
-                seen = self.estimate(observe(), scene)
-                trusted = len(seen.points) >= c.min_visible_fraction * n_full
-            except ValueError:
-                trusted = False
-            est = seen if trusted else predicted
+            est = self._track(robot, observe, model, pc.moved(est, direction * step), n_full)
         return used, est
+
+    def _track(self, robot: Robot, observe: Observe, model: pc.ObjectEstimate,
+               predicted: pc.ObjectEstimate, n_full: int) -> pc.ObjectEstimate:
+        """The object after a segment: the push's first full view fitted to a fresh partial
+        one (``pointcloud.track``), or the prediction where the arm hides too much of it or
+        the fit is poor."""
+        c = self.cfg
+        seen = self._look(robot, observe)
+        if len(seen) < c.min_visible_fraction * n_full:
+            return predicted
+        try:
+            fit, residual = pc.track(model, seen, predicted.xy - model.xy, c.track_iterations,
+                                     c.track_gate)
+        except ValueError:
+            return predicted
+        return fit if residual <= c.track_max_residual else predicted
 
     def _mode(self, est, target, scene, rng, robot) -> tuple[bool, bool]:
         mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
@@ -309,29 +377,14 @@ class Push:
             raise PlanningError(f"no pusher pose fits: {reason}")
         return mode
 
-    def _start_xy(self, est: pc.ObjectEstimate, d: np.ndarray,
-                  mode: tuple[bool, bool] = (False, False)) -> np.ndarray:
-        """Where the pusher (grasp frame) starts: behind the object by its half extent, the
-        gap and the pusher's own half thickness along the push (wider when turned)."""
-        half = self.cfg.pusher_half_width if mode[1] else self.cfg.pusher_half_thickness
-        back = est.extent_along(d) + self.cfg.start_gap + half
-        z = self.push_height(est, d)
-        if est.top > z + self.grasp_cfg.palm_above_target:
-            # A tall object: the palm, wider than the fingers, is level with it and must
-            # come down behind it too (it then pushes first, as the facts note).
-            centre, palm = self.motion.collision.local["panda_hand"]
-            reach = (palm[1] + abs(centre[1])) if mode[1] else (palm[0] + abs(centre[0]))
-            back = max(back, est.extent_along(d) + reach + 0.005)
-        return est.xy - d * back
-
     def _approach(self, robot: Robot, est: pc.ObjectEstimate, d: np.ndarray, z: float,
                   scene: ConstraintScene, rng: np.random.Generator, mode: tuple[bool, bool]
                   ) -> tuple[np.ndarray, np.ndarray]:
         """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
         m = self.motion
-        start = self._start_xy(est, d, mode)
-        high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
         q_now = np.asarray(robot.joint_positions(), dtype=float)
+        start, _ = self.start_pose(est, d, mode, rng, q_now)
+        high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
         T_low = pusher_pose(start, z, d, *mode)
         last: PlanningError | None = None
         for lift in (high - z, 0.5 * (high - z), 0.03):  # lower if the arm cannot reach
@@ -340,7 +393,7 @@ class Push:
                 q_high = m.ik(T_high, q_now, rng, "above the push start")
                 down = m.line(q_high, T_low, rng, "descent to the push start")
                 m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
-                m.clear(self._object_scene(est), [q_high, *down], 0.0,
+                m.clear(self.object_scene(est), [q_high, *down], 0.0,
                         "descent onto the object")
                 break
             except PlanningError as err:
@@ -355,27 +408,11 @@ class Push:
             raise PlanningError(res.message)
         return np.asarray(robot.joint_positions(), dtype=float), T_low
 
-    def _object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
-        """The pushed object's points as small cubes: the descent must miss it."""
+    def object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
+        """The pushed object's points as small cubes: the descent must miss it (its points
+        only: the arm may stand right behind it, which a footprint box would forbid)."""
         pts = pc.clean(est.points, 0.004)
         return ConstraintScene.from_cubes(pts[pts[:, 2] > est.bottom + 0.003], 0.001)
-
-    def _backoff(self, robot: Robot, hand: np.ndarray, est: pc.ObjectEstimate,
-                 scene: ConstraintScene, rng: np.random.Generator) -> None:
-        """Re-position, part 1: back off along the last push, then up over the object."""
-        m = self.motion
-        q = np.asarray(robot.joint_positions(), dtype=float)
-        back = translate(hand, np.append(-_unit(est.xy - hand[:2, 3]) * self.cfg.backoff,
-                                         0.0))
-        up = translate(back, [0.0, 0.0, max(0.0, est.top + self.cfg.lift
-                                            + self.grasp_cfg.finger_below_target
-                                            - back[2, 3])])
-        w1 = m.line(q, back, rng, "back off")
-        w2 = m.line(w1[-1], up, rng, "lift over")
-        m.clear(scene, [q, *w1, *w2], 0.0, "re-position")
-        ok, msg = m.move(robot, [*w1, *w2], self.grasp_cfg.approach_speed, "re-position")
-        if not ok:
-            raise PlanningError(f"re-position: {msg}")
 
     def _mpc(self, est: pc.ObjectEstimate, target: np.ndarray, goal: np.ndarray | None,
              d_goal: np.ndarray, step: float) -> list[np.ndarray]:
@@ -403,8 +440,8 @@ class Push:
         q = np.asarray(robot.joint_positions(), dtype=float)
         T = m.pose(q)
         try:
-            away = -_unit(est.xy - T[:2, 3]) * 0.015
-            back = translate(T, [away[0], away[1], 0.06])
+            away = -_unit(est.xy - T[:2, 3]) * self.cfg.backoff
+            back = translate(T, [away[0], away[1], self.cfg.lift])
             w = m.line(q, back, rng, "leave")
             m.clear(scene, [q, *w], 0.0, "leave")
             ok, _ = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")

@@ -6,6 +6,12 @@ messages and whose actions go to the actor's ExecuteDecision action, publishing 
 on /coordinator/decision. Every wait has a timeout; a failure is an answer with a message.
 /rearrange runs in its own callback group on a multi-threaded executor, so the long call never
 blocks the clients and subscriptions it depends on.
+
+Goals the cell must not or cannot work on are refused before anything moves: an object of the
+goal image outside the workspace, or an ungraspable object whose goal is on another level
+(checked on the first observation, when current and goal objects are matched). A decision's
+header carries the stamp of the camera frame it was taken on (the ROS convention for derived
+data), so a recorded decision names its frame and a bag replay can feed the same one.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import threading
 import time
 
+import cv2
 import numpy as np
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient
@@ -25,15 +32,39 @@ from coordinator_node.episode import (
     Scene,
     SceneObject,
     StepDecision,
+    infeasible_moves,
+    match_objects,
     run_episode,
 )
-from coordinator_node.goal_input import GoalInputError, goal_request_images
+from coordinator_node.goal_input import (
+    GoalInputError,
+    goal_outside_workspace,
+    goal_request_images,
+)
 from coordinator_node.policy import LearnedPolicy
 from rearrange_common import config
 from rearrange_common.node_main import spin_node
+from rearrange_common.schema import ConfigError
 from rearrange_interfaces.action import ExecuteDecision
 from rearrange_interfaces.msg import Decision, ObjectObservation, Observation
 from rearrange_interfaces.srv import ObserveGoal, Rearrange
+
+TOP_SLICE_M = 0.015
+
+
+def footprint_width(points) -> float:
+    """Least width (m) of an object seen from above: the smallest side of the rectangle
+    (cv2.minAreaRect, so a rotated box is not taken for a wider one) around its points within
+    TOP_SLICE_M of its highest one. Only the top: pixels on a depth edge back-project between
+    the object and what lies behind it and smear the lower points along the view ray (a 3.8
+    cm box on a shelf edge spans 7 cm there); a top narrower than the body (a bottle) gives
+    a smaller width, which only ever makes an object count as graspable. 0 if too few."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    top = pts[pts[:, 2] >= pts[:, 2].max() - TOP_SLICE_M] if len(pts) else pts
+    if len(top) < 3:
+        return 0.0
+    _, (w, h), _ = cv2.minAreaRect(np.ascontiguousarray(top[:, :2]))
+    return float(min(w, h))
 
 
 def scene_from_msg(msg: Observation) -> Scene:
@@ -41,7 +72,8 @@ def scene_from_msg(msg: Observation) -> Scene:
         return np.array([p.x, p.y, p.z], dtype=float)
 
     objects = [SceneObject(o.id, np.asarray(o.shape_code, dtype=np.float32), vec(o.centroid),
-                           np.asarray(o.match_features, dtype=np.float32), int(o.pixel_count))
+                           np.asarray(o.match_features, dtype=np.float32), int(o.pixel_count),
+                           footprint_width(o.points))
                for o in msg.objects]
     constraints = [(np.asarray(c.shape_code, dtype=np.float32), vec(c.centroid))
                    for c in msg.constraints]
@@ -49,29 +81,40 @@ def scene_from_msg(msg: Observation) -> Scene:
     return Scene(objects, constraints, stamp)
 
 
-def decision_msg(d: StepDecision, stamp) -> Decision:
+def decision_msg(d: StepDecision, stamp=None) -> Decision:
     msg = Decision(step=d.step, object_id=d.object_id, action=d.action, p_o=float(d.p_o),
                    p_a=float(d.p_a), target=Point(x=float(d.target[0]), y=float(d.target[1]),
                                                   z=float(d.target[2])))
-    msg.header.stamp = stamp
+    if stamp is not None:
+        msg.header.stamp = stamp
     return msg
 
 
 class RosCell:
     """The episode loop's Cell over ROS: fresh perception observations in, actor actions out."""
 
-    def __init__(self, node: CoordinatorNode) -> None:
+    def __init__(self, node: CoordinatorNode, goal: Scene) -> None:
         self.node = node
+        self.goal = goal
         self.after = 0.0  # only observations stamped after this wall time count
+        self.checked = False  # the goal's feasibility is checked on the first observation
 
     def observe(self) -> Scene:
-        msg = self.node.wait_observation(self.after, self.node.cfg.node.observation_timeout_s)
+        timeout = self.node.timeouts["observation_timeout_s"]
+        msg = self.node.wait_observation(self.after, timeout)
         if msg is None:
-            raise EpisodeError(f"no observation from perception within "
-                               f"{self.node.cfg.node.observation_timeout_s:.0f} s "
+            raise EpisodeError(f"no observation from perception within {timeout:g} s "
                                "(camera or perception down?)")
         self.node.last_observation = msg
-        return scene_from_msg(msg)
+        scene = scene_from_msg(msg)
+        if not self.checked and len(scene.objects) == len(self.goal.objects):
+            self.checked = True
+            reasons = infeasible_moves(scene, self.goal, match_objects(scene.objects,
+                                                                       self.goal.objects),
+                                       self.node.max_grasp_width, self.node.level_step)
+            if reasons:
+                raise EpisodeError("infeasible goal: " + "; ".join(reasons))
+        return scene
 
     def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult:
         result = self.node.execute(decision, goal)
@@ -89,11 +132,34 @@ class CoordinatorNode(Node):
         self.declare_parameter("actor_timeout_s", self.cfg.node.actor_timeout_s)
         self.declare_parameter("observation_timeout_s", self.cfg.node.observation_timeout_s)
         self.declare_parameter("goal_timeout_s", self.cfg.node.goal_timeout_s)
+        # A perceived location is within ~1 cm of the truth; a goal further outside is refused.
+        self.declare_parameter("workspace_margin_m", 0.03)
+        # Height change of an object's goal that means another level (shelf boards, pantry
+        # levels and bin floors differ by >= 5 cm; perceived heights by ~1 cm).
+        self.declare_parameter("level_step_m", 0.03)
+        # How often a running decision checks that the actor is still on the graph.
+        self.declare_parameter("actor_check_s", 0.5)
         arch = self.get_parameter("arch").value
         weights = self.get_parameter("weights").value or None
-        self.policy = LearnedPolicy(arch, weights, self.cfg)
+        try:
+            self.policy = LearnedPolicy(arch, weights, self.cfg)
+        except RuntimeError as err:  # torch: the saved tensors do not fit the configured net
+            first = str(err).strip().splitlines()[0]
+            raise ConfigError(f"the {arch} weights ({weights or 'shipped'}) do not fit the "
+                              f"network of config/coordinator.yaml ({first}): retrain them or "
+                              "pass -p weights:=PATH") from None
         self.timeouts = {k: float(self.get_parameter(k).value) for k in (
             "actor_timeout_s", "observation_timeout_s", "goal_timeout_s")}
+        self.workspace_margin = float(self.get_parameter("workspace_margin_m").value)
+        self.level_step = float(self.get_parameter("level_step_m").value)
+        self.actor_check_s = float(self.get_parameter("actor_check_s").value)
+        gripper = config.cell().gripper
+        # objects.is_graspable's limit, plus the error of a perceived width (~1 cm): only an
+        # object that is certainly too wide makes a goal infeasible.
+        self.declare_parameter("grasp_width_tolerance_m", 0.01)
+        self.max_grasp_width = gripper.usable_width - gripper.grasp_margin + float(
+            self.get_parameter("grasp_width_tolerance_m").value)
+        self.base_frame = config.cell().robot.base_frame
         self._obs_lock = threading.Condition()
         self._latest: tuple[float, Observation] | None = None
         self.last_observation: Observation | None = None
@@ -146,24 +212,49 @@ class CoordinatorNode(Node):
             raise EpisodeError(f"perception did not answer the goal request within {timeout} s")
         if not reply.success:
             raise EpisodeError(f"goal image rejected: {reply.message}")
-        return scene_from_msg(reply.observation)
+        goal = scene_from_msg(reply.observation)
+        outside = goal_outside_workspace({o.id: o.z for o in goal.objects},
+                                         self.workspace_margin)
+        if outside:
+            raise EpisodeError("goal outside the workspace: " + "; ".join(outside))
+        return goal
+
+    def decision_header(self, msg: Decision) -> Decision:
+        """Stamp ``msg`` with the camera frame it was decided on, in the target's frame."""
+        if self.last_observation is not None:
+            msg.header.stamp = self.last_observation.header.stamp
+        msg.header.frame_id = self.base_frame
+        return msg
+
+    def _wait_result(self, future, timeout: float) -> tuple[object | None, str]:
+        """The actor's result, or None and why: its timeout ran out, or the actor left the
+        graph (a crashed actor never answers; waiting the whole timeout would hide it)."""
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        deadline = time.monotonic() + timeout
+        while not done.wait(min(self.actor_check_s, max(0.0, deadline - time.monotonic()))):
+            if time.monotonic() >= deadline:
+                return None, f"fatal: the actor did not finish within {timeout:g} s"
+            if not self.actor.server_is_ready():
+                return None, "fatal: the actor went away while executing the decision"
+        return future.result(), ""
 
     def execute(self, decision: StepDecision, goal: SceneObject) -> ActResult:
         timeout = self.timeouts["actor_timeout_s"]
         if not self.actor.wait_for_server(timeout_sec=min(timeout, 5.0)):
             return ActResult(False, "fatal: the actor is not available")
         goal_msg = ExecuteDecision.Goal()
-        goal_msg.decision = decision_msg(decision, self.get_clock().now().to_msg())
+        goal_msg.decision = self.decision_header(decision_msg(decision, None))
         if self.last_observation is not None:
             goal_msg.observation = self.last_observation
         goal_msg.goal = ObjectObservation(id=goal.id, centroid=goal_msg.decision.target)
         handle = self._wait(self.actor.send_goal_async(goal_msg), 5.0)
         if handle is None or not handle.accepted:
             return ActResult(False, "fatal: the actor did not accept the decision")
-        result = self._wait(handle.get_result_async(), timeout)
+        result, why = self._wait_result(handle.get_result_async(), timeout)
         if result is None:
             handle.cancel_goal_async()
-            return ActResult(False, f"fatal: the actor did not finish within {timeout:.0f} s")
+            return ActResult(False, why)
         return ActResult(result.result.success, result.result.message)
 
     # ---- /rearrange -------------------------------------------------------------------------
@@ -173,11 +264,11 @@ class CoordinatorNode(Node):
             return response
         try:
             goal = self.observe_goal(request)
-            cell = RosCell(self)
+            cell = RosCell(self, goal)
             cell.after = time.time()
 
             def publish(d: StepDecision) -> None:
-                msg = decision_msg(d, self.get_clock().now().to_msg())
+                msg = self.decision_header(decision_msg(d, None))
                 self.decision_pub.publish(msg)
                 response.decisions.append(msg)
                 self.get_logger().info(f"step {d.step}: {d.action} {d.object_id} "

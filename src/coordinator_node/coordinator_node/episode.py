@@ -40,6 +40,7 @@ class SceneObject:
     z: np.ndarray  # (3,) location in the robot base frame
     match: np.ndarray  # (10,) Siamese embedding
     pixels: int = 0
+    width: float = 0.0  # least horizontal width of the visible footprint (m); 0 = unknown
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,12 @@ class Cell(Protocol):
 class Policy(Protocol):
     def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
                movable: np.ndarray) -> tuple[int, bool, float, float]:
-        """(current index, push?, p_o, p_a)."""
+        """(current index, push?, p_o, p_a).
+
+        A policy may also define ``target_for(scene, goal, correspondence, index)`` returning
+        where the chosen object is to go (a buffer spot, say), or None for its matched goal;
+        the loop calls it right after ``choose``. Without it the target is the matched goal.
+        """
         ...
 
 
@@ -114,6 +120,31 @@ def perceived_errors(scene: Scene, goal: Scene, corr: np.ndarray) -> np.ndarray:
         if j >= 0:
             errors[i] = float(np.linalg.norm(scene.objects[i].z - goal.objects[j].z))
     return errors
+
+
+def infeasible_moves(scene: Scene, goal: Scene, corr: np.ndarray, max_grasp_width: float,
+                     level_step: float) -> list[str]:
+    """Why the goal cannot be reached, one reason per object (empty if nothing is seen).
+
+    The one infeasibility the perceived scene shows for certain: an object too wide for the
+    gripper (its least footprint width above ``max_grasp_width``) whose goal is on another
+    level (its height changes by more than ``level_step``). It cannot be picked, and a push
+    cannot lift it onto a shelf or down from one, so every step spent on it is wasted; the
+    expert (sim_bridge.expert) rules such tasks out the same way. Objects of unknown width
+    (0) are never declared infeasible.
+    """
+    reasons = []
+    for i, j in enumerate(corr):
+        if j < 0:
+            continue
+        obj, target = scene.objects[i], goal.objects[int(j)]
+        dz = float(target.z[2] - obj.z[2])
+        if obj.width > max_grasp_width and abs(dz) > level_step:
+            reasons.append(f"{obj.id} is {obj.width * 100:.1f} cm wide, more than the gripper "
+                           f"grasps ({max_grasp_width * 100:.1f} cm), and its goal is "
+                           f"{abs(dz) * 100:.0f} cm {'higher' if dz > 0 else 'lower'}, on "
+                           "another level: it can be neither picked nor pushed there")
+    return reasons
 
 
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
@@ -168,8 +199,13 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         times.append(time.perf_counter() - t0)
         obj = scene.objects[index]
         target = goal.objects[corr[index]]
-        decision = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a,
-                                np.asarray(target.z, dtype=float))
+        aim = np.asarray(target.z, dtype=float)
+        target_for = getattr(policy, "target_for", None)
+        if target_for is not None:  # e.g. a baseline clearing an occupied goal to free space
+            chosen = target_for(scene, goal, corr, index)
+            if chosen is not None:
+                aim = np.asarray(chosen, dtype=float)
+        decision = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
         decisions.append(decision)
         cost += costs.push if push else costs.pick_place
         if on_decision is not None:
@@ -181,5 +217,6 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             failed_goals.clear()
         else:
             failed_goals.add(int(corr[index]))
-    return finish(False, f"step limit reached ({limit} steps = 2N) with objects still away "
-                  f"from their goals", scene, corr)
+    budget = f"{limit} steps = 2N" if max_steps <= 0 else f"{limit} steps, as asked"
+    return finish(False, f"step limit reached ({budget}) with objects still away from their "
+                  "goals", scene, corr)

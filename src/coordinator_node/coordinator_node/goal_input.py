@@ -3,7 +3,8 @@
 A request carries the goal colour + depth images (and optionally their camera info), or a
 path to a goal file: an .npz with ``color`` (H x W x 3 uint8 RGB) and ``depth`` (H x W, uint16
 millimetres or float metres), optionally ``K`` (3 x 3). Deep checks of the pixels (encodings,
-sizes, empty or invalid depth) are perception's; this only assembles the messages.
+sizes, empty or invalid depth) are perception's; this assembles the messages and checks that
+the goal perception returns is one the Panda can work on (every object in the workspace).
 """
 
 from __future__ import annotations
@@ -59,3 +60,27 @@ def goal_request_images(request):
     if info.width == 0:
         info = camera_info_msg(cell_camera_info())
     return request.goal_color, request.goal_depth, info
+
+
+def goal_outside_workspace(locations: dict[str, np.ndarray], margin: float = 0.03,
+                           workspace: config.Workspace | None = None) -> list[str]:
+    """Why goal objects cannot be goals: one reason per object outside the workspace box
+    (grown by ``margin`` for the perceived location's error) or beyond the Panda's reach.
+
+    Perception looks for objects a little beyond the workspace (so a misplaced object is
+    still seen), which means a goal image may show an object where the arm must not go;
+    refusing the goal up front is the only safe answer, before any motion is planned.
+    """
+    ws = workspace or config.cell().workspace
+    reasons = []
+    for oid, z in locations.items():
+        z = np.asarray(z, dtype=float)
+        out = [f"{axis} {z[k]:.3f} m not in [{lo:.2f}, {hi:.2f}]"
+               for k, (axis, (lo, hi)) in enumerate((("x", ws.x), ("y", ws.y), ("z", ws.z)))
+               if not lo - margin <= z[k] <= hi + margin]
+        reach = float(np.hypot(z[0], z[1]))
+        if reach > ws.max_reach + margin:
+            out.append(f"{reach:.2f} m from the base, beyond the reach of {ws.max_reach:.2f} m")
+        if out:
+            reasons.append(f"{oid} at ({z[0]:.3f}, {z[1]:.3f}, {z[2]:.3f}): " + ", ".join(out))
+    return reasons

@@ -1,9 +1,14 @@
 """Labelled task graphs from the expert's dataset (sim_bridge.dataset), for training and scoring.
 
-Node features are made exactly as live: the perception package's shape encoder E_phi turns the
-stored 32^3 grids into 12-d codes, concatenated with the stored 3-D locations. Codes depend on
-the encoder weights, so the featurised graphs are cached per dataset group under
-DIR/features/<encoder digest>/, and recomputed when the encoder changes.
+Node features are made exactly as the running perception makes them, from the stored images:
+the constraint nodes come from the group's empty-scene depth through the same empty-scene
+model (``Perception.set_background``), and every object's grid, 3-D location and shape code
+from its depth pixels (the median-filtered frame, as live) through
+``perception_node.pipeline.object_geometry`` and E_phi. Only the instance masks are the
+simulator's (the dataset's ground truth; live segmentation agrees to a mean IoU of 0.97).
+Features depend on the encoder weights and on perception.yaml, so the featurised graphs are
+cached per dataset group under DIR/features/<digest of both>/, and recomputed when either
+changes.
 """
 
 from __future__ import annotations
@@ -18,11 +23,23 @@ from tqdm import tqdm
 
 from coordinator_node.graph import CURRENT, GraphInputs, attach_labels, build_graph
 
+FEATURES_VERSION = 2  # bump when the way features are computed from the images changes
+
 
 def encoder_digest() -> str:
     from perception_node.models import find_weights
 
     return hashlib.sha256(Path(find_weights("autoencoder")).read_bytes()).hexdigest()[:12]
+
+
+def features_digest() -> str:
+    """Encoder weights + perception.yaml + FEATURES_VERSION: what the cached features hang on."""
+    from rearrange_common.config import config_dir
+
+    h = hashlib.sha256(encoder_digest().encode())
+    h.update((Path(config_dir()) / "perception.yaml").read_bytes())
+    h.update(str(FEATURES_VERSION).encode())
+    return f"{encoder_digest()}-{h.hexdigest()[:8]}"
 
 
 def _encode(encoder, grids: np.ndarray, chunk: int = 128) -> np.ndarray:
@@ -36,24 +53,47 @@ def _encode(encoder, grids: np.ndarray, chunk: int = 128) -> np.ndarray:
     return np.concatenate(out).astype(np.float32)
 
 
-def _group_codes(group, encoder) -> dict[str, np.ndarray]:
-    from sim_bridge.dataset import unpack_voxels
+def group_features(group, perception) -> dict[str, np.ndarray]:
+    """Per image and object [code, z] (K, N, 15), and the constraint features (C, 15), as the
+    live perception computes them from the group's images (see the module docstring)."""
+    from perception_node.frames import CameraModel, check_depth
+    from perception_node.geometry import backproject, to_base
+    from perception_node.pipeline import object_geometry
+    from perception_node.segmentation import filter_depth
+    from sim_bridge.dataset import MASK_OBJECT0
 
-    vox = group["voxels"]  # (K, N, 4096) packed
-    k, n = vox.shape[:2]
-    codes = _encode(encoder, unpack_voxels(vox.reshape(k * n, -1))).reshape(k, n, -1)
-    c_codes = _encode(encoder, unpack_voxels(group["c_voxels"]))
-    return {"codes": codes, "c_codes": c_codes}
+    camera = CameraModel.from_config()
+    cfg = perception.cfg
+    perception.set_background([group.image(group.n_images)["depth"]])
+    constraints = perception.constraints
+    supports = [s for c in constraints for s in c.supports]
+    n = len(group.object_ids)
+    grids, locs = [], []
+    for k in range(group.n_images):
+        img = group.image(k)
+        depth = filter_depth(check_depth(img["depth"], camera, 0.0),
+                             cfg.segmentation.median_kernel)
+        for i in range(n):
+            pts, _ = backproject(depth, camera, img["mask"] == MASK_OBJECT0 + i)
+            if len(pts) < 3:  # hidden in this view (the sampler keeps objects visible)
+                raise ValueError(f"{group.path.name}: object {i} not visible in image {k}")
+            geom = object_geometry(to_base(pts, camera), supports, cfg)
+            grids.append(geom.voxels.occupancy)
+            locs.append(geom.centroid)
+    codes = _encode(perception.encoder, np.stack(grids))
+    objects = np.concatenate([codes, np.asarray(locs, np.float32)], axis=1)
+    cons = (np.stack([np.concatenate([c.shape_code, c.centroid]) for c in constraints])
+            if constraints else np.zeros((0, objects.shape[1])))
+    return {"objects": objects.reshape(group.n_images, n, -1).astype(np.float32),
+            "constraints": cons.astype(np.float32)}
 
 
-def group_graphs(group, codes: dict[str, np.ndarray]) -> list[HeteroData]:
+def group_graphs(group, features: dict[str, np.ndarray]) -> list[HeteroData]:
     """One labelled graph per pair of a dataset group (correspondence: identity)."""
-    loc, c_loc = group["location"], group["c_location"]
-    cons = np.concatenate([codes["c_codes"], c_loc], axis=1)
+    objects, cons = features["objects"], features["constraints"]
     graphs = []
     for p, (a, b) in enumerate(group["pair"]):
-        cur = np.concatenate([codes["codes"][a], loc[a]], axis=1)
-        goal = np.concatenate([codes["codes"][b], loc[b]], axis=1)
+        cur, goal = objects[a], objects[b]
         data = build_graph(GraphInputs(cur, goal, cons, np.arange(len(cur))))
         data[CURRENT].pixels = torch.as_tensor(group["pixels"][a].astype(np.int64))
         attach_labels(data, group["select"][p], group["push"][p])
@@ -67,13 +107,13 @@ def group_graphs(group, codes: dict[str, np.ndarray]) -> list[HeteroData]:
 def load_graphs(root: str | Path, limit_groups: int | None = None,
                 progress: bool = True) -> list[HeteroData]:
     """Every pair of the dataset under ``root`` as a labelled graph (cached features)."""
-    from perception_node.pipeline import load_encoder
+    from perception_node.pipeline import Perception
     from sim_bridge.dataset import Dataset
 
     ds = Dataset(root)
-    cache = Path(root) / "features" / encoder_digest()
+    cache = Path(root) / "features" / features_digest()
     cache.mkdir(parents=True, exist_ok=True)
-    encoder = None
+    perception = None
     graphs: list[HeteroData] = []
     paths = ds.paths[:limit_groups] if limit_groups else ds.paths
     for i, path in enumerate(tqdm(paths, desc="graphs", disable=not progress)):
@@ -81,9 +121,9 @@ def load_graphs(root: str | Path, limit_groups: int | None = None,
         if cached.is_file() and cached.stat().st_mtime >= path.stat().st_mtime:
             graphs.extend(torch.load(cached, weights_only=False))
             continue
-        encoder = encoder or load_encoder()
+        perception = perception or Perception(threads=None)
         group = ds.group(i)
-        made = group_graphs(group, _group_codes(group, encoder))
+        made = group_graphs(group, group_features(group, perception))
         group.close()
         torch.save(made, cached)
         graphs.extend(made)

@@ -1,11 +1,21 @@
 """The coordinator networks: HetGNN (ours) and the learned baselines GNN and NeRP+Push.
 
-HetGNN (paper Sec. IV-C): one GATConv message function per edge type (PyG HeteroConv), three
-attention layers, two MLP heads on the current nodes: object selection p_o (trained with a
-Huber loss against 1 for an optimal first object) and action p_a (push probability, BCE).
-GNN: the same graph with its types erased (one homogeneous GAT). NeRP+Push: a k-GNN
-(GraphConv, Morris et al.) over object centres only, pick-place always except that objects
-whose mask is larger than a threshold are pushed.
+HetGNN (paper Sec. IV-C): one graph-attention message function per edge type (PyG
+HeteroConv), three attention layers, two MLP heads on the current nodes: object selection p_o
+(trained with a Huber loss against 1 for an optimal first object) and action p_a (push
+probability, BCE). GNN: the same graph with its types erased (one homogeneous GAT). NeRP+Push:
+a k-GNN (GraphConv, Morris et al.) over object centres only, pick-place always except that
+objects whose mask is larger than a threshold are pushed.
+
+Two measured choices beyond the paper's text (docs/coordinator.md):
+- Inputs are standardised (``InputNorm``, statistics of the training graphs kept in the
+  weights): the shape codes span tens of units while locations span decimetres, and
+  unscaled, the location signal (what the choice of object depends on) is lost.
+- The attention is GATv2 (``model.conv: gatv2``, Brody et al. 2022), not the original GAT:
+  GAT's attention ranks neighbours the same way for every receiving node ("static"), so a
+  current object cannot attend to *the* object standing on its goal; validation
+  object-selection accuracy on 60 groups was 0.90 with GAT and 0.98 with GATv2. Both
+  graph baselines use the same convolution, so the comparison stays fair.
 """
 
 from __future__ import annotations
@@ -15,12 +25,42 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 from torch_geometric.data import HeteroData
-from torch_geometric.nn import GATConv, GraphConv, HeteroConv
+from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
-from coordinator_node.graph import CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
+from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
+from coordinator_node.hetero_attention import fused_hetero_gatv2, supports_fusion
 from rearrange_common import config
 
 ARCHS = ("hetgnn", "gnn", "nerp")
+CONVS = {"gat": GATConv, "gatv2": GATv2Conv}
+
+
+class InputNorm(nn.Module):
+    """Per-feature standardisation of the node features, one set of statistics for object
+    nodes (current and goal share a feature space) and one for constraints; fitted once on
+    the training graphs and saved with the weights (buffers)."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        for name in ("obj_mean", "con_mean"):
+            self.register_buffer(name, torch.zeros(dim))
+        for name in ("obj_std", "con_std"):
+            self.register_buffer(name, torch.ones(dim))
+
+    @torch.no_grad()
+    def fit(self, graphs) -> None:
+        obj = torch.cat([torch.cat([g[CURRENT].x, g[GOAL].x]) for g in graphs])
+        con = torch.cat([g[CONSTRAINT].x for g in graphs])
+        self.obj_mean.copy_(obj.mean(0))
+        self.obj_std.copy_(obj.std(0).clamp_min(1e-4))
+        if len(con) > 1:
+            self.con_mean.copy_(con.mean(0))
+            self.con_std.copy_(con.std(0).clamp_min(1e-4))
+
+    def forward(self, x: torch.Tensor, node_type: str) -> torch.Tensor:
+        if node_type == CONSTRAINT:
+            return (x - self.con_mean) / self.con_std
+        return (x - self.obj_mean) / self.obj_std
 
 
 def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
@@ -36,21 +76,29 @@ class HetGNN(nn.Module):
         h = cfg.hidden
         if h % cfg.heads:
             raise ValueError(f"hidden {h} must be divisible by heads {cfg.heads}")
+        conv = CONVS[cfg.conv]
+        self.norm = InputNorm(in_dim)
         self.embed = nn.ModuleDict({t: nn.Linear(in_dim, h) for t in NODE_TYPES})
+        # Only the current nodes' final embeddings reach the heads, so the last layer keeps
+        # just the message functions into current nodes (same outputs, fewer calls).
+        self.layer_edges = [[et for et in EDGE_TYPES
+                             if layer < cfg.layers - 1 or et[2] == CURRENT]
+                            for layer in range(cfg.layers)]
         self.convs = nn.ModuleList(
             HeteroConv({
-                et: GATConv(h if et[0] == et[2] else (h, h), h // cfg.heads, heads=cfg.heads,
-                            add_self_loops=et[0] == et[2], dropout=cfg.dropout)
-                for et in EDGE_TYPES}, aggr="sum")
-            for _ in range(cfg.layers))
+                et: conv(h if et[0] == et[2] else (h, h), h // cfg.heads, heads=cfg.heads,
+                         add_self_loops=et[0] == et[2], dropout=cfg.dropout)
+                for et in types}, aggr="sum")
+            for types in self.layer_edges)
+        self.fused = all(supports_fusion(c) for c in self.convs)
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
-        x = {t: nn.functional.elu(self.embed[t](data[t].x)) for t in NODE_TYPES}
-        edges = {et: data[et].edge_index for et in EDGE_TYPES}
-        for conv in self.convs:
-            out = conv(x, edges)
+        x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
+        for conv, types in zip(self.convs, self.layer_edges, strict=True):
+            edges = {et: data[et].edge_index for et in types}
+            out = fused_hetero_gatv2(conv, types, x, edges) if self.fused else conv(x, edges)
             x = {t: x[t] + nn.functional.elu(out[t]) if t in out else x[t] for t in NODE_TYPES}
         cur = x[CURRENT]
         return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
@@ -62,14 +110,23 @@ class HomogeneousGNN(nn.Module):
     def __init__(self, in_dim: int, cfg: config.CoordinatorModel) -> None:
         super().__init__()
         h = cfg.hidden
+        self.norm = InputNorm(in_dim)
         self.embed = nn.Linear(in_dim, h)
-        self.convs = nn.ModuleList(GATConv(h, h // cfg.heads, heads=cfg.heads,
-                                           dropout=cfg.dropout) for _ in range(cfg.layers))
+        self.convs = nn.ModuleList(CONVS[cfg.conv](h, h // cfg.heads, heads=cfg.heads,
+                                                   dropout=cfg.dropout)
+                                   for _ in range(cfg.layers))
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
-        homo = data.to_homogeneous(node_attrs=["x"], add_node_type=True, add_edge_type=False)
+        # Types are erased, but each node is scaled by its own kind's statistics first.
+        normed = HeteroData()
+        for t in NODE_TYPES:
+            normed[t].x = self.norm(data[t].x, t)
+        for et in EDGE_TYPES:
+            normed[et].edge_index = data[et].edge_index
+        homo = normed.to_homogeneous(node_attrs=["x"], add_node_type=True,
+                                     add_edge_type=False)
         x = nn.functional.elu(self.embed(homo.x))
         for conv in self.convs:
             x = x + nn.functional.elu(conv(x, homo.edge_index))
@@ -81,12 +138,13 @@ class NerpPush(nn.Module):
     """NeRP-style k-GNN object selector over object centres; the action is a mask-size rule."""
 
     def __init__(self, cfg: config.CoordinatorModel, nerp: config.NerpBaseline,
-                 location_dim: int = 3) -> None:
+                 in_dim: int, location_dim: int = 3) -> None:
         super().__init__()
         h = cfg.hidden
         self.k = nerp.k_neighbours
         self.push_mask_pixels = nerp.push_mask_pixels
         self.location_dim = location_dim
+        self.norm = InputNorm(in_dim)
         self.embed = nn.Linear(location_dim + 1, h)  # centre + current/goal flag
         self.convs = nn.ModuleList(GraphConv(h, h) for _ in range(cfg.layers))
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
@@ -94,7 +152,7 @@ class NerpPush(nn.Module):
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
         cur, goal = data[CURRENT], data[GOAL]
         loc = -self.location_dim
-        pos = torch.cat([cur.x[:, loc:], goal.x[:, loc:]])
+        pos = torch.cat([self.norm(cur.x, CURRENT)[:, loc:], self.norm(goal.x, GOAL)[:, loc:]])
         flag = torch.cat([torch.ones(len(cur.x), 1), torch.zeros(len(goal.x), 1)])
         batch = torch.cat([_batch_of(cur, len(cur.x)), _batch_of(goal, len(goal.x))])
         edges = _knn_edges(pos, batch, self.k)
@@ -143,7 +201,7 @@ def make_model(arch: str, cfg: config.CoordinatorConfig | None = None) -> nn.Mod
     if arch == "gnn":
         return HomogeneousGNN(in_dim, cfg.model)
     if arch == "nerp":
-        return NerpPush(cfg.model, cfg.nerp, cfg.graph.location_dim)
+        return NerpPush(cfg.model, cfg.nerp, in_dim, cfg.graph.location_dim)
     raise ValueError(f"unknown arch {arch!r} (known: {', '.join(ARCHS)})")
 
 

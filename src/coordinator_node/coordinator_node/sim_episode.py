@@ -45,6 +45,7 @@ class InProcessCell:
         self.grasp_policy = grasp_policy
         self.loaded = None
         self.last = None  # the perception Observation behind the last Scene
+        self.goal_observation = None  # the perception Observation of the goal image
         self.actions: list[dict] = []
 
     # ---- task set-up (the operator's part) --------------------------------------------------
@@ -59,8 +60,8 @@ class InProcessCell:
         empty = render_empty(self.world, self.camera, self.loaded, "goal")
         self.perception.set_background([empty.depth])
         goal_frame = self.camera.render(self.world.client)
-        goal = scene_from_observation(self.perception.observe(goal_frame.color,
-                                                              goal_frame.depth))
+        self.goal_observation = self.perception.observe(goal_frame.color, goal_frame.depth)
+        goal = scene_from_observation(self.goal_observation)
         set_state(self.world, task, self.loaded, "start")
         self.actions.clear()
         return goal
@@ -107,6 +108,15 @@ class InProcessCell:
         from sim_bridge.tasks import object_errors
 
         return object_errors(self.world, self.loaded.task, self.loaded)
+
+    def true_poses(self) -> dict[str, tuple[float, ...]]:
+        """Each object's pose [x, y, z, qx, qy, qz, qw] now, from the simulator: only for the
+        baselines the paper gives full state (model, expert)."""
+        import pybullet as p
+
+        return {oid: tuple(float(v) for part in p.getBasePositionAndOrientation(
+                    body, physicsClientId=self.world.client) for v in part)
+                for oid, body in self.loaded.items()}
 
 
 @dataclass

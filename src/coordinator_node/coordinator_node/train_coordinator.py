@@ -17,7 +17,12 @@ from pathlib import Path
 
 import torch
 
-from coordinator_node.graph_data import encoder_digest, load_graphs, split_by_group
+from coordinator_node.graph_data import (
+    encoder_digest,
+    features_digest,
+    load_graphs,
+    split_by_group,
+)
 from coordinator_node.models import ARCHS, make_model
 from coordinator_node.policy import SOURCE_MODELS, models_dir
 from coordinator_node.training import evaluate, train
@@ -65,7 +70,8 @@ def main(argv: list[str] | None = None) -> dict:
         torch.save({"model": model.state_dict(), "arch": arch}, out)
         card = {
             "arch": arch, "weights": out.name, "data": str(args.data),
-            "encoder": encoder_digest(), "groups_used": args.groups or "all",
+            "encoder": encoder_digest(), "features": features_digest(),
+            "groups_used": args.groups or "all",
             "train_graphs": len(train_g), "val_graphs": len(val_g),
             "seed": cfg.train.seed, "epochs_run": result.epochs_run,
             "best_epoch": result.best_epoch, "train_seconds": round(time.monotonic() - t0, 1),

@@ -498,6 +498,8 @@ class ActorPush:
     backoff: float = bounded(0.0, 0.2)
     lift: float = bounded(0.0, 0.3)
     start_gap: float = bounded(0.0, 0.1)
+    start_step: float = bounded(0.0, 0.05, lo_open=True)
+    max_start_back: float = bounded(0.0, 0.3)
     pusher_half_thickness: float = bounded(0.0, 0.05, lo_open=True)
     pusher_half_width: float = bounded(0.0, 0.05, lo_open=True)
     min_tip_clearance: float = bounded(0.0, 0.05)
@@ -508,6 +510,10 @@ class ActorPush:
     mpc_angles_deg: tuple[float, ...] = bounded(-90.0, 90.0)
     voxel: float = bounded(0.0, 0.1, lo_open=True)
     min_visible_fraction: float = bounded(0.0, 1.0)
+    track_iterations: int = bounded(1, 200)
+    track_gate: float = bounded(0.0, 0.1, lo_open=True)
+    track_max_residual: float = bounded(0.0, 0.05, lo_open=True)
+    self_filter_margin: float = bounded(0.0, 0.05)
     max_distance_from_base: float = bounded(0.1, 1.0)
 
 
@@ -744,6 +750,11 @@ class CoordinatorModel:
     layers: int = bounded(1, 16)
     head_hidden: int = bounded(1, 4096)
     dropout: float = bounded(0.0, 0.9)
+    conv: str = "gatv2"
+
+    def check(self, where: str) -> None:
+        if self.conv not in ("gat", "gatv2"):
+            raise ConfigError(f"{where}.conv: {self.conv!r} is not 'gat' or 'gatv2'")
 
 
 @dataclass(frozen=True)

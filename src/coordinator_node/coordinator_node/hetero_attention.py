@@ -1,0 +1,93 @@
+"""One HeteroConv layer of GATv2Conv message functions, computed in a single fused pass.
+
+PyG's HeteroConv calls one GATv2Conv per edge type; with 8 edge types and graphs of a few
+nodes, the ~0.15 ms of Python around each call is most of a decision's latency (about 5 ms of
+CPU for the three layers). This computes exactly the same function from the same modules'
+parameters with a handful of tensor operations over all edge types at once:
+
+    for edge type r = (s, ., d), edge j -> i:  x_l = W_l^r x_j,  x_r = W_r^r x_i
+    e_ij = att^r . LeakyReLU(x_l + x_r),  alpha = softmax over the edges into i of type r
+    out_d[i] = sum over r into d of ( sum_j alpha_ij x_l[j] + bias^r )
+
+with the self loops GATv2Conv adds where source and destination types match. The HeteroConv
+module stays the owner of the weights (the saved state dict is PyG's), and
+``tests/coordinator_node`` checks this pass against HeteroConv's own forward.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+from torch.nn import functional
+from torch_geometric.nn import GATv2Conv, HeteroConv
+from torch_geometric.utils import scatter, softmax
+
+EdgeType = tuple[str, str, str]
+
+
+def supports_fusion(conv: HeteroConv) -> bool:
+    """True when every message function is a plain GATv2Conv this pass reproduces."""
+    return all(isinstance(c, GATv2Conv) and c.concat and not c.share_weights
+               and c.lin_edge is None and c.res is None and c.bias is not None
+               for c in conv.convs.values())
+
+
+def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
+                       edge_index: dict[EdgeType, Tensor]) -> dict[str, Tensor]:
+    """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs."""
+    mods = [conv.convs[et] for et in edge_types]
+    heads, chans = mods[0].heads, mods[0].out_channels
+    width = heads * chans
+    # One matmul per node type for every projection it takes part in (as source: W_l,
+    # as destination: W_r), then each relation's slice of it.
+    wanted: dict[str, list[tuple[int, str]]] = {}
+    for r, (src, _, dst) in enumerate(edge_types):
+        wanted.setdefault(src, []).append((r, "l"))
+        wanted.setdefault(dst, []).append((r, "r"))
+    proj: dict[tuple[int, str], Tensor] = {}
+    for node_type, uses in wanted.items():
+        lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
+        weight = torch.cat([lin.weight for lin in lins])
+        bias = torch.cat([lin.bias for lin in lins])
+        y = functional.linear(x[node_type], weight, bias)
+        for k, key in enumerate(uses):
+            proj[key] = y[:, k * width:(k + 1) * width]
+    # Stack the relations: rows of XL are (relation, source node), rows of XR are
+    # (relation, destination node), so one softmax over XR rows is per relation and node.
+    xl, xr, src_idx, dst_idx, rel_idx, row_node, row_rel = [], [], [], [], [], [], []
+    dst_types = list(dict.fromkeys(et[2] for et in edge_types))
+    node_offset, total = {}, 0
+    for t in dst_types:
+        node_offset[t], total = total, total + x[t].size(0)
+    off_l = off_r = 0
+    for r, et in enumerate(edge_types):
+        src, _, dst = et
+        a, b = proj[(r, "l")], proj[(r, "r")]
+        ei = edge_index[et]
+        if src == dst and mods[r].add_self_loops:
+            n = min(a.size(0), b.size(0))
+            loops = torch.arange(n, device=ei.device)
+            keep = ei[0] != ei[1]
+            ei = torch.cat([ei[:, keep], torch.stack([loops, loops])], dim=1)
+        xl.append(a)
+        xr.append(b)
+        src_idx.append(ei[0] + off_l)
+        dst_idx.append(ei[1] + off_r)
+        rel_idx.append(torch.full((ei.size(1),), r, dtype=torch.long, device=ei.device))
+        row_node.append(torch.arange(b.size(0), device=ei.device) + node_offset[dst])
+        row_rel.append(torch.full((b.size(0),), r, dtype=torch.long, device=ei.device))
+        off_l += a.size(0)
+        off_r += b.size(0)
+    XL = torch.cat(xl).view(-1, heads, chans)
+    XR = torch.cat(xr).view(-1, heads, chans)
+    j, i, rel = torch.cat(src_idx), torch.cat(dst_idx), torch.cat(rel_idx)
+    att = torch.cat([m.att for m in mods])  # (R, H, C)
+    slope = mods[0].negative_slope
+    e = (functional.leaky_relu(XL[j] + XR[i], slope) * att[rel]).sum(dim=-1)
+    alpha = softmax(e, i, num_nodes=XR.size(0))
+    alpha = functional.dropout(alpha, p=mods[0].dropout, training=conv.training)
+    rows = scatter(XL[j] * alpha.unsqueeze(-1), i, dim=0, dim_size=XR.size(0), reduce="sum")
+    bias = torch.stack([m.bias for m in mods])  # (R, H*C)
+    rows = rows.reshape(-1, width) + bias[torch.cat(row_rel)]
+    nodes = scatter(rows, torch.cat(row_node), dim=0, dim_size=total, reduce="sum")
+    return {t: nodes[node_offset[t]:node_offset[t] + x[t].size(0)] for t in dst_types}

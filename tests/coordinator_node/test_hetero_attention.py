@@ -1,0 +1,71 @@
+"""The fused HeteroConv pass computes exactly what PyG's HeteroConv of GATv2Convs computes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch_geometric.loader import DataLoader
+
+from coordinator_node.graph import GraphInputs, build_graph
+from coordinator_node.models import HetGNN, make_model
+
+
+def _graphs(rng: np.random.Generator):
+    sizes = [(7, 3), (4, 0), (1, 2), (5, 1)]  # no constraints, and a lone object
+    return [build_graph(GraphInputs(rng.normal(size=(n, 15)), rng.normal(size=(n, 15)),
+                                    rng.normal(size=(c, 15)), rng.permutation(n)))
+            for n, c in sizes]
+
+
+def _both(model: HetGNN, data):
+    model.fused = True
+    fused = model(data)
+    model.fused = False
+    reference = model(data)
+    model.fused = True
+    return fused, reference
+
+
+def test_fused_pass_equals_heteroconv():
+    torch.manual_seed(0)
+    model = make_model("hetgnn").eval()
+    assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
+    graphs = _graphs(np.random.default_rng(0))
+    batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
+    with torch.no_grad():
+        # weights that make every attention coefficient matter
+        for conv in model.convs:
+            for c in conv.convs.values():
+                c.att.normal_(0, 1.0)
+        for data in [*graphs, batch]:
+            (po_f, pa_f), (po_r, pa_r) = _both(model, data)
+            assert torch.allclose(po_f, po_r, atol=1e-5)
+            assert torch.allclose(pa_f, pa_r, atol=1e-5)
+
+
+def test_fused_pass_gradients_equal_heteroconv():
+    torch.manual_seed(1)
+    model = make_model("hetgnn").train()
+    data = next(iter(DataLoader(_graphs(np.random.default_rng(1)), batch_size=4)))
+    grads = []
+    for fused in (True, False):
+        model.zero_grad()
+        model.fused = fused
+        p_o, p_a = model(data)
+        (p_o.square().sum() + p_a.sum()).backward()
+        grads.append([p.grad.clone() for p in model.parameters() if p.grad is not None])
+    assert len(grads[0]) == len(grads[1])
+    for a, b in zip(*grads, strict=True):
+        assert torch.allclose(a, b, atol=1e-5)
+
+
+@pytest.mark.parametrize("conv", ["gat"])
+def test_other_convolutions_use_heteroconv(conv):
+    import dataclasses
+
+    from rearrange_common import config
+
+    cfg = config.coordinator()
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, conv=conv))
+    assert not make_model("hetgnn", cfg).fused
