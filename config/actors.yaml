@@ -22,8 +22,10 @@ trajectory:
 collision:
   link_padding: 0.004        # robot link boxes grown by this (contact margin for the sim)
   check_step_rad: 0.03       # joint-space resolution of trajectory collision checks
-  heightmap_cell: 0.005      # constraint point cloud -> columns of this footprint (edges grow by < 1 cell)
+  heightmap_cell: 0.005      # constraint point cloud -> columns of this footprint ...
   heightmap_min_points: 2    # points a cell needs to count (drops isolated noise)
+  heightmap_top_band: 0.006  # ... each column spans only the points this close to its cell's top ...
+  heightmap_edge_pad: 0.002  # ... grown by this (about a pixel's footprint), within the cell
   floor_depth: 0.05          # the table slab reaches this far below its top
   support_step: 0.006        # height change along a push path that counts as a discontinuity
 
@@ -46,6 +48,9 @@ grasp:
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
   open_margin: 0.01          # open this much wider than the object on each side
   completion: extrude        # shape completion: extrude (rims down to the support) | mirror (+ reflection) | none
+  rank_tilt_penalty: 0.1    # GSP ranking: score minus this x tilt / max_tilt ... (grasp data: lifted and
+  rank_centre_penalty: 0.05 # ... held 98 % top-down vs 71 % at 35 deg; 93 % within 5 mm of the centre vs 67 %
+                            # beyond 5 cm) minus this x the grasp's horizontal offset / the footprint's half-diagonal
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)
@@ -66,6 +71,7 @@ push:
   pusher_half_width: 0.018      # ... and across it
   min_tip_clearance: 0.01    # fingertips this far above the support when pushing low objects
   palm_clearance: 0.006      # palm bottom this far above the object's top where possible
+  tall_pitch_deg: 35.0       # where the palm would touch the object: tip the hand forward this much (fingertips lead; > 26 deg clears the palm), else upright
   goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
   max_pushes: 10             # straight pushes (each re-planned from a fresh observation; a re-position ends one)
   max_segments: 60           # segments over all pushes

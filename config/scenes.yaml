@@ -75,3 +75,7 @@ sampler:                    # sim_bridge.sampler: random tasks the way the paper
   min_visible_pixels: 150   # at the camera's full resolution, in both start and goal
   visibility_scale: 0.5     # the visibility check renders at this fraction of the resolution
   min_displacement: 0.04    # a start this close to its goal is redrawn (> tau: not solved)
+  task_reach: 0.65          # sample_task (benchmark, demo, evaluations) keeps every object
+                            # this close to the base: the pusher is reliable within ~0.65 m
+                            # (facts: a wide box flipped at 0.70 m); dataset groups use
+                            # cell.yaml workspace.max_reach, as their labels were made with it

@@ -108,3 +108,33 @@ def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     chosen = [d.object_id for d in result.decisions]
     assert chosen[:3] == ["o0", "o1", "o0"] and "o2" in chosen
     assert not result.success and result.steps == 6
+
+
+class MergingCell(DirectMoveCell):
+    """Test double: after the first action, o1 and o2 are seen as one object for two
+    observations (touching, segmented as one), then apart again."""
+
+    def __init__(self, objects):
+        super().__init__(objects)
+        self.hidden_for = 0
+
+    def execute(self, decision, scene, goal):
+        if not self.executed:
+            self.hidden_for = 2
+        return super().execute(decision, scene, goal)
+
+    def observe(self):
+        objs = list(self.objects.values())
+        if self.hidden_for > 0:
+            self.hidden_for -= 1
+            objs = [o for o in objs if o.id != "o2"]
+        return Scene(objs)
+
+
+def test_a_temporary_merge_does_not_end_the_episode():
+    rng = np.random.default_rng(5)
+    goal = Scene(_objects(rng, 4, 0.0))
+    start = [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects]
+    result = run_episode(goal, MergingCell(start), FirstMovable(), observe_retries=0)
+    assert result.success, result.message
+    assert result.steps == 4

@@ -345,6 +345,8 @@ class ConstraintScene:
             np.maximum.at(height, (ij[:, 0], ij[:, 1]), pts[:, 2])
             height[count < min_points] = np.nan
             grid = (height, cell, origin)
+            lo, hi = _top_bounds(pts, ij, shape, height, cfg.heightmap_top_band,
+                                 cfg.heightmap_edge_pad, cell, origin)
             raised = np.isfinite(height) & (height > top + 0.003)
             bottom = top - cfg.floor_depth if floor is None else floor
             for i in range(shape[0]):
@@ -358,11 +360,12 @@ class ConstraintScene:
                             and abs(height[i, k + 1] - h) < 0.004:
                         k += 1
                     zmax = float(height[i, j:k + 1].max())
-                    x0, y0 = (origin[0] + i) * cell, (origin[1] + j) * cell
-                    y1 = (origin[1] + k + 1) * cell
-                    boxes.append(yaw_box(f"{name}_{i}_{j}", (x0 + cell / 2, (y0 + y1) / 2,
+                    x0 = float(lo[i, j:k + 1, 0].min())
+                    x1 = float(hi[i, j:k + 1, 0].max())
+                    y0, y1 = float(lo[i, j, 1]), float(hi[i, k, 1])
+                    boxes.append(yaw_box(f"{name}_{i}_{j}", ((x0 + x1) / 2, (y0 + y1) / 2,
                                                              (bottom + zmax) / 2),
-                                         (cell / 2, (y1 - y0) / 2, (zmax - bottom) / 2)))
+                                         ((x1 - x0) / 2, (y1 - y0) / 2, (zmax - bottom) / 2)))
                     j = k + 1
         scene = cls(boxes, top)
         scene._grid = grid
@@ -456,6 +459,28 @@ class ConstraintScene:
         theirs = next((names[i] for i in ids if i in names), "?")
         ours = next((self.named.names[i] for i in ids if i in self.named.names), "?")
         return f"{theirs} hits {ours}"
+
+
+def _top_bounds(pts: np.ndarray, ij: np.ndarray, shape: np.ndarray, height: np.ndarray,
+                band: float, pad: float, cell: float, origin: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the (x, y) bounds of the points within ``band`` of the cell's top, grown by
+    ``pad`` and kept inside the cell: a column then ends where the constraint's top face was
+    seen, not at the cell's border (a wall's edge would otherwise grow by up to a cell).
+    Points lower in the cell (the floor beside a wall, its side face) are below the column
+    top and, for box-shaped constraints, beside its face. (shape + (2,)) arrays."""
+    top = height[ij[:, 0], ij[:, 1]]
+    near = np.isfinite(top) & (pts[:, 2] >= top - band)
+    lo = np.full((*shape, 2), np.inf)
+    hi = np.full((*shape, 2), -np.inf)
+    for a in (0, 1):
+        np.minimum.at(lo[..., a], (ij[near, 0], ij[near, 1]), pts[near, a])
+        np.maximum.at(hi[..., a], (ij[near, 0], ij[near, 1]), pts[near, a])
+    gi, gj = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    corner = np.stack([(origin[0] + gi) * cell, (origin[1] + gj) * cell], axis=-1)
+    lo = np.clip(lo - pad, corner, corner + cell)
+    hi = np.clip(hi + pad, corner, corner + cell)
+    return lo, hi
 
 
 def _table_slab(top: float, depth: float) -> Box:

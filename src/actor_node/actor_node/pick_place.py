@@ -54,8 +54,10 @@ class ActionResult:
 
 
 def support_under(scene: ConstraintScene, est: pc.ObjectEstimate) -> float:
-    """The support height under an observed object: the constraint height just outside its
-    footprint closest below its lowest point (the camera rarely sees the very bottom)."""
+    """The support height under an observed object: of the constraint heights just outside
+    its footprint up to 1 cm above its lowest point (the camera rarely sees the very bottom;
+    depth noise), the one nearest that point. Not the highest: a round object's rectangle
+    corners reach over a neighbouring bin floor or board that it does not stand on."""
     ring = []
     for grow in (0.01, 0.02):
         grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
@@ -64,7 +66,9 @@ def support_under(scene: ConstraintScene, est: pc.ObjectEstimate) -> float:
         ring.append(np.concatenate([c, (c + np.roll(c, 1, axis=0)) / 2]))
     heights = scene.known_heights(np.concatenate(ring))
     below = heights[heights <= est.bottom + 0.01]
-    return float(below.max()) if len(below) else float(est.bottom)
+    if not len(below):
+        return float(est.bottom)
+    return float(below[np.argmin(np.abs(below - est.bottom))])
 
 
 def footprint_grid(est: pc.ObjectEstimate, xy: np.ndarray, n: int = 5) -> np.ndarray:
@@ -114,7 +118,20 @@ class PickPlace:
                           for c in cands]) if cands else np.zeros((0,))
         scores = self.gsp.score(grids)
         scored = [c.with_score(s) for c, s in zip(cands, scores, strict=True)]
-        return sorted(scored, key=lambda c: -c.score)
+        return sorted(scored, key=lambda c: -self.rank_value(c, est))
+
+    def rank_value(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate) -> float:
+        """The GSP's probability less a prior for how the object sits in the hand: the GSP
+        saturates (many candidates score > 0.99) and its label tolerates a 2 cm slide, while
+        a tilted or off-centre grasp turns the object in the hand as the fingers close, so
+        the placement misses by as much; among near-equal scores, the upright and centred
+        grasp wins (``grasp.rank_tilt_penalty``, ``grasp.rank_centre_penalty``)."""
+        cfg = self.cfg
+        tilt = cand.tilt / max(math.radians(cfg.max_tilt_deg), 1e-9)
+        offset = float(np.linalg.norm(cand.position[:2] - est.xy)) \
+            / max(float(np.hypot(*est.half)), 1e-9)
+        return cand.score - cfg.rank_tilt_penalty * tilt \
+            - cfg.rank_centre_penalty * min(offset, 1.0)
 
     # ---- planning ---------------------------------------------------------------------------
     def plan(self, points: np.ndarray, target: np.ndarray, scene: ConstraintScene,

@@ -43,23 +43,30 @@ from rearrange_common import config
 MODES = ((False, False), (True, False), (False, True), (True, True))
 """Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
 (hand x along the push), the same turned by pi, then the narrow face forward (hand y along
-the push), whose hand is 7 cm instead of 21 cm wide across the path: for pushes along walls."""
+the push), whose hand is 7 cm instead of 21 cm wide across the path: for pushes along walls.
+Where the palm would touch the object (a tall one), the wide-face modes pitched by
+``push.tall_pitch_deg`` come first (``Push.modes``)."""
 
 
 def pusher_pose(xy: np.ndarray, z: float, direction: np.ndarray, flip: bool = False,
-                turn: bool = False) -> np.ndarray:
+                turn: bool = False, pitch: float = 0.0) -> np.ndarray:
     """Grasp-frame pose pointing down with hand x (``turn``: hand y) along the push;
-    ``flip`` turns the hand by pi (the closed fingers are symmetric)."""
+    ``flip`` turns the hand by pi (the closed fingers are symmetric); ``pitch`` (rad, hand x
+    along the push only) tips the approach axis forward so that the fingertips lead and the
+    palm, 2 cm thicker than the fingers along the push, stays behind them."""
     d = np.array([direction[0], direction[1], 0.0])
     d /= np.linalg.norm(d)
     zaxis = np.array([0.0, 0.0, -1.0])
+    if pitch and not turn:
+        zaxis = math.cos(pitch) * zaxis + math.sin(pitch) * d
     forward = -d if flip else d
     if turn:
         y = forward
         x = np.cross(y, zaxis)
     else:
-        x = forward
-        y = np.cross(zaxis, x)
+        y = np.cross(zaxis, forward)
+        y /= np.linalg.norm(y)
+        x = np.cross(y, zaxis)
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = x, y, zaxis
     T[:3, 3] = [xy[0], xy[1], z]
@@ -145,13 +152,13 @@ class Push:
 
     def choose_mode(self, est: pc.ObjectEstimate, target: np.ndarray,
                     scene: ConstraintScene, rng: np.random.Generator, q_seed=None
-                    ) -> tuple[tuple[bool, bool] | None, str]:
+                    ) -> tuple[tuple[bool, bool, float] | None, str]:
         """The first pusher mode that reaches the path's start, middle and end without
         touching a constraint: (mode, "") or (None, why not)."""
         d = _unit(target - est.xy)
         z = self.push_height(est, d)
         reasons = []
-        for mode in MODES:
+        for mode in self.modes(est, d):
             try:
                 start, _ = self.start_pose(est, d, mode, rng, q_seed)
             except PlanningError as err:
@@ -176,6 +183,19 @@ class Push:
             reasons.append(why)
         return None, "; ".join(dict.fromkeys(reasons))
 
+    def modes(self, est: pc.ObjectEstimate, direction: np.ndarray
+              ) -> list[tuple[bool, bool, float]]:
+        """Pusher modes (flip, turn, pitch) to try, in order: where the palm would touch
+        the object at the push height, the wide-face modes pitched so that the fingertips
+        lead come first (the palm's contact, 5 cm up, tips a box across its narrow side:
+        friction x contact height against its half depth, facts), then the upright ones."""
+        plain = [(*m, 0.0) for m in MODES]
+        pitch = math.radians(self.cfg.tall_pitch_deg)
+        z = self.push_height(est, direction)
+        if pitch <= 0.0 or est.top <= z + self.grasp_cfg.palm_above_target:
+            return plain
+        return [(*m, pitch) for m in MODES if not m[1]] + plain
+
     def push_height(self, est: pc.ObjectEstimate, direction: np.ndarray) -> float:
         """Grasp-frame height: mid-height, fingertips above the support, and, where it does
         not push an object above its tipping height, high enough for the palm to clear it.
@@ -196,10 +216,12 @@ class Push:
         return z
 
     def start_pose(self, est: pc.ObjectEstimate, d: np.ndarray,
-                   mode: tuple[bool, bool] = (False, False),
-                   rng: np.random.Generator | None = None, q_seed=None
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """Where the pusher (grasp frame) starts, and the arm there: (xy, q).
+                   mode: tuple = (False, False),
+                   rng: np.random.Generator | None = None, q_seed=None,
+                   beyond: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pusher (grasp frame) starts, and the arm there: (xy, q); only starts
+        more than ``beyond`` behind the object's centre (a retry when the descent to the
+        nearer one touched the object).
 
         Behind the object by the start gap beyond its points' extent along the push and the
         pusher's own half thickness (wider when turned); then, in ``start_step`` steps up
@@ -214,6 +236,8 @@ class Push:
         obj = self.object_scene(est)
         why = "no IK solution"
         for extra in np.arange(0.0, c.max_start_back + 1e-9, c.start_step):
+            if back + extra <= beyond:
+                continue
             xy = est.xy - d * (back + extra)
             res = self.motion.kin.ik(se3(pusher_pose(xy, z, d, *mode)), seed=q_seed, rng=rng)
             if not res.success:
@@ -371,35 +395,53 @@ class Push:
             return predicted
         return fit if residual <= c.track_max_residual else predicted
 
-    def _mode(self, est, target, scene, rng, robot) -> tuple[bool, bool]:
+    def _mode(self, est, target, scene, rng, robot) -> tuple[bool, bool, float]:
         mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
         if mode is None:
             raise PlanningError(f"no pusher pose fits: {reason}")
         return mode
 
     def _approach(self, robot: Robot, est: pc.ObjectEstimate, d: np.ndarray, z: float,
-                  scene: ConstraintScene, rng: np.random.Generator, mode: tuple[bool, bool]
+                  scene: ConstraintScene, rng: np.random.Generator, mode: tuple
                   ) -> tuple[np.ndarray, np.ndarray]:
         """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
         m = self.motion
         q_now = np.asarray(robot.joint_positions(), dtype=float)
-        start, _ = self.start_pose(est, d, mode, rng, q_now)
         high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
-        T_low = pusher_pose(start, z, d, *mode)
-        last: PlanningError | None = None
-        for lift in (high - z, 0.5 * (high - z), 0.03):  # lower if the arm cannot reach
+        beyond, touched = -math.inf, None
+        while True:  # further back while the arm's descent would touch the object
             try:
-                T_high = translate(T_low, [0.0, 0.0, max(0.0, lift)])
-                q_high = m.ik(T_high, q_now, rng, "above the push start")
-                down = m.line(q_high, T_low, rng, "descent to the push start")
-                m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
-                m.clear(self.object_scene(est), [q_high, *down], 0.0,
-                        "descent onto the object")
+                start, _ = self.start_pose(est, d, mode, rng, q_now, beyond)
+            except PlanningError:
+                if touched is None:
+                    raise
+                raise touched from None
+            T_low = pusher_pose(start, z, d, *mode)
+            plan, last, touches = None, None, False
+            for lift in (high - z, 0.5 * (high - z), 0.03):  # lower if the arm cannot reach
+                try:
+                    T_high = translate(T_low, [0.0, 0.0, max(0.0, lift)])
+                    q_high = m.ik(T_high, q_now, rng, "above the push start")
+                    down = m.line(q_high, T_low, rng, "descent to the push start")
+                    m.clear(scene, [q_now, q_high, *down], 0.0, "approach to the push")
+                except PlanningError as err:
+                    last = err
+                    continue
+                try:
+                    m.clear(self.object_scene(est), [q_high, *down], 0.0,
+                            "descent onto the object")
+                except PlanningError as err:
+                    last, touches = err, True
+                    continue
+                plan = q_high, down
                 break
-            except PlanningError as err:
-                last = err
-        else:
-            raise last
+            if plan is not None:
+                break
+            if not touches:
+                raise last
+            touched = last
+            beyond = float(np.linalg.norm(est.xy - start)) + self.cfg.start_step / 2.0
+        q_high, down = plan
         steps = [Step("gripper_move", "approach", width=0.0),
                  Step("move", "approach", [q_high]),
                  Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]

@@ -177,20 +177,25 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if len(scene.objects) == n:
                 break
             scene = cell.observe()
-        if len(scene.objects) != n:
-            corr = match_objects(scene.objects, goal.objects)
-            return finish(False, f"the scene shows {len(scene.objects)} objects but the goal "
-                          f"{n}: the goal and the scene disagree", scene, corr)
         corr = match_objects(scene.objects, goal.objects)
+        disagree = (f"the scene shows {len(scene.objects)} objects but the goal {n}: the goal "
+                    "and the scene disagree")
+        # Before the first action a count mismatch means a wrong goal; later it is usually
+        # two objects pushed into touching, seen as one, which acting on the matched
+        # objects can undo: go on with those, but never declare success on it.
+        if len(scene.objects) != n and step == 0:
+            return finish(False, disagree, scene, corr)
         errors = perceived_errors(scene, goal, corr)
-        if (errors < tau).all():
+        if len(scene.objects) == n and (errors < tau).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
                           f"{len(decisions)} steps", scene, corr)
         if step == limit:
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
-        movable = errors >= tau
+        movable = (errors >= tau) & (corr >= 0)
+        if not movable.any():
+            return finish(False, disagree, scene, corr)
         retry = movable & ~np.isin(corr, list(failed_goals))
         if retry.any():
             movable = retry

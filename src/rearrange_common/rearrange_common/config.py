@@ -360,6 +360,7 @@ class SamplerConfig:
     min_visible_pixels: int = bounded(0, 1000000)
     visibility_scale: float = bounded(0.05, 1.0)
     min_displacement: float = bounded(0.0, 1.0)
+    task_reach: float = bounded(0.1, 0.855)
 
 
 @dataclass(frozen=True)
@@ -456,6 +457,8 @@ class ActorCollision:
     check_step_rad: float = bounded(0.0, 0.5, lo_open=True)
     heightmap_cell: float = bounded(0.0, 0.1, lo_open=True)
     heightmap_min_points: int = bounded(1, 1000)
+    heightmap_top_band: float = bounded(0.0, 0.1)
+    heightmap_edge_pad: float = bounded(0.0, 0.1)
     floor_depth: float = bounded(0.0, 1.0, lo_open=True)
     support_step: float = bounded(0.0, 0.1, lo_open=True)
 
@@ -480,6 +483,8 @@ class ActorGrasp:
     grasp_epsilon: float = bounded(0.0, 0.08)
     open_margin: float = bounded(0.0, 0.08)
     completion: str = bounded(choices=("mirror", "extrude", "none"))
+    rank_tilt_penalty: float = bounded(0.0, 1.0)
+    rank_centre_penalty: float = bounded(0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -504,6 +509,7 @@ class ActorPush:
     pusher_half_width: float = bounded(0.0, 0.05, lo_open=True)
     min_tip_clearance: float = bounded(0.0, 0.05)
     palm_clearance: float = bounded(0.0, 0.05)
+    tall_pitch_deg: float = bounded(0.0, 60.0)
     goal_tolerance: float = bounded(0.0, 0.1, lo_open=True)
     max_pushes: int = bounded(1, 100)
     max_segments: int = bounded(1, 10000)

@@ -75,7 +75,9 @@ class _Sampler:
     """State of one sample_task call: the private client, its scene and object bodies."""
 
     def __init__(self, scene: scenes.SceneInstance, specs: list[ob.ObjectSpec],
-                 rng: np.random.Generator, stats: SamplerStats) -> None:
+                 rng: np.random.Generator, stats: SamplerStats,
+                 reach: float | None = None) -> None:
+        """``reach``: how far from the base an object may be (default: the workspace's)."""
         self.cfg = config.scenes().sampler
         self.scene, self.specs, self.rng, self.stats = scene, specs, rng, stats
         self.client = scene.client
@@ -84,7 +86,7 @@ class _Sampler:
         self.graspable = [ob.is_graspable(s) for s in specs]
         areas = [abs(g2.area(ob.footprint(s))) for s in specs]
         self.order = sorted(range(len(specs)), key=lambda i: -areas[i])  # big ones first
-        self.reach = config.cell().workspace.max_reach
+        self.reach = reach if reach is not None else config.cell().workspace.max_reach
 
     def remove(self) -> None:
         for body in self.bodies:
@@ -222,7 +224,7 @@ def sample_task(scene: str, n_objects: int, object_set: str = "test", seed: int 
     client = make_client()
     try:
         instance = scenes.build_scene(client, scene, params=params)
-        sampler = _Sampler(instance, specs, rng, stats)
+        sampler = _Sampler(instance, specs, rng, stats, cfg.task_reach)
         failures = 0
         for _ in range(cfg.configuration_tries):
             if failures and failures % cfg.redraw_objects_after == 0:
@@ -230,7 +232,7 @@ def sample_task(scene: str, n_objects: int, object_set: str = "test", seed: int 
                 # the paper would re-initialise the trial, so draw new objects.
                 sampler.remove()
                 specs = ob.choose_objects(object_set, n_objects, rng)
-                sampler = _Sampler(instance, specs, rng, stats)
+                sampler = _Sampler(instance, specs, rng, stats, cfg.task_reach)
                 stats.objects_redrawn += 1
             stats.goal_tried += 1
             goal = sampler.configuration()
