@@ -25,7 +25,8 @@ decision:
   push_threshold: 0.5         # push if p_a > 0.5
 nerp:
   k_neighbours: 3             # k-GNN over object centres
-  push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place)
+  push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);
+                              # the starting value: train_coordinator fits it to the training data
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

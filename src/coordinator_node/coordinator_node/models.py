@@ -20,6 +20,7 @@ Two measured choices beyond the paper's text (docs/coordinator.md):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -84,12 +85,14 @@ class HetGNN(nn.Module):
         self.layer_edges = [[et for et in EDGE_TYPES
                              if layer < cfg.layers - 1 or et[2] == CURRENT]
                             for layer in range(cfg.layers)]
-        self.convs = nn.ModuleList(
-            HeteroConv({
-                et: conv(h if et[0] == et[2] else (h, h), h // cfg.heads, heads=cfg.heads,
-                         add_self_loops=et[0] == et[2], dropout=cfg.dropout)
-                for et in types}, aggr="sum")
-            for types in self.layer_edges)
+        with warnings.catch_warnings():  # PyG warns that the last layer skips goal and
+            warnings.filterwarnings("ignore", "There exist node types")  # constraint: wanted
+            self.convs = nn.ModuleList(
+                HeteroConv({
+                    et: conv(h if et[0] == et[2] else (h, h), h // cfg.heads, heads=cfg.heads,
+                             add_self_loops=et[0] == et[2], dropout=cfg.dropout)
+                    for et in types}, aggr="sum")
+                for types in self.layer_edges)
         self.fused = all(supports_fusion(c) for c in self.convs)
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
@@ -142,12 +145,36 @@ class NerpPush(nn.Module):
         super().__init__()
         h = cfg.hidden
         self.k = nerp.k_neighbours
-        self.push_mask_pixels = nerp.push_mask_pixels
+        # The mask-size rule's threshold: nerp.push_mask_pixels until fitted on the
+        # training graphs (``fit_push_threshold``), then saved with the weights.
+        self.register_buffer("push_mask_pixels", torch.tensor(float(nerp.push_mask_pixels)))
         self.location_dim = location_dim
         self.norm = InputNorm(in_dim)
         self.embed = nn.Linear(location_dim + 1, h)  # centre + current/goal flag
         self.convs = nn.ModuleList(GraphConv(h, h) for _ in range(cfg.layers))
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
+
+    @torch.no_grad()
+    def fit_push_threshold(self, graphs) -> float:
+        """The mask size above which to push that best reproduces the expert's actions on
+        the training graphs (objects not yet at their goal): the strongest version of the
+        rule, so the baseline is not weakened by a guessed number."""
+        pix, push = [], []
+        for g in graphs:
+            cur = g[CURRENT]
+            keep = ~cur.at_goal if hasattr(cur, "at_goal") else torch.ones(
+                cur.num_nodes, dtype=torch.bool)
+            pix.append(cur.pixels[keep].float())
+            push.append(cur.y_action[keep] > 0.5)
+        pix_all, push_all = torch.cat(pix), torch.cat(push)
+        candidates = torch.unique(pix_all)
+        best, best_acc = float(self.push_mask_pixels), -1.0
+        for t in torch.quantile(candidates, torch.linspace(0, 1, 201)).tolist():
+            acc = float(((pix_all > t) == push_all).float().mean())
+            if acc > best_acc:
+                best, best_acc = t, acc
+        self.push_mask_pixels.fill_(best)
+        return best
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
         cur, goal = data[CURRENT], data[GOAL]

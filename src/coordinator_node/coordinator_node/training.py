@@ -111,6 +111,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     torch.manual_seed(t.seed)
     if hasattr(model, "norm"):
         model.norm.fit(train_graphs)
+    if hasattr(model, "fit_push_threshold"):
+        model.fit_push_threshold(train_graphs)
     optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
     # Collating thousands of small graphs costs more than the network; batch them once (a
     # seeded shuffle) and shuffle the order of the batches every epoch.
