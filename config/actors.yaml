@@ -83,6 +83,7 @@ push:
   track_max_residual: 0.004  # ... a fit whose median distance exceeds this is not trusted
   self_filter_margin: 0.006  # observed points this close to the arm's link boxes are the arm's, not the object's
   max_distance_from_base: 0.65  # facts: a wide box flipped at 0.70 m
+  path_clearance: 0.005      # the swept footprint is grown by this for the path check (walls, columns)
 
 train:
   val_fraction: 0.15

@@ -26,6 +26,7 @@ setup(
             'bringup = coordinator_node.bringup:main',
             'benchmark = coordinator_node.benchmark:main',
             'demo = coordinator_node.demo:main',
+            'load_test = coordinator_node.load_test:main',
             'rearrange_client = coordinator_node.rearrange_client:main',
             'record_regression = coordinator_node.record_regression:main',
             'train_coordinator = coordinator_node.train_coordinator:main',

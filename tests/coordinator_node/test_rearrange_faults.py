@@ -25,6 +25,7 @@ from rclpy.action import ActionClient
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from coordinator_node.bad_requests import bad_requests, goal_request
 from coordinator_node.bringup import graph_nodes, running_graph
 from coordinator_node.coordinator_node import footprint_width
 from coordinator_node.demo import Probe
@@ -172,10 +173,6 @@ def test_goal_outside_workspace_names_axis_and_reach():
 
 
 # ---- against the running graph ---------------------------------------------------------------
-def goal_request(color: Image, depth: Image) -> Rearrange.Request:
-    return Rearrange.Request(goal_color=color, goal_depth=depth)
-
-
 def assert_refused(cell: Cell, case: str, request: Rearrange.Request, *expected: str) -> None:
     reply, seconds = cell.rearrange(request, ANSWER_S + 5.0)
     MESSAGES[case] = f"{reply.message} ({seconds:.1f} s)"
@@ -186,45 +183,13 @@ def assert_refused(cell: Cell, case: str, request: Rearrange.Request, *expected:
     assert reply.steps == 0 and not reply.decisions
 
 
-def _wrong_encoding(color: Image, depth: Image) -> Rearrange.Request:
-    grey = np.frombuffer(bytes(color.data), np.uint8).reshape(color.height, color.width, 3)
-    return goal_request(numpy_to_image(grey.mean(axis=2).astype(np.uint8), "mono8"), depth)
+CAMERA = config.cell().camera
+BAD = bad_requests(CAMERA.width, CAMERA.height)
 
 
-def _sizes_differ(color: Image, depth: Image) -> Rearrange.Request:
-    mm = np.frombuffer(bytes(depth.data), np.uint16).reshape(depth.height, depth.width)
-    return goal_request(color, numpy_to_image(mm[::2, ::2], "16UC1"))
-
-
-def _empty_color(color: Image, depth: Image) -> Rearrange.Request:
-    return goal_request(Image(encoding="rgb8"), depth)
-
-
-def _no_images(color: Image, depth: Image) -> Rearrange.Request:
-    return Rearrange.Request()
-
-
-def _zero_depth(color: Image, depth: Image) -> Rearrange.Request:
-    return goal_request(color, numpy_to_image(np.zeros((depth.height, depth.width), np.uint16),
-                                              "16UC1"))
-
-
-def _nan_depth(color: Image, depth: Image) -> Rearrange.Request:
-    nan = np.full((depth.height, depth.width), np.nan, np.float32)
-    return goal_request(color, numpy_to_image(nan, "32FC1"))
-
-
-@pytest.mark.parametrize("make, expected", [
-    (_wrong_encoding, ("goal image rejected", "encoding 'mono8'")),
-    (_sizes_differ, ("goal image rejected", "colour is 640x480 but depth is 320x240")),
-    (_empty_color, ("goal image rejected", "empty image (0x0)")),
-    (_no_images, ("no goal given",)),
-    (_zero_depth, ("goal image rejected", "every pixel is invalid")),
-    (_nan_depth, ("goal image rejected", "every pixel is invalid")),
-], ids=["wrong_encoding", "sizes_differ", "empty_image", "no_images", "zero_depth",
-        "nan_depth_32FC1"])
-def test_bad_goal_images_are_refused(cell, make, expected):
-    assert_refused(cell, make.__name__.strip("_"), make(*cell.goals["valid"]), *expected)
+@pytest.mark.parametrize("bad", BAD, ids=[b.name for b in BAD])
+def test_bad_goal_images_are_refused(cell, bad):
+    assert_refused(cell, bad.name, bad.make(*cell.goals["valid"]), *bad.expected)
 
 
 def test_goal_of_the_empty_scene(cell):

@@ -451,6 +451,29 @@ class ConstraintScene:
             return None
         return self._describe(data, named.names)
 
+    def collide_prism(self, name: str, polygon: np.ndarray, z0: float, z1: float
+                      ) -> str | None:
+        """'<name> hits <constraint>' if the vertical prism over a convex polygon (N, 2)
+        from ``z0`` to ``z1`` overlaps a constraint, else None (a swept footprint)."""
+        if not self.objects:
+            return None
+        poly = _convex_ccw(np.asarray(polygon, dtype=float))
+        n = len(poly)
+        verts = np.empty((2 * n, 3))
+        verts[:n, :2] = verts[n:, :2] = poly
+        verts[:n, 2], verts[n:, 2] = z0, max(z1, z0 + 1e-4)
+        faces = [n, *range(n - 1, -1, -1), n, *range(n, 2 * n)]
+        for k in range(n):
+            faces += [4, k, (k + 1) % n, n + (k + 1) % n, n + k]
+        geom = fcl.Convex(verts, n + 2, np.asarray(faces, dtype=np.int32))
+        obj = fcl.CollisionObject(geom, fcl.Transform())
+        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
+                                                              enable_contact=True))
+        self.manager.collide(obj, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        return self._describe(data, {id(geom): name})
+
     def _describe(self, data: fcl.CollisionData, names: dict[int, str]) -> str:
         if not data.result.contacts:
             return "collision"
@@ -481,6 +504,18 @@ def _top_bounds(pts: np.ndarray, ij: np.ndarray, shape: np.ndarray, height: np.n
     lo = np.clip(lo - pad, corner, corner + cell)
     hi = np.clip(hi + pad, corner, corner + cell)
     return lo, hi
+
+
+def _convex_ccw(xy: np.ndarray) -> np.ndarray:
+    """The counter-clockwise convex hull of planar points (a thin box for degenerate
+    sets)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return xy[ConvexHull(xy).vertices]  # 2-D hulls come counter-clockwise
+    except (QhullError, ValueError):
+        lo, hi = xy.min(axis=0) - 5e-4, xy.max(axis=0) + 5e-4
+        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
 
 
 def _table_slab(top: float, depth: float) -> Box:

@@ -5,9 +5,9 @@ loop on the MSE between the object's voxels and its goal.
 The path check refuses what a push cannot do, with the reason: the object's footprint swept
 to the goal must stay on one level (no step up onto a shelf, no drop over its edge: the
 height map under it changes by more than ``collision.support_step``) and must not cut a
-wall or bin side (an FCL box swept along the path, above the support, against the
-constraints); the goal must be within ``push.max_distance_from_base`` (facts: a wide box
-flipped beyond it).
+wall or bin side (the footprint's convex hull swept to the goal, an FCL prism above the
+support, against the constraints); the goal must be within ``push.max_distance_from_base``
+(facts: a wide box flipped beyond it).
 
 The loop (settings from shared/reference/pybullet-panda-facts.md): the pusher stands
 ``start_gap`` behind the object's points along the push (further, in ``start_step`` steps,
@@ -33,7 +33,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import pointcloud as pc
-from actor_node.collision import ConstraintScene, yaw_box
+from actor_node.collision import ConstraintScene
 from actor_node.motion import Motion, Progress, Step, se3, translate
 from actor_node.pick_place import ActionResult, footprint_grid, support_under
 from actor_node.robot import Observe, Robot
@@ -105,7 +105,6 @@ class Push:
                     "keeps objects upright")
         start = est.xy
         length = float(np.linalg.norm(target - start))
-        d = _unit(target - start)
         z0 = est.bottom
         offsets = self.footprint(est)
         for s in np.linspace(0.0, 1.0, max(2, int(length / 0.01) + 1)):
@@ -125,15 +124,26 @@ class Push:
                 k = int(np.argmin(h))
                 return (f"path crosses a height discontinuity: the support drops "
                         f"{100 * (z0 - h[k]):.1f} cm at {np.round(under[k], 3)} (a shelf edge)")
-        along, across = est.extent_along(d), est.extent_along(np.array([-d[1], d[0]]))
-        z_lo, z_hi = z0 + self.step_tol, est.top + 0.01
-        swept = yaw_box("swept footprint", (*(start + target) / 2.0, (z_lo + z_hi) / 2.0),
-                        (length / 2.0 + along, across, max(z_hi - z_lo, 0.004) / 2.0),
-                        math.atan2(d[1], d[0]))
-        hit = scene.collide_box(swept)
+        hit = scene.collide_prism("swept footprint", self.swept(est, target),
+                                  z0 + self.step_tol, est.top + 0.01)
         if hit:
             return f"path blocked: {hit}"
         return None
+
+    def swept(self, est: pc.ObjectEstimate, target: np.ndarray) -> np.ndarray:
+        """The footprint's outline swept from the object to ``target`` (the convex hull of
+        both, as the expert sweeps it), grown by ``push.path_clearance``: (N, 2) points. A
+        box along the path would reach past a footprint turned to it by up to its corners
+        (3 cm for a tray pushed at 8 degrees to its side) into a wall it never meets."""
+        outline = est.xy + self.footprint(est)
+        moved = outline + (np.asarray(target, dtype=float)[:2] - est.xy)
+        pts = np.concatenate([outline, moved])
+        r = self.cfg.path_clearance
+        if r > 0.0:
+            a = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+            ring = r / math.cos(math.pi / 8) * np.column_stack([np.cos(a), np.sin(a)])
+            pts = (pts[:, None, :] + ring[None]).reshape(-1, 2)
+        return pts
 
     @staticmethod
     def footprint(est: pc.ObjectEstimate) -> np.ndarray:
@@ -155,14 +165,24 @@ class Push:
                     ) -> tuple[tuple[bool, bool, float] | None, str]:
         """The first pusher mode that reaches the path's start, middle and end without
         touching a constraint: (mode, "") or (None, why not)."""
+        reasons = []
+        for mode, why in self.fitting_modes(est, target, scene, rng, q_seed):
+            if why is None:
+                return mode, ""
+            reasons.append(why)
+        return None, "; ".join(dict.fromkeys(reasons))
+
+    def fitting_modes(self, est: pc.ObjectEstimate, target: np.ndarray,
+                      scene: ConstraintScene, rng: np.random.Generator, q_seed=None):
+        """(mode, None) for each pusher mode, in order, that reaches the path's start,
+        middle and end without touching a constraint, (mode, why not) for the others."""
         d = _unit(target - est.xy)
         z = self.push_height(est, d)
-        reasons = []
         for mode in self.modes(est, d):
             try:
                 start, _ = self.start_pose(est, d, mode, rng, q_seed)
             except PlanningError as err:
-                reasons.append(str(err))
+                yield mode, str(err)
                 continue
             back = est.xy - start
             why = None
@@ -178,10 +198,7 @@ class Push:
                     why = f"{hit} at the path's {what}"
                     break
                 q = res.q
-            if why is None:
-                return mode, ""
-            reasons.append(why)
-        return None, "; ".join(dict.fromkeys(reasons))
+            yield mode, why
 
     def modes(self, est: pc.ObjectEstimate, direction: np.ndarray
               ) -> list[tuple[bool, bool, float]]:
@@ -340,8 +357,8 @@ class Push:
         m, c = self.motion, self.cfg
         d = _unit(target - est.xy)
         z = self.push_height(est, d)
-        mode = self._mode(est, target, scene, rng, robot)
-        q, hand = self._approach(robot, est, d, z, scene, rng, mode)
+        mode, plan = self._plan_approach(robot, est, target, scene, rng)
+        q, hand = self._run_approach(robot, plan)
         model, used = est, 0
         total = max(1e-6, float(np.linalg.norm(target - est.xy)))
         while used < budget:
@@ -395,18 +412,40 @@ class Push:
             return predicted
         return fit if residual <= c.track_max_residual else predicted
 
-    def _mode(self, est, target, scene, rng, robot) -> tuple[bool, bool, float]:
-        mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
-        if mode is None:
-            raise PlanningError(f"no pusher pose fits: {reason}")
-        return mode
-
-    def _approach(self, robot: Robot, est: pc.ObjectEstimate, d: np.ndarray, z: float,
-                  scene: ConstraintScene, rng: np.random.Generator, mode: tuple
-                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
-        m = self.motion
+    def _plan_approach(self, robot: Robot, est: pc.ObjectEstimate, target: np.ndarray,
+                       scene: ConstraintScene, rng: np.random.Generator):
+        """(mode, approach plan) for the first fitting pusher mode whose approach plans
+        (the way down to a pitched hand's start may be out of reach where an upright
+        one's is not); PlanningError with the reasons if none."""
+        d = _unit(target - est.xy)
+        z = self.push_height(est, d)
+        reasons = []
         q_now = np.asarray(robot.joint_positions(), dtype=float)
+        for mode, why in self.fitting_modes(est, target, scene, rng, q_now):
+            if why is None:
+                try:
+                    return mode, self._approach(q_now, est, d, z, scene, rng, mode)
+                except PlanningError as err:
+                    why = str(err)
+            reasons.append(why)
+        raise PlanningError("no pusher pose fits: " + "; ".join(dict.fromkeys(reasons)))
+
+    def _run_approach(self, robot: Robot, plan) -> tuple[np.ndarray, np.ndarray]:
+        """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
+        q_high, down, T_low = plan
+        steps = [Step("gripper_move", "approach", width=0.0),
+                 Step("move", "approach", [q_high]),
+                 Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]
+        res = self.motion.execute(robot, steps)
+        if not res.success:
+            raise PlanningError(res.message)
+        return np.asarray(robot.joint_positions(), dtype=float), T_low
+
+    def _approach(self, q_now: np.ndarray, est: pc.ObjectEstimate, d: np.ndarray, z: float,
+                  scene: ConstraintScene, rng: np.random.Generator, mode: tuple
+                  ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+        """The way above the pusher start and down to it: (q above, descent, pusher pose)."""
+        m = self.motion
         high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
         beyond, touched = -math.inf, None
         while True:  # further back while the arm's descent would touch the object
@@ -441,14 +480,7 @@ class Push:
                 raise last
             touched = last
             beyond = float(np.linalg.norm(est.xy - start)) + self.cfg.start_step / 2.0
-        q_high, down = plan
-        steps = [Step("gripper_move", "approach", width=0.0),
-                 Step("move", "approach", [q_high]),
-                 Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]
-        res = m.execute(robot, steps)
-        if not res.success:
-            raise PlanningError(res.message)
-        return np.asarray(robot.joint_positions(), dtype=float), T_low
+        return (*plan, T_low)
 
     def object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
         """The pushed object's points as small cubes: the descent must miss it (its points

@@ -119,6 +119,10 @@ class RosCell:
     def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult:
         result = self.node.execute(decision, goal)
         self.after = time.time()
+        log = self.node.get_logger()
+        (log.info if result.success else log.warn)(
+            f"step {decision.step}: the actor {'succeeded' if result.success else 'failed'}"
+            + (f": {result.message}" if result.message else ""))
         return result
 
 

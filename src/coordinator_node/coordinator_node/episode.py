@@ -97,6 +97,7 @@ class EpisodeResult:
     final_errors: list[float]
     decision_seconds: list[float] = field(default_factory=list)
     wall_seconds: float = 0.0
+    outcomes: list[ActResult] = field(default_factory=list)  # the actor's answer per decision
 
 
 def match_objects(current: Sequence[SceneObject], goal: Sequence[SceneObject]) -> np.ndarray:
@@ -162,6 +163,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     limit = max_steps if max_steps > 0 else task_cfg.step_limit(n)
     decisions: list[StepDecision] = []
     times: list[float] = []
+    outcomes: list[ActResult] = []
     cost = 0.0
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
 
@@ -169,7 +171,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         errors = perceived_errors(scene, goal, corr)
         return EpisodeResult(success, message, len(decisions), cost, decisions,
                              [o.id for o in scene.objects], [float(e) for e in errors], times,
-                             time.monotonic() - start)
+                             time.monotonic() - start, outcomes)
 
     for step in range(limit + 1):
         scene = cell.observe()
@@ -216,6 +218,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         if on_decision is not None:
             on_decision(decision)
         result = cell.execute(decision, scene, target)
+        outcomes.append(result)
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
         if result.success:

@@ -521,6 +521,7 @@ class ActorPush:
     track_max_residual: float = bounded(0.0, 0.05, lo_open=True)
     self_filter_margin: float = bounded(0.0, 0.05)
     max_distance_from_base: float = bounded(0.1, 1.0)
+    path_clearance: float = bounded(0.0, 0.05)
 
 
 @dataclass(frozen=True)
