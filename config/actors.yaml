@@ -72,6 +72,7 @@ push:
   min_tip_clearance: 0.01    # fingertips this far above the support when pushing low objects
   palm_clearance: 0.006      # palm bottom this far above the object's top where possible
   tall_pitch_deg: 35.0       # where the palm would touch the object: tip the hand forward this much (fingertips lead; > 26 deg clears the palm), else upright
+  tall_pitch_alternatives_deg: [45.0, 30.0]  # ... else these (the first out of reach near the base), before upright
   goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
   max_pushes: 10             # straight pushes (each re-planned from a fresh observation; a re-position ends one)
   max_segments: 60           # segments over all pushes

@@ -25,6 +25,7 @@ setup(
             'train_matching = perception_node.train_matching:main',
             'train_autoencoder = perception_node.train_autoencoder:main',
             'evaluate_perception = perception_node.evaluate_perception:main',
+            'benchmark_perception = perception_node.benchmark_perception:main',
         ],
     },
 )

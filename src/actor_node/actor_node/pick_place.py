@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import grasping
 from actor_node import pointcloud as pc
@@ -56,19 +57,42 @@ class ActionResult:
 def support_under(scene: ConstraintScene, est: pc.ObjectEstimate) -> float:
     """The support height under an observed object: of the constraint heights just outside
     its footprint up to 1 cm above its lowest point (the camera rarely sees the very bottom;
-    depth noise), the one nearest that point. Not the highest: a round object's rectangle
-    corners reach over a neighbouring bin floor or board that it does not stand on."""
-    ring = []
-    for grow in (0.01, 0.02):
-        grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
-                                  est.half + grow, est.points)
-        c = grown.corners()
-        ring.append(np.concatenate([c, (c + np.roll(c, 1, axis=0)) / 2]))
-    heights = scene.known_heights(np.concatenate(ring))
+    depth noise), the one nearest that point. Not the highest: a neighbouring bin floor or
+    board may be seen beside it. Just outside the footprint's convex outline, not its
+    rectangle: a round object's rectangle corners reach 41 % further, over a bin floor 1 cm
+    up beside a bowl whose lowest seen point is 7 mm up (its foot is hidden)."""
+    heights = scene.known_heights(outline_ring(est, (0.01, 0.02)))
     below = heights[heights <= est.bottom + 0.01]
     if not len(below):
         return float(est.bottom)
     return float(below[np.argmin(np.abs(below - est.bottom))])
+
+
+def outline_ring(est: pc.ObjectEstimate, grows: tuple[float, ...]) -> np.ndarray:
+    """Points ``grows`` outside the convex outline of the object's points (its vertices moved
+    along their bisectors, its edges' midpoints along their normals); the rectangle's corners
+    and edge midpoints where the outline is degenerate."""
+    xy = est.points[:, :2]
+    try:
+        hull = xy[ConvexHull(xy).vertices]  # counter-clockwise
+    except (QhullError, ValueError):
+        hull = None
+    out = []
+    for grow in grows:
+        if hull is None or len(hull) < 3:
+            grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
+                                      est.half + grow, est.points)
+            c = grown.corners()
+            out.append(np.concatenate([c, (c + np.roll(c, 1, axis=0)) / 2]))
+            continue
+        edge = np.roll(hull, -1, axis=0) - hull
+        normal = np.column_stack([edge[:, 1], -edge[:, 0]])
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        bis = normal + np.roll(normal, 1, axis=0)
+        bis /= np.maximum(np.linalg.norm(bis, axis=1, keepdims=True), 1e-12)
+        out.append(np.concatenate([hull + grow * bis,
+                                   hull + edge / 2.0 + grow * normal]))
+    return np.concatenate(out)
 
 
 def footprint_grid(est: pc.ObjectEstimate, xy: np.ndarray, n: int = 5) -> np.ndarray:

@@ -205,13 +205,17 @@ class Push:
         """Pusher modes (flip, turn, pitch) to try, in order: where the palm would touch
         the object at the push height, the wide-face modes pitched so that the fingertips
         lead come first (the palm's contact, 5 cm up, tips a box across its narrow side:
-        friction x contact height against its half depth, facts), then the upright ones."""
+        friction x contact height against its half depth, facts), at
+        ``push.tall_pitch_deg``, then at each of ``push.tall_pitch_alternatives_deg`` (near
+        the base, a 35-degree hand low behind the object needs joint 4 beyond its limit
+        where a 30-degree one does not), then the upright ones."""
         plain = [(*m, 0.0) for m in MODES]
-        pitch = math.radians(self.cfg.tall_pitch_deg)
         z = self.push_height(est, direction)
-        if pitch <= 0.0 or est.top <= z + self.grasp_cfg.palm_above_target:
+        if self.cfg.tall_pitch_deg <= 0.0 or est.top <= z + self.grasp_cfg.palm_above_target:
             return plain
-        return [(*m, pitch) for m in MODES if not m[1]] + plain
+        pitches = dict.fromkeys([self.cfg.tall_pitch_deg, *self.cfg.tall_pitch_alternatives_deg])
+        return [(*m, math.radians(p)) for p in pitches if p > 0.0 for m in MODES
+                if not m[1]] + plain
 
     def push_height(self, est: pc.ObjectEstimate, direction: np.ndarray) -> float:
         """Grasp-frame height: mid-height, fingertips above the support, and, where it does

@@ -510,6 +510,7 @@ class ActorPush:
     min_tip_clearance: float = bounded(0.0, 0.05)
     palm_clearance: float = bounded(0.0, 0.05)
     tall_pitch_deg: float = bounded(0.0, 60.0)
+    tall_pitch_alternatives_deg: tuple[float, ...] = bounded(0.0, 60.0)
     goal_tolerance: float = bounded(0.0, 0.1, lo_open=True)
     max_pushes: int = bounded(1, 100)
     max_segments: int = bounded(1, 10000)
