@@ -34,7 +34,8 @@ def write_card(path: Path, card: dict) -> None:
     rows = "\n".join(f"| {k} | {v} |" for k, v in card["validation"].items())
     path.with_suffix(".md").write_text(
         f"# {card['arch']} coordinator\n\nTrained on `{card['data']}` ({card['train_graphs']} "
-        f"train / {card['val_graphs']} validation graphs, validation = whole held-out groups), "
+        f"train / {card['val_graphs']} validation graphs from {card['groups']} groups, "
+        "validation = whole held-out groups), "
         f"seed {card['seed']}, {card['epochs_run']} epochs (best {card['best_epoch']}), "
         f"{card['train_seconds']:.0f} s on this CPU.\n\n| validation metric | value |\n"
         f"|---|---|\n{rows}\n\nReproduce: `{card['command']}`\n")
@@ -72,6 +73,7 @@ def main(argv: list[str] | None = None) -> dict:
             "arch": arch, "weights": out.name, "data": str(args.data),
             "encoder": encoder_digest(), "features": features_digest(),
             "groups_used": args.groups or "all",
+            "groups": len({g.group for g in graphs}),
             "train_graphs": len(train_g), "val_graphs": len(val_g),
             "seed": cfg.train.seed, "epochs_run": result.epochs_run,
             "best_epoch": result.best_epoch, "train_seconds": round(time.monotonic() - t0, 1),
