@@ -21,6 +21,8 @@ train:
   patience: 5                 # early stopping on validation loss
   val_fraction: 0.1
   seed: 0
+  height_shift_m: 0.0         # each training graph raised by U[0, this] (objects, goals and
+                              # constraints alike): the labels depend on relative heights only
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
 nerp:

@@ -47,6 +47,21 @@ def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
     return loss
 
 
+def raise_batch(batch, max_shift: float, generator: torch.Generator):
+    """A copy of ``batch`` with every graph lifted by its own U[0, max_shift] (m): current,
+    goal and constraint nodes alike, so the scene is the same scene higher up (the support
+    levels of the training layouts start at the table; test layouts have levels above
+    levels). The location z is the last three features; its height the last."""
+    out = copy.copy(batch)
+    shift = torch.rand(batch.num_graphs, generator=generator) * max_shift
+    for store in batch.node_types:
+        x = batch[store].x.clone()
+        b = getattr(batch[store], "batch", None)
+        x[:, -1] += shift[b] if b is not None else shift[0]
+        out[store].x = x
+    return out
+
+
 def _graph_index(batch) -> torch.Tensor:
     b = getattr(batch[CURRENT], "batch", None)
     return b if b is not None else torch.zeros(batch[CURRENT].num_nodes, dtype=torch.long)
@@ -119,6 +134,7 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     batches = list(DataLoader(list(train_graphs), batch_size=t.batch_size, shuffle=True,
                               generator=torch.Generator().manual_seed(t.seed)))
     order_rng = np.random.default_rng(t.seed)
+    shift_rng = torch.Generator().manual_seed(t.seed)
     val_batches = list(DataLoader(list(val_graphs), batch_size=256))
     best_loss, best_state, best_epoch, stale = float("inf"), None, 0, 0
     result = TrainResult(arch, 0, 0, float("inf"), 0.0)
@@ -129,6 +145,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
         total, seen = 0.0, 0
         for i in order_rng.permutation(len(batches)):
             batch = batches[i]
+            if t.height_shift_m > 0:
+                batch = raise_batch(batch, t.height_shift_m, shift_rng)
             optimiser.zero_grad()
             p_o, p_a = model(batch)
             loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
