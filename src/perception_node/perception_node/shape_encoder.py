@@ -8,8 +8,8 @@ light so that pretraining takes minutes on two CPU cores.
 ``encode_sparse`` computes exactly the same codes faster for inference. An object fills a
 small part of its fixed-size cube, and every convolution output whose window sees only empty
 voxels equals a constant (the bias, then a constant of the second layer), so only the
-windows touching the object's bounding box are convolved and the rest is filled in; ELU is
-monotonic, so pooling before it gives the same values on an eighth of the elements. The
+first layer's windows touching the object's bounding box are convolved and the rest is filled
+in; ELU is monotonic, so pooling before it gives the same values on an eighth of the elements. The
 test suite checks it against ``forward``.
 """
 
@@ -49,42 +49,37 @@ class ShapeEncoder(nn.Module):
 
     @torch.inference_mode()
     def encode_sparse(self, grids: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """Codes of (B, 32, 32, 32) binary grids, equal to ``forward`` (see module doc)."""
+        """Codes of (B, 32, 32, 32) binary grids, equal to ``forward`` (see module doc).
+
+        The first layer runs per object on the windows that see its bounding box (a crop of
+        a few thousand voxels instead of 32^3); the second layer runs once on the whole
+        batch: its input is small (14^3) and one batched call costs less than one call per
+        object on crops of varying shapes."""
         g = torch.as_tensor(np.asarray(grids), dtype=torch.float32)
         if g.ndim == 5:
             g = g[:, 0]
-        out = torch.empty(len(g), self.fc.out_features)
         b1 = self.conv1.bias.view(32, 1, 1, 1)
-        # The second layer's output where its window sees only the first layer's constant.
-        const1 = nn.functional.elu(self.conv1.bias).view(1, 32, 1, 1, 1).expand(1, 32, 3, 3, 3)
-        c2 = self.conv2(const1).view(32, 1, 1, 1)
-        const_p1 = nn.functional.elu(self.conv1.bias).view(32, 1, 1, 1)
+        const_p1 = nn.functional.elu(self.conv1.bias).view(1, 32, 1, 1, 1)
+        p1 = const_p1.expand(len(g), 32, 14, 14, 14).clone()
         for i, grid in enumerate(g):
             occ = torch.nonzero(grid)
-            p1 = const_p1.expand(32, 14, 14, 14).clone()
-            f2 = c2.expand(32, 12, 12, 12).clone()
-            if len(occ):
-                lo, hi = occ.min(dim=0).values, occ.max(dim=0).values
-                a = torch.clamp(lo - 4, min=0)  # first conv1 output whose window sees the box
-                b = torch.clamp(hi, max=27)  # ... and the last
-                pa, pb = a // 2, b // 2  # pooled cells touching them
-                # conv1 outputs of those pooled cells: the bias where the window is empty.
-                s0, s1 = 2 * pa, 2 * pb + 2
-                f1 = b1.expand(32, *(s1 - s0).tolist()).clone()
-                crop = grid[a[0]:b[0] + 5, a[1]:b[1] + 5, a[2]:b[2] + 5]
-                o = a - s0
-                e = o + (b - a + 1)
-                f1[:, o[0]:e[0], o[1]:e[1], o[2]:e[2]] = self.conv1(crop[None, None])[0]
-                p1[:, pa[0]:pb[0] + 1, pa[1]:pb[1] + 1, pa[2]:pb[2] + 1] = \
-                    nn.functional.elu(nn.functional.max_pool3d(f1[None], 2))[0]
-                qa = torch.clamp(pa - 2, min=0)
-                qb = torch.clamp(pb, max=11)
-                crop = p1[:, qa[0]:qb[0] + 3, qa[1]:qb[1] + 3, qa[2]:qb[2] + 3]
-                f2[:, qa[0]:qb[0] + 1, qa[1]:qb[1] + 1, qa[2]:qb[2] + 1] = \
-                    self.conv2(crop[None])[0]
-            p2 = nn.functional.elu(nn.functional.max_pool3d(f2[None], 2))
-            out[i] = self.fc(p2.flatten(1))[0]
-        return out
+            if not len(occ):
+                continue
+            lo, hi = occ.min(dim=0).values, occ.max(dim=0).values
+            a = torch.clamp(lo - 4, min=0)  # first conv1 output whose window sees the box
+            b = torch.clamp(hi, max=27)  # ... and the last
+            pa, pb = a // 2, b // 2  # pooled cells touching them
+            # conv1 outputs of those pooled cells: the bias where the window is empty.
+            s0, s1 = 2 * pa, 2 * pb + 2
+            f1 = b1.expand(32, *(s1 - s0).tolist()).clone()
+            crop = grid[a[0]:b[0] + 5, a[1]:b[1] + 5, a[2]:b[2] + 5]
+            o = a - s0
+            e = o + (b - a + 1)
+            f1[:, o[0]:e[0], o[1]:e[1], o[2]:e[2]] = self.conv1(crop[None, None])[0]
+            p1[i, :, pa[0]:pb[0] + 1, pa[1]:pb[1] + 1, pa[2]:pb[2] + 1] = \
+                nn.functional.elu(nn.functional.max_pool3d(f1[None], 2))[0]
+        p2 = nn.functional.elu(nn.functional.max_pool3d(self.conv2(p1), 2))
+        return self.fc(p2.flatten(1))
 
 
 DECODER_CHANNELS = (64, 48, 24)
