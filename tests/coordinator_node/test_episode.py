@@ -105,9 +105,35 @@ def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     goal = Scene(_objects(rng, 3, 0.0))
     cell = RefusingCell([SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects])
     result = run_episode(goal, cell, FirstMovable())
-    chosen = [d.object_id for d in result.decisions]
-    assert chosen[:3] == ["o0", "o1", "o0"] and "o2" in chosen
+    chosen = [(d.object_id, d.action) for d in result.decisions]
+    # o0's refused push is followed by its pick-place (refused too); then o1, then o0 again
+    assert chosen[:4] == [("o0", "push"), ("o0", "pick_place"), ("o1", "pick_place"),
+                          ("o0", "push")]
+    assert ("o2", "push") in chosen
     assert not result.success and result.steps == 6
+
+
+class PushRefusingCell(DirectMoveCell):
+    """Test double: refuses every push (a blocked path), moves the others directly."""
+
+    def execute(self, decision, scene, goal):
+        if decision.action == "push":
+            self.executed.append(decision)
+            return ActResult(False, "refused: path blocked (test double)")
+        return super().execute(decision, scene, goal)
+
+
+def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
+    rng = np.random.default_rng(5)
+    goal = Scene(_objects(rng, 2, 0.0))
+    cell = PushRefusingCell([SceneObject(o.id, o.code, o.z + 0.2, o.match)
+                             for o in goal.objects])
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success
+    assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
+        (0, "o0", "push"), (1, "o0", "pick_place"), (2, "o1", "pick_place")]
+    assert result.planning_cost == 1 + 3 + 3
+    assert [o.success for o in result.outcomes] == [False, True, True]
 
 
 class MergingCell(DirectMoveCell):

@@ -1,7 +1,8 @@
 """The actor node: executes one coordinator decision as Panda motion, over the robot actions.
 
-ExecuteDecision goals carry the decision, the observation it was taken on (with the object's
-and the constraints' points) and the matched goal object. The work is actor_node.executor's
+ExecuteDecision goals carry the decision, the observation it was taken on (with the object's,
+the other objects' and the constraints' points: the last two are obstacles alike) and the
+matched goal object. The work is actor_node.executor's
 ``Actor``; this file provides its ``Robot`` over the FollowJointTrajectory / Grasp / Move
 actions (sim_bridge here, a relay to franka_ros2 on the real cell) and its closed-loop
 ``Observe`` over perception's Observation topic, and reports phase and progress as feedback.
@@ -219,8 +220,10 @@ class ActorNode(Node):
             t = req.decision.target
             decision = Decision(req.decision.action, np.array([t.x, t.y, t.z]), points_of(obj),
                                 points_of(req.goal) if len(req.goal.points) else None)
-            constraints = np.concatenate([points_of(c) for c in req.observation.constraints]) \
-                if req.observation.constraints else np.zeros((0, 3))
+            # The other objects are obstacles to the arm as much as the constraints are.
+            constraints = np.concatenate(
+                [np.zeros((0, 3))] + [points_of(c) for c in req.observation.constraints]
+                + [points_of(o) for o in req.observation.objects if o.id != obj.id])
             if req.dry_run:
                 why = self.core.validate(decision)
                 result.success = why is None

@@ -9,7 +9,9 @@ Objects already within tau are not offered to the policy: they never block anoth
 (goals do not overlap), so moving them can only cost. An object whose action the actor
 refused or failed is not offered again until another action succeeds (the policy is
 deterministic: it would repeat the same decision); objects are known across frames by their
-matched goal, since perception's ids are per frame.
+matched goal, since perception's ids are per frame. A push the actor refuses (its path is
+blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
+pick-place of the same object, as its own step and at its own cost.
 """
 
 from __future__ import annotations
@@ -173,7 +175,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                              [o.id for o in scene.objects], [float(e) for e in errors], times,
                              time.monotonic() - start, outcomes)
 
-    for step in range(limit + 1):
+    while True:
+        step = len(decisions)  # steps taken (a refused push and its pick-place are two)
         scene = cell.observe()
         for _ in range(observe_retries):  # one flickering segmentation is not a failure
             if len(scene.objects) == n:
@@ -191,7 +194,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         if len(scene.objects) == n and (errors < tau).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
                           f"{len(decisions)} steps", scene, corr)
-        if step == limit:
+        if step >= limit:
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
@@ -219,6 +222,17 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             on_decision(decision)
         result = cell.execute(decision, scene, target)
         outcomes.append(result)
+        if push and not result.success and result.message.startswith("refused:") \
+                and len(decisions) < limit:
+            # The actor sees what the policy cannot: a push path blocked by another object
+            # or a wall. The same object is picked and placed instead (its own decision).
+            decision = StepDecision(len(decisions), obj.id, PICK_PLACE, p_o, p_a, aim)
+            decisions.append(decision)
+            cost += costs.pick_place
+            if on_decision is not None:
+                on_decision(decision)
+            result = cell.execute(decision, scene, target)
+            outcomes.append(result)
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
         if result.success:

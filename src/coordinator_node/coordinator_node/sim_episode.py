@@ -82,8 +82,10 @@ class InProcessCell:
 
         obs = self.last
         obj = next(o for o in obs.objects if o.id == decision.object_id)
-        constraints = np.concatenate([c.points for c in obs.constraints]) \
-            if obs.constraints else np.zeros((0, 3))
+        # The other objects are obstacles to the arm as much as the constraints are.
+        constraints = np.concatenate(
+            [np.zeros((0, 3))] + [c.points for c in obs.constraints]
+            + [o.points for o in obs.objects if o.id != obj.id])
         reference = np.asarray(obj.match_features)
 
         def observe_target() -> np.ndarray:
