@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from actor_node import pointcloud as pc
-from actor_node.collision import ConstraintScene
+from actor_node.collision import ConstraintScene, yaw_box
 from actor_node.grasping import GraspCandidate
 from actor_node.motion import Motion
 from actor_node.pick_place import PickPlace, support_under
@@ -93,3 +93,29 @@ def test_equal_gsp_scores_rank_the_upright_centred_grasp_first():
     up = GraspCandidate(T_up, 0.05, 0.02, 0.0, 0.99)
     tilted = GraspCandidate(T_tilt, 0.05, 0.02, math.radians(35.0), 0.995)
     assert pp.rank_value(up, est) > pp.rank_value(tilted, est)
+
+
+def test_the_support_beside_a_bowl_with_a_hidden_foot_is_the_table():
+    # A round bowl on the table next to a bin floor 1 cm up, its lowest seen point 7 mm up:
+    # the footprint rectangle's corners would reach over the bin floor, its outline does not.
+    table = _top(0.2, 0.468, -0.2, 0.4, 0.0, 0.004)
+    bin_floor = _top(0.48, 0.7, -0.2, 0.4, 0.01, 0.004)
+    scene = ConstraintScene.from_points(np.concatenate([table, bin_floor]))
+    a = np.linspace(0, 2 * np.pi, 200)
+    rim = np.column_stack([0.364 + 0.08 * np.cos(a), 0.1 + 0.08 * np.sin(a),
+                           np.full(a.size, 0.055)])
+    foot = np.column_stack([0.364 + 0.05 * np.cos(a), 0.1 + 0.05 * np.sin(a),
+                            np.full(a.size, 0.007)])
+    est = pc.estimate(np.concatenate([rim, foot]))
+    assert support_under(scene, est) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_diagonal_push_beside_a_wall_is_not_refused_for_the_sweep_box_corners():
+    # A 20 x 14 cm tray 2.5 cm in front of a wall, pushed at ~8 degrees to the wall: a box
+    # along the path would reach 3 cm past the tray's corner into the wall.
+    wall = ConstraintScene([yaw_box("wall", (0.40, 0.0, 0.04), (0.07, 0.47, 0.04))])
+    tray = _box(0.565, -0.245, (0.14, 0.20, 0.03))
+    push = Push(Motion())
+    est = push.estimate(tray, wall)
+    assert push.path_problem(est, np.array([0.59, -0.065]), wall) is None
+    assert push.path_problem(est, np.array([0.50, -0.065]), wall) is not None

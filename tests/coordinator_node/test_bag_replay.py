@@ -139,10 +139,11 @@ class DryRunActor:
         nxt = min(k + 1, len(self.bag.decisions) - 1)
         self.pump.show(self.bag.decision_frame(nxt))
         result = ExecuteDecision.Result(success=bool(outcome))
+        said = recorded[k].get("actor_message") if k < len(recorded) else None
         if outcome is None:
             result.message = "fatal: replayed: the recorded actor never finished this step"
-        elif not outcome:
-            result.message = "replayed: the recorded actor failed this step"
+        elif not outcome:  # the loop acts on the message (a refused push: a pick-place next)
+            result.message = said or "replayed: the recorded actor failed this step"
         (goal_handle.succeed if outcome else goal_handle.abort)()
         return result
 

@@ -119,10 +119,12 @@ class RosCell:
     def execute(self, decision: StepDecision, scene: Scene, goal: SceneObject) -> ActResult:
         result = self.node.execute(decision, goal)
         self.after = time.time()
-        log = self.node.get_logger()
-        (log.info if result.success else log.warn)(
-            f"step {decision.step}: the actor {'succeeded' if result.success else 'failed'}"
-            + (f": {result.message}" if result.message else ""))
+        # rclpy fixes a call site's severity on its first call: one site per severity.
+        said = f": {result.message}" if result.message else ""
+        if result.success:
+            self.node.get_logger().info(f"step {decision.step}: the actor succeeded{said}")
+        else:
+            self.node.get_logger().warn(f"step {decision.step}: the actor failed{said}")
         return result
 
 

@@ -22,6 +22,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -34,6 +35,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from action_msgs.msg import GoalStatus, GoalStatusArray
+from rcl_interfaces.msg import Log
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
@@ -166,6 +168,8 @@ class FrameRecorder:
         self.decisions: list[Decision] = []
         self.missing: list[int] = []
         self.statuses: dict[bytes, tuple[float, int]] = {}
+        self.actor_messages: dict[int, str] = {}  # step -> the actor's message, from /rosout
+        node.create_subscription(Log, "/rosout", self._rosout, 100)
         for key, topic in self.cams.items():
             node.create_subscription(types[key], topic, self._camera(key),
                                      qos_profile_sensor_data, raw=True)
@@ -243,6 +247,18 @@ class FrameRecorder:
     def write_goal(self, frame: dict[str, bytes]) -> None:
         with self._lock:
             self._write_frame(self.goal_conn, frame)
+
+    _OUTCOME = re.compile(r"^step (\d+): the actor (?:succeeded|failed)(?:: (.*))?$", re.S)
+
+    def _rosout(self, msg: Log) -> None:
+        """The coordinator logs each actor outcome with its message (the action's status
+        topic carries no message, and the episode loop acts on it: a refused push)."""
+        if msg.name != "coordinator":
+            return
+        m = self._OUTCOME.match(msg.msg)
+        if m:
+            with self._lock:
+                self.actor_messages[int(m.group(1))] = m.group(2) or ""
 
     def actor_outcomes(self) -> list[bool | None]:
         """Per decision, in order: the actor's outcome (True succeeded, False aborted or
@@ -328,7 +344,8 @@ def record_case(case: RegressionCase, out: Path, weights: Path | None, arch: str
     decisions = [{"step": int(d.step), "object": d.object_id, "action": d.action,
                   "p_o": round(float(d.p_o), 4), "p_a": round(float(d.p_a), 4),
                   "frame_stamp_ns": d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec,
-                  "actor_success": outcomes[k] if k < len(outcomes) else None}
+                  "actor_success": outcomes[k] if k < len(outcomes) else None,
+                  "actor_message": recorder.actor_messages.get(int(d.step))}
                  for k, d in enumerate(recorder.decisions)]
     rel = weights_file
     meta = {
