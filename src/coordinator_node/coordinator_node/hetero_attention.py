@@ -32,6 +32,31 @@ def supports_fusion(conv: HeteroConv) -> bool:
                for c in conv.convs.values())
 
 
+def _stacked_weights(conv: HeteroConv, mods: list, wanted: dict[str, list[tuple[int, str]]]
+                     ) -> dict[str, tuple[Tensor, Tensor]]:
+    """Per node type, its projections' weights and biases stacked for one matmul. Stacking
+    costs as much as the matmul on a small graph, so in inference (no gradients, eval mode)
+    the stack is kept, keyed by the weights' versions (an update or a load rebuilds it)."""
+    def build() -> dict[str, tuple[Tensor, Tensor]]:
+        out = {}
+        for node_type, uses in wanted.items():
+            lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
+            out[node_type] = (torch.cat([lin.weight for lin in lins]),
+                              torch.cat([lin.bias for lin in lins]))
+        return out
+
+    if conv.training or torch.is_grad_enabled():
+        return build()
+    key = (tuple((t, tuple(u)) for t, u in wanted.items()),
+           tuple(p._version for m in mods for p in (m.lin_l.weight, m.lin_l.bias,
+                                                     m.lin_r.weight, m.lin_r.bias)))
+    cache = conv.__dict__.setdefault("_fused_weights", {})
+    if key not in cache:
+        cache.clear()
+        cache[key] = build()
+    return cache[key]
+
+
 def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
                        edge_index: dict[EdgeType, Tensor]) -> dict[str, Tensor]:
     """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs."""
@@ -45,10 +70,9 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
         wanted.setdefault(src, []).append((r, "l"))
         wanted.setdefault(dst, []).append((r, "r"))
     proj: dict[tuple[int, str], Tensor] = {}
+    stacked = _stacked_weights(conv, mods, wanted)
     for node_type, uses in wanted.items():
-        lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
-        weight = torch.cat([lin.weight for lin in lins])
-        bias = torch.cat([lin.bias for lin in lins])
+        weight, bias = stacked[node_type]
         y = functional.linear(x[node_type], weight, bias)
         for k, key in enumerate(uses):
             proj[key] = y[:, k * width:(k + 1) * width]

@@ -245,8 +245,9 @@ class Decision:
 def decide(model: nn.Module, data: HeteroData, push_threshold: float = 0.5,
            movable: torch.Tensor | None = None) -> Decision:
     """object = argmax p_o (over ``movable`` current objects if given); push if p_a > 0.5."""
-    model.eval()
-    with torch.no_grad():
+    if model.training:  # eval() walks every module: a few ms a decision on this CPU
+        model.eval()
+    with torch.inference_mode():
         p_o, logit = model(data)
     scores = p_o.clone()
     if movable is not None:
