@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -130,6 +131,8 @@ def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict
             probe.load(task_file, "start")
             save_pngs(out, "before", *probe.frame(time.time()))
             print(f"[demo] goal image {goal}; the cell is reset to the start")
+            if (out / "bag").exists():  # the previous run's: this folder is the demo's own
+                shutil.rmtree(out / "bag")
             recorder = BagRecorder(probe.node, out / "bag", {
                 probe.names.color_topic: Image, probe.names.depth_topic: Image,
                 probe.names.camera_info_topic: CameraInfo,
