@@ -23,7 +23,6 @@ import pytest
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from rclpy.action import ActionClient
 from sensor_msgs.msg import Image
-from std_srvs.srv import Trigger
 
 from coordinator_node.bad_requests import bad_requests, goal_request
 from coordinator_node.bringup import graph_nodes, running_graph
@@ -88,9 +87,7 @@ class Cell:
         self.probe.load(self.tasks[task], state)
 
     def capture_background(self, task: str) -> None:
-        self.load(task, "empty")
-        reply = self.probe.call(Trigger, NAMES.capture_background_service, Trigger.Request())
-        assert reply.success, reply.message
+        self.probe.capture_background(self.tasks[task])
 
     def frame(self) -> tuple[Image, Image]:
         return images(*self.probe.frame(time.time()))

@@ -92,6 +92,15 @@ class Probe:
             raise RuntimeError(reply.message)
         time.sleep(0.3)
 
+    def capture_background(self, task_file: Path) -> str:
+        """Show perception the task's empty cell and have it build its empty-scene model;
+        returns perception's message."""
+        self.load(task_file, "empty")
+        reply = self.call(Trigger, self.names.capture_background_service, Trigger.Request())
+        if not reply.success:
+            raise RuntimeError(f"empty-scene capture failed: {reply.message}")
+        return reply.message
+
     def close(self) -> None:
         self.executor.shutdown()
         self.thread.join(timeout=10)
@@ -120,12 +129,7 @@ def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict
     with running_graph(specs, out / "logs"):
         probe = Probe()
         try:
-            probe.load(task_file, "empty")
-            reply = probe.call(Trigger, probe.names.capture_background_service,
-                               Trigger.Request())
-            if not reply.success:
-                raise RuntimeError(f"empty-scene capture failed: {reply.message}")
-            print(f"[demo] perception: {reply.message}")
+            print(f"[demo] perception: {probe.capture_background(task_file)}")
             probe.load(task_file, "goal")
             goal = save_pngs(out, "goal", *probe.frame(time.time()))
             probe.load(task_file, "start")

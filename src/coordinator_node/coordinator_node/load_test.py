@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from std_srvs.srv import Trigger
 from tqdm import tqdm
 
 from coordinator_node.bad_requests import bad_requests, goal_request
@@ -60,11 +59,7 @@ def run(args: argparse.Namespace) -> dict:
         coordinator = next(p for s, p in graph.procs if s.executable == "coordinator")
         probe = Probe()
         try:
-            probe.load(task_file, "empty")
-            reply = probe.call(Trigger, probe.names.capture_background_service,
-                               Trigger.Request())
-            if not reply.success:
-                raise RuntimeError(f"empty-scene capture failed: {reply.message}")
+            probe.capture_background(task_file)
             probe.load(task_file, "goal")
             goal = frame_images(probe)
             probe.load(task_file, "start")
