@@ -31,7 +31,6 @@ from coordinator_node.demo import Probe
 from coordinator_node.episode import Scene, SceneObject, infeasible_moves
 from coordinator_node.goal_input import goal_outside_workspace
 from rearrange_common import config
-from rearrange_common.ros_images import numpy_to_image
 from rearrange_interfaces.action import ExecuteDecision
 from rearrange_interfaces.msg import Decision
 from rearrange_interfaces.srv import Rearrange
@@ -62,12 +61,6 @@ INFEASIBLE = [box("wide_box", (0.12, 0.10, 0.05), (0.2, 0.3, 0.8), (0.64, 0.0, 0
                   (0.35, 0.0, 0.105), "table", "shelf")]
 
 
-def images(color: np.ndarray, depth_m: np.ndarray) -> tuple[Image, Image]:
-    """A frame as the D415 driver sends it: rgb8 and 16UC1 millimetres."""
-    return numpy_to_image(color, "rgb8"), numpy_to_image(
-        np.round(depth_m * 1000).astype(np.uint16), "16UC1")
-
-
 class Cell:
     """The running graph, the test's probe node and the goal images it captured."""
 
@@ -90,7 +83,7 @@ class Cell:
         self.probe.capture_background(self.tasks[task])
 
     def frame(self) -> tuple[Image, Image]:
-        return images(*self.probe.frame(time.time()))
+        return self.probe.frame_messages()
 
     def rearrange(self, request: Rearrange.Request, timeout: float
                   ) -> tuple[Rearrange.Response, float]:

@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger
 from coordinator_node.bags import BagRecorder
 from coordinator_node.bringup import executable_path, graph_nodes, running_graph
 from rearrange_common import config
-from rearrange_common.ros_images import depth_to_metres, image_to_numpy
+from rearrange_common.ros_images import depth_to_metres, image_to_numpy, numpy_to_image
 from rearrange_interfaces.msg import Decision
 from rearrange_interfaces.srv import GetGroundTruth, LoadTask
 
@@ -84,6 +84,13 @@ class Probe:
                 return image_to_numpy(c, ("rgb8",)), depth_to_metres(d)
             time.sleep(0.05)
         raise RuntimeError(f"no camera frame within {timeout:.0f} s")
+
+    def frame_messages(self, timeout: float = 10.0) -> tuple[Image, Image]:
+        """The next frame as the D415 driver sends it: rgb8 and 16UC1 millimetres (a goal
+        image pair for /rearrange)."""
+        color, depth = self.frame(time.time(), timeout)
+        return numpy_to_image(color, "rgb8"), numpy_to_image(
+            np.round(depth * 1000).astype(np.uint16), "16UC1")
 
     def load(self, task_file: Path, state: str) -> None:
         reply = self.call(LoadTask, self.names.load_task_service,

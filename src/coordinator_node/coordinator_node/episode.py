@@ -215,24 +215,19 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             chosen = target_for(scene, goal, corr, index)
             if chosen is not None:
                 aim = np.asarray(chosen, dtype=float)
-        decision = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
-        decisions.append(decision)
-        cost += costs.push if push else costs.pick_place
-        if on_decision is not None:
-            on_decision(decision)
-        result = cell.execute(decision, scene, target)
-        outcomes.append(result)
-        if push and not result.success and result.message.startswith("refused:") \
-                and len(decisions) < limit:
-            # The actor sees what the policy cannot: a push path blocked by another object
-            # or a wall. The same object is picked and placed instead (its own decision).
-            decision = StepDecision(len(decisions), obj.id, PICK_PLACE, p_o, p_a, aim)
+        # The actor sees what the policy cannot: a push path blocked by another object or a
+        # wall. A refused push is followed by a pick-place of the same object (its own step).
+        for action in (PUSH, PICK_PLACE) if push else (PICK_PLACE,):
+            decision = StepDecision(len(decisions), obj.id, action, p_o, p_a, aim)
             decisions.append(decision)
-            cost += costs.pick_place
+            cost += costs.push if action == PUSH else costs.pick_place
             if on_decision is not None:
                 on_decision(decision)
             result = cell.execute(decision, scene, target)
             outcomes.append(result)
+            if result.success or not result.message.startswith("refused:") \
+                    or len(decisions) >= limit:
+                break
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
         if result.success:

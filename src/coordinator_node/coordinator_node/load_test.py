@@ -19,14 +19,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from coordinator_node.bad_requests import bad_requests, goal_request
 from coordinator_node.bringup import graph_nodes, running_graph
 from coordinator_node.demo import Probe
 from rearrange_common import config
-from rearrange_common.ros_images import numpy_to_image
 from rearrange_interfaces.srv import GetGroundTruth, Rearrange
 
 
@@ -36,12 +34,6 @@ def resident_mb(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     raise RuntimeError(f"no VmRSS for process {pid}")
-
-
-def frame_images(probe: Probe):
-    color, depth = probe.frame(time.time())
-    return numpy_to_image(color, "rgb8"), numpy_to_image(
-        np.round(depth * 1000).astype(np.uint16), "16UC1")
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -61,7 +53,7 @@ def run(args: argparse.Namespace) -> dict:
         try:
             probe.capture_background(task_file)
             probe.load(task_file, "goal")
-            goal = frame_images(probe)
+            goal = probe.frame_messages()
             probe.load(task_file, "start")
 
             def rearrange(request: Rearrange.Request, timeout: float) -> Rearrange.Response:
