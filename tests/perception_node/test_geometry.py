@@ -12,7 +12,7 @@ import pybullet as p
 import pytest
 
 from perception_node.frames import CameraModel, PerceptionError, check_depth, check_frame
-from perception_node.geometry import backproject, solid_grid, to_base
+from perception_node.geometry import backproject, point_bounds, solid_grid, to_base
 from rearrange_common import config
 from sim_bridge.camera import SimCamera
 from sim_bridge.world import SimWorld
@@ -85,6 +85,9 @@ def test_voxel_grid_keeps_the_metric_size(rendered, which):
     true_volume = np.prod(BOX) if which == "box" else np.pi * CYL[0] ** 2 * CYL[1]
     assert volume == pytest.approx(true_volume, rel=0.5)
     assert np.linalg.norm(grid.centres().mean(axis=0) - centre) < 0.01
+    assert np.allclose(grid.mean_centre(), grid.centres().mean(axis=0), atol=1e-12)
+    lo, hi = point_bounds(pts)
+    assert np.array_equal(lo, pts.min(axis=0)) and np.array_equal(hi, pts.max(axis=0))
     # Fixed scale, not normalised: the same shape twice as large spans twice the voxels.
     bottom = np.array([*centre[:2], 0.0])
     big = solid_grid(bottom + 2.0 * (pts - bottom), SIDE, 32, base_z=0.0)

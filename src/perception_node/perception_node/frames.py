@@ -73,6 +73,13 @@ class CameraModel:
         """(H, W, 3) optical-frame rays with unit z: point = depth * ray."""
         return _rays(self.width, self.height, self.fx, self.fy, self.cx, self.cy)
 
+    def base_rays(self) -> np.ndarray:
+        """(3, H*W) rays rotated into panda_link0, channel-first: a pixel's base-frame point
+        is depth * ray + the camera's position (per-pixel tests over a whole frame without
+        transforming every point)."""
+        return _base_rays(self.width, self.height, self.fx, self.fy, self.cx, self.cy,
+                          np.asarray(self.T_base_cam, dtype=np.float64).tobytes())
+
     def scaled(self, factor: float) -> CameraModel:
         """The same camera at another resolution (same field of view)."""
         return CameraModel(round(self.width * factor), round(self.height * factor),
@@ -91,6 +98,15 @@ def _pose_matrix(translation, quat_xyzw) -> np.ndarray:
 def _rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     us, vs = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     rays = np.stack([(us - cx) / fx, (vs - cy) / fy, np.ones_like(us)], axis=-1)
+    rays.setflags(write=False)
+    return rays
+
+
+@functools.lru_cache(maxsize=8)
+def _base_rays(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+               pose: bytes) -> np.ndarray:
+    rotation = np.frombuffer(pose, dtype=np.float64).reshape(4, 4)[:3, :3]
+    rays = np.ascontiguousarray(rotation @ _rays(width, height, fx, fy, cx, cy).reshape(-1, 3).T)
     rays.setflags(write=False)
     return rays
 

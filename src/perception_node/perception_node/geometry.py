@@ -14,8 +14,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from perception_node.frames import CameraModel
 
@@ -34,10 +34,21 @@ def backproject(depth: np.ndarray, camera: CameraModel,
     if mask is not None:
         valid &= mask
     rows, cols = np.nonzero(valid)
-    pts = rays[rows, cols] * depth[rows, cols, None].astype(np.float64)
+    d = depth[rows, cols].astype(np.float64)
+    pts = np.empty((len(d), 3))
+    pts[:, 0] = rays[rows, cols, 0] * d
+    pts[:, 1] = rays[rows, cols, 1] * d
+    pts[:, 2] = d  # the rays have unit z
     if window is not None:
         rows, cols = rows + (window[0].start or 0), cols + (window[1].start or 0)
     return pts, rows * camera.width + cols
+
+
+def point_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis minimum and maximum of (N, 3) points (reduced over a transposed copy: numpy's
+    axis-0 reductions of a narrow array are many times slower)."""
+    q = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)
+    return q.min(axis=1), q.max(axis=1)
 
 
 def to_base(points_cam: np.ndarray, camera: CameraModel) -> np.ndarray:
@@ -77,6 +88,18 @@ class VoxelGrid:
         """Centres of the occupied voxels (M, 3)."""
         return self.origin + (np.argwhere(self.occupancy) + 0.5) * self.voxel
 
+    def mean_centre(self) -> np.ndarray | None:
+        """Mean of the occupied voxels' centres (None if empty), from per-axis occupancy
+        counts rather than a list of the voxels."""
+        occ = self.occupancy
+        count = int(occ.sum())
+        if count == 0:
+            return None
+        ks = np.arange(self.n, dtype=np.float64)
+        index = np.array([occ.sum(axis=(1, 2)) @ ks, occ.sum(axis=(0, 2)) @ ks,
+                          occ.sum(axis=(0, 1)) @ ks]) / count
+        return self.origin + (index + 0.5) * self.voxel
+
     def extents(self) -> np.ndarray:
         """Axis-aligned size of the occupied voxels (0 if empty)."""
         ijk = np.argwhere(self.occupancy)
@@ -91,7 +114,7 @@ def support_height(points: np.ndarray, supports: Sequence[tuple[float, np.ndarra
     ymax]) at most ``tolerance`` below its lowest point whose bounds hold its centre; the
     lowest point itself when none does (the front edge hidden by another object)."""
     bottom = float(points[:, 2].min())
-    cx, cy = points[:, :2].mean(axis=0)
+    cx, cy = float(points[:, 0].mean()), float(points[:, 1].mean())
     best = None
     for z, bounds in supports:
         if z <= bottom + 1e-3 and bottom - z <= tolerance \
@@ -113,19 +136,20 @@ def solid_grid(points: np.ndarray, side: float, n: int = 32,
     if len(pts) == 0:
         return VoxelGrid(np.zeros((n, n, n), dtype=bool), np.zeros(3), side / n)
     voxel = side / n
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo, hi = point_bounds(pts)
     if base_z is not None:
         lo[2] = min(lo[2], base_z)
     centre = (lo + hi) / 2.0
     origin = centre - side / 2.0
-    ijk = np.floor((pts - origin) / voxel).astype(np.int64)
-    keep = np.all((ijk >= 0) & (ijk < n), axis=1)
-    ijk = ijk[keep]
-    seen = np.zeros((n, n, n), dtype=bool)
-    seen[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+    ijk = np.floor((pts.T - origin[:, None]) / voxel).astype(np.int64)
+    ijk = ijk[:, ((ijk >= 0) & (ijk < n)).all(axis=0)]
     # The highest occupied voxel of each column (-1: nothing seen there).
-    height = np.where(seen.any(axis=2), n - 1 - np.argmax(seen[:, :, ::-1], axis=2), -1)
-    closed = ndimage.grey_closing(height, size=(3, 3), mode="constant", cval=-1)
+    height = np.full(n * n, -1, dtype=np.int64)
+    np.maximum.at(height, ijk[0] * n + ijk[1], ijk[2])
+    height = height.reshape(n, n)
+    closed = cv2.morphologyEx(height.astype(np.float32), cv2.MORPH_CLOSE,
+                              np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                              borderValue=-1).astype(np.int64)
     # Closing may only fill holes, never lower or grow the outline beyond one voxel.
     height = np.where(height >= 0, height, closed)
     k_base = int(np.clip(np.floor((lo[2] - origin[2]) / voxel), 0, n - 1))

@@ -22,8 +22,15 @@ from rearrange_common import config
 
 
 def _chromaticity(color: np.ndarray) -> np.ndarray:
-    c = color.astype(np.float32)
-    return c / (c.sum(axis=-1, keepdims=True) + 1.0)
+    """(3, H, W) chromaticity planes: channel-first, so that the per-channel differences and
+    sums below run over contiguous memory."""
+    c = np.moveaxis(color, -1, 0).astype(np.float32)
+    return c / (c[0] + c[1] + c[2] + 1.0)
+
+
+def _brightness(color: np.ndarray) -> np.ndarray:
+    """max(r, g, b) of every pixel."""
+    return np.maximum(np.maximum(color[..., 0], color[..., 1]), color[..., 2])
 
 
 def _depth_jumps(depth: np.ndarray, cfg: config.PerceptionSegmentation
@@ -60,8 +67,9 @@ def _edge_mask(jumps: tuple[np.ndarray, np.ndarray], chroma: np.ndarray, bright:
     for axis, jump in zip((1, 0), jumps, strict=True):
         a = tuple(slice(1, None) if ax == axis else slice(None) for ax in (0, 1))
         b = tuple(slice(None, -1) if ax == axis else slice(None) for ax in (0, 1))
-        col = (np.abs(chroma[a] - chroma[b]).sum(axis=-1) > cfg.color_edge) & bright[a] \
-            & bright[b]
+        a3, b3 = (slice(None), *a), (slice(None), *b)
+        diff = np.abs(chroma[a3] - chroma[b3])
+        col = ((diff[0] + diff[1] + diff[2]) > cfg.color_edge) & bright[a] & bright[b]
         e = (jump | col) & fg[a] & fg[b]
         edge[a] |= e
         edge[b] |= e
@@ -163,7 +171,7 @@ def _occlusion_merges(merged: np.ndarray, depth: np.ndarray, chroma: np.ndarray,
     ids = [int(i) for i in np.flatnonzero(size) if i != 0]
     if len(ids) < 2:
         return []
-    mean = np.stack([np.bincount(merged.ravel(), weights=chroma[..., i].ravel(), minlength=n)
+    mean = np.stack([np.bincount(merged.ravel(), weights=chroma[i].ravel(), minlength=n)
                      for i in range(3)], axis=1) / np.maximum(size, 1)[:, None]
     cand = [(a, b) for k, a in enumerate(ids) for b in ids[k + 1:]
             if np.abs(mean[a] - mean[b]).sum() <= cfg.merge_chroma]
@@ -263,7 +271,7 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
     x0, x1 = max(xs.min() - 1, 0), min(xs.max() + 2, fg.shape[1])
     fg_c, d_c, col_c = fg[y0:y1, x0:x1], depth[y0:y1, x0:x1], color[y0:y1, x0:x1]
     chroma = _chromaticity(col_c)
-    bright = col_c.max(axis=-1) >= cfg.color_min_value
+    bright = _brightness(col_c) >= cfg.color_min_value
     jumps = _depth_jumps(d_c, cfg)
     edge = _edge_mask(jumps, chroma, bright, fg_c, cfg)
     # Thickened, so that a one-pixel gap in a seam cannot join two objects; the pieces are
@@ -276,7 +284,7 @@ def split_instances(color: np.ndarray, depth: np.ndarray, fg: np.ndarray,
         return out
     size = np.bincount(labels.ravel(), minlength=n).astype(np.float64)
     flat = labels.ravel()
-    csum = np.stack([np.bincount(flat, weights=chroma[..., i].ravel(), minlength=n)
+    csum = np.stack([np.bincount(flat, weights=chroma[i].ravel(), minlength=n)
                      for i in range(3)], axis=1)
     pairs, total, contin, _ = _borders(labels, jumps, n)
     uf = _UnionFind(n)

@@ -69,9 +69,9 @@ def make_crop(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, points: np
     pad = [(max(0, -y0), max(0, y0 + side - h)), (max(0, -x0), max(0, x0 + side - w))]
     ya, yb = max(y0, 0), min(y0 + side, h)
     xa, xb = max(x0, 0), min(x0 + side, w)
-    m = np.pad(mask[ya:yb, xa:xb], pad)
-    c = np.pad(color[ya:yb, xa:xb], pad + [(0, 0)])
-    d = np.pad(depth[ya:yb, xa:xb], pad)
+    m, c, d = mask[ya:yb, xa:xb], color[ya:yb, xa:xb], depth[ya:yb, xa:xb]
+    if any(p for pair in pad for p in pair):  # the square reaches beyond the image
+        m, c, d = np.pad(m, pad), np.pad(c, pad + [(0, 0)]), np.pad(d, pad)
     valid = m & (d > 0)
     med = float(np.median(d[valid])) if valid.any() else 1.0
     rel = np.where(valid, np.clip((d - med) / depth_range, -1.0, 1.0), 0.0).astype(np.float32)
@@ -92,8 +92,10 @@ def net_extras(metric: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> np.ndar
     size cannot look alike."""
     m = mask.astype(bool)
     px = rgb[m] if m.any() else np.zeros((1, 3), np.float32)
-    chroma = (px / (px.sum(axis=1, keepdims=True) + 1e-3)).mean(axis=0)
-    bright = px.max(axis=1).mean()
+    r, g, b = px[:, 0], px[:, 1], px[:, 2]  # per channel: axis-1 reductions of (N, 3) are slow
+    total = r + g + b + 1e-3
+    chroma = ((r / total).mean(), (g / total).mean())
+    bright = np.maximum(np.maximum(r, g), b).mean()
     return np.concatenate([np.asarray(metric, np.float32) * 10.0,
                            np.array([chroma[0], chroma[1], bright], np.float32) * 3.0])
 

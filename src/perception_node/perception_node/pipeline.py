@@ -27,6 +27,7 @@ from perception_node.frames import CameraModel, PerceptionError, check_frame
 from perception_node.geometry import (
     VoxelGrid,
     backproject,
+    point_bounds,
     solid_grid,
     subsample,
     support_height,
@@ -139,10 +140,11 @@ def object_geometry(points: np.ndarray, supports: Sequence[tuple[float, np.ndarr
     g = (cfg or config.perception()).geometry
     base = support_height(points, supports, g.support_tolerance_m)
     grid = solid_grid(points, g.object_grid_side_m, g.grid, base_z=base)
-    lo, hi = points.min(axis=0), points.max(axis=0)
+    lo, hi = point_bounds(points)
     lo[2] = min(lo[2], base)
-    centres = grid.centres()
-    centroid = centres.mean(axis=0) if len(centres) else (lo + hi) / 2
+    centroid = grid.mean_centre()
+    if centroid is None:
+        centroid = (lo + hi) / 2
     return ObjectGeometry(float(base), grid, centroid, hi - lo)
 
 

@@ -140,9 +140,14 @@ def _in_workspace(depth: np.ndarray, camera: CameraModel,
         with np.errstate(invalid="ignore"):
             return np.all((cloud >= lo) & (cloud <= hi), axis=-1)
     idx = np.flatnonzero(candidates & (depth > 0))
-    pts = to_base(camera.rays().reshape(-1, 3)[idx] * depth.reshape(-1)[idx, None], camera)
+    rays, origin = camera.base_rays(), camera.T_base_cam[:3, 3]
+    d = depth.reshape(-1)[idx]
+    inside = np.ones(len(idx), dtype=bool)
+    for k in range(3):
+        v = rays[k][idx] * d + origin[k]
+        inside &= (v >= lo[k]) & (v <= hi[k])
     out = np.zeros(depth.shape, dtype=bool)
-    out.flat[idx[np.all((pts >= lo) & (pts <= hi), axis=1)]] = True
+    out.flat[idx[inside]] = True
     return out
 
 

@@ -9,8 +9,10 @@ light so that pretraining takes minutes on two CPU cores.
 small part of its fixed-size cube, and every convolution output whose window sees only empty
 voxels equals a constant (the bias, then a constant of the second layer), so only the
 first layer's windows touching the object's bounding box are convolved and the rest is filled
-in; ELU is monotonic, so pooling before it gives the same values on an eighth of the elements. The
-test suite checks it against ``forward``.
+in; ELU is monotonic, so pooling before it gives the same values on an eighth of the elements.
+Pooling is three pairwise maxima over strided views (exactly ``max_pool3d``'s values, several
+times faster on this CPU than the library kernel for these small maps), and the second layer
+runs channels-last. The test suite checks it against ``forward``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,15 @@ import torch
 from torch import nn
 
 GRID = 32
+
+
+def _pool2(x: torch.Tensor) -> torch.Tensor:
+    """2x2x2 max pooling (stride 2, floor) of the last three dimensions."""
+    d, h, w = (2 * (n // 2) for n in x.shape[-3:])
+    x = x[..., :d, :h, :w]
+    x = torch.maximum(x[..., 0::2, :, :], x[..., 1::2, :, :])
+    x = torch.maximum(x[..., :, 0::2, :], x[..., :, 1::2, :])
+    return torch.maximum(x[..., 0::2], x[..., 1::2])
 
 
 class ShapeEncoder(nn.Module):
@@ -77,9 +88,10 @@ class ShapeEncoder(nn.Module):
             e = o + (b - a + 1)
             f1[:, o[0]:e[0], o[1]:e[1], o[2]:e[2]] = self.conv1(crop[None, None])[0]
             p1[i, :, pa[0]:pb[0] + 1, pa[1]:pb[1] + 1, pa[2]:pb[2] + 1] = \
-                nn.functional.elu(nn.functional.max_pool3d(f1[None], 2))[0]
-        p2 = nn.functional.elu(nn.functional.max_pool3d(self.conv2(p1), 2))
-        return self.fc(p2.flatten(1))
+                nn.functional.elu(_pool2(f1))
+        p1 = p1.contiguous(memory_format=torch.channels_last_3d)
+        p2 = nn.functional.elu(_pool2(self.conv2(p1)))
+        return self.fc(p2.contiguous().flatten(1))
 
 
 DECODER_CHANNELS = (64, 48, 24)
