@@ -28,6 +28,13 @@ shelf:                      # table plus one raised board: a step that cannot be
   height: {default: 0.08, low: 0.06, high: 0.12}
   depth: {default: 0.22, low: 0.16, high: 0.30}   # how far the board reaches into the workspace
   sides: [back, left, right]  # edge it stands on (back = robot side); fixed instance: first
+  # Random variants only (training data; the fixed instance has one board): with this
+  # probability a second board stands on the lower one's outer part, a level above a raised
+  # level (moves between them are pick-place, as between a pantry's two levels).
+  upper_fraction: 0.5
+  upper_rise: {default: 0.06, low: 0.05, high: 0.08}    # above the lower board
+  upper_depth: {default: 0.12, low: 0.10, high: 0.14}   # how far it reaches into the workspace
+  upper_min_strip: 0.12     # the lower board keeps at least this much in front of it
 
 bins:                       # open shallow bins standing on the table, side by side along y
   count: {default: 2, low: 2, high: 3}

@@ -126,6 +126,25 @@ def test_random_variants_are_valid_and_seeded(name):
         scenes.scene_layout(name, v)  # in range, buildable
 
 
+def test_two_step_shelf_variants_put_a_level_above_a_raised_level():
+    """Training layouts include a board on a board (a move between two raised levels, as in
+    the held-out pantry); the fixed instance keeps one board."""
+    fixed = scenes.scene_layout("shelf")
+    assert [s.name for s in fixed.surfaces] == ["table", "shelf"]
+    variants = [scenes.scene_params("shelf", np.random.default_rng(s)) for s in range(20)]
+    two = [v for v in variants if v["steps"] == 2]
+    assert 0 < len(two) < len(variants)
+    cfg = config.scenes().shelf
+    for v in two:
+        layout = scenes.scene_layout("shelf", v)
+        lower, upper = layout.surface("shelf"), layout.surface("shelf_upper")
+        assert upper.z == pytest.approx(lower.z + v["upper_rise"], abs=1e-3)
+        assert v["depth"] >= v["upper_depth"] + cfg.upper_min_strip - 1e-9
+        assert lower.holes, "the upper board's footprint is no place on the lower one"
+    with pytest.raises(ValueError, match="steps"):
+        scenes.scene_layout("shelf", {"steps": 3})
+
+
 def test_bad_scene_parameters_are_refused():
     with pytest.raises(ValueError, match="height"):
         scenes.scene_layout("shelf", {"height": 0.5})

@@ -305,6 +305,10 @@ class ShelfScene:
     height: Range = bounded()
     depth: Range = bounded()
     sides: tuple[str, ...] = bounded(choices=("back", "left", "right"))
+    upper_rise: Range = bounded()
+    upper_depth: Range = bounded()
+    upper_fraction: float = bounded(0.0, 1.0)
+    upper_min_strip: float = bounded(0.0, 0.5)
 
 
 @dataclass(frozen=True)

@@ -189,7 +189,14 @@ def _tabletop(params: dict) -> tuple[list[SceneBox], list[RawSurface]]:
 def _shelf_params(rng: np.random.Generator | None) -> dict:
     cfg = config.scenes().shelf
     side = cfg.sides[0] if rng is None else str(rng.choice(cfg.sides))
-    return {"side": side, "height": _value(rng, cfg.height), "depth": _value(rng, cfg.depth)}
+    out = {"side": side, "height": _value(rng, cfg.height), "depth": _value(rng, cfg.depth),
+           "upper_rise": _value(rng, cfg.upper_rise), "upper_depth": _value(rng, cfg.upper_depth),
+           "steps": 1}
+    if rng is not None and rng.random() < cfg.upper_fraction:
+        out["steps"] = 2
+        low = max(cfg.depth.low, out["upper_depth"] + cfg.upper_min_strip)
+        out["depth"] = _value(rng, config.Range(low, low, max(low, cfg.depth.high)))
+    return out
 
 
 def _shelf(params: dict) -> tuple[list[SceneBox], list[RawSurface]]:
@@ -198,16 +205,31 @@ def _shelf(params: dict) -> tuple[list[SceneBox], list[RawSurface]]:
         _check_range("shelf", key, params[key], r)
     if params["side"] not in cfg.shelf.sides:
         raise ValueError(f"scene shelf: side {params['side']!r} not in {list(cfg.shelf.sides)}")
-    ov, d = cfg.common.overhang, params["depth"]
-    x, y = (ws.x[0] - ov, ws.x[1] + ov), (ws.y[0] - ov, ws.y[1] + ov)
-    if params["side"] == "back":  # the robot side: the step faces the camera
-        x = (ws.x[0] - ov, ws.x[0] + d)
-    elif params["side"] == "left":  # the robot's left, +y
-        y = (ws.y[1] - d, ws.y[1] + ov)
-    else:
-        y = (ws.y[0] - ov, ws.y[0] + d)
-    return (_platform("shelf", x, y, params["height"]),
-            [("shelf", params["height"], g2.rect(x[0], x[1], y[0], y[1]))])
+    if params.get("steps", 1) not in (1, 2):
+        raise ValueError(f"scene shelf: steps {params['steps']!r} is not 1 or 2")
+    h = params["height"]
+
+    def footprint(d: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """x and y extents of a board reaching d into the workspace from the shelf's edge."""
+        ov = cfg.common.overhang
+        x, y = (ws.x[0] - ov, ws.x[1] + ov), (ws.y[0] - ov, ws.y[1] + ov)
+        if params["side"] == "back":  # the robot side: the step faces the camera
+            x = (ws.x[0] - ov, ws.x[0] + d)
+        elif params["side"] == "left":  # the robot's left, +y
+            y = (ws.y[1] - d, ws.y[1] + ov)
+        else:
+            y = (ws.y[0] - ov, ws.y[0] + d)
+        return x, y
+
+    x, y = footprint(params["depth"])
+    boxes = _platform("shelf", x, y, h)
+    surfaces = [("shelf", h, g2.rect(x[0], x[1], y[0], y[1]))]
+    if params.get("steps", 1) == 2:
+        top = h + params["upper_rise"]
+        ux, uy = footprint(params["upper_depth"])
+        boxes += _platform("shelf", ux, uy, top, "_upper")
+        surfaces.append(("shelf_upper", top, g2.rect(ux[0], ux[1], uy[0], uy[1])))
+    return boxes, surfaces
 
 
 def _bins_params(rng: np.random.Generator | None) -> dict:
