@@ -13,6 +13,7 @@ graphs batch together; the current nodes' order is the caller's order.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -49,7 +50,17 @@ class GraphInputs:
 
 
 def _full(n: int) -> torch.Tensor:
-    """Directed edges between all distinct pairs of n nodes."""
+    """Directed edges between all distinct pairs of n nodes (a copy of the cached index)."""
+    return _full_cached(n).clone()
+
+
+def _bipartite(n_src: int, n_dst: int) -> torch.Tensor:
+    """Every source node to every destination node (a copy of the cached index)."""
+    return _bipartite_cached(n_src, n_dst).clone()
+
+
+@functools.lru_cache(maxsize=64)
+def _full_cached(n: int) -> torch.Tensor:
     if n < 2:
         return torch.empty((2, 0), dtype=torch.long)
     src, dst = torch.meshgrid(torch.arange(n), torch.arange(n), indexing="ij")
@@ -57,7 +68,8 @@ def _full(n: int) -> torch.Tensor:
     return torch.stack([src[keep], dst[keep]])
 
 
-def _bipartite(n_src: int, n_dst: int) -> torch.Tensor:
+@functools.lru_cache(maxsize=256)
+def _bipartite_cached(n_src: int, n_dst: int) -> torch.Tensor:
     if n_src == 0 or n_dst == 0:
         return torch.empty((2, 0), dtype=torch.long)
     src, dst = torch.meshgrid(torch.arange(n_src), torch.arange(n_dst), indexing="ij")
