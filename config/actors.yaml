@@ -29,6 +29,12 @@ collision:
   floor_depth: 0.05          # the table slab reaches this far below its top
   support_step: 0.006        # height change along a push path that counts as a discontinuity
 
+points:                      # an object's points before grasping or pushing estimate it
+  stray_radius: 0.01         # a point with fewer than stray_min_neighbours others this close is a stray (a mixed-depth
+  stray_min_neighbours: 3    # ... silhouette pixel: one 7 cm off the demo's mustard bottle moved its centre 2.4 cm);
+                             # a surface thinned to 3 mm has 15-30 neighbours within 1 cm, a corner 6 or more
+  stray_max_fraction: 0.02   # more isolated points than this share: a sparse cloud, not noise, nothing dropped (demo: 1-4 of ~2,000)
+
 grasp:
   candidates: 96             # sampled per object before scoring
   max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
@@ -51,6 +57,8 @@ grasp:
   rank_tilt_penalty: 0.1    # GSP ranking: score minus this x tilt / max_tilt ... (grasp data: lifted and
   rank_centre_penalty: 0.05 # ... held 98 % top-down vs 71 % at 35 deg; 93 % within 5 mm of the centre vs 67 %
                             # beyond 5 cm) minus this x the grasp's horizontal offset / the footprint's half-diagonal
+  goal_slack: [0.005, 0.01, 0.015]  # goal occupied or its path blocked: aims this far from it (8 directions each, nearest
+                                    # first) are tried too; at most tau / 2 so a push's own tolerance still lands within tau
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)
@@ -85,6 +93,12 @@ push:
   self_filter_margin: 0.006  # observed points this close to the arm's link boxes are the arm's, not the object's
   max_distance_from_base: 0.65  # facts: a wide box flipped at 0.70 m
   path_clearance: 0.005      # the swept footprint is grown by this for the path check (walls, columns)
+  detour_along: [0.0, 0.25, 0.5, 0.75, 1.0]  # straight path blocked: via points at these fractions of it ...
+  detour_side: [0.04, 0.08, 0.12, 0.16]      # ... this far to either side (objects in the way are 4-10 cm across)
+  via_tolerance: 0.015       # a via point is reached this close (the next leg is re-planned from there)
+  max_legs: 3                # legs of one push decision (a detour, and one more if the object came off it)
+  max_pose_searches: 4       # paths passing the path checks whose pusher poses are searched per route (IK costs seconds)
+  tip_friction: 0.5          # object-on-support friction for the tipping rule (facts: floor 0.5 x object 1.0)
 
 train:
   val_fraction: 0.15
@@ -94,3 +108,6 @@ train:
   max_epochs: 40
   patience: 6                # epochs without a better validation loss before stopping
   augment_flip: true         # mirror across the closing axis (a parallel grasp is symmetric)
+
+node:
+  fresh_state_s: 0.5         # trajectories start from a /joint_states (50 Hz) newer than the request, waited for this long

@@ -136,6 +136,28 @@ def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     assert [o.success for o in result.outcomes] == [False, True, True]
 
 
+class OccupiedGoalCell(DirectMoveCell):
+    """Test double: o0's goal is occupied (by o1, as the actor would say) until o1 moves."""
+
+    def execute(self, decision, scene, goal):
+        if decision.object_id == "o0" and not any(d.object_id == "o1" for d in self.executed):
+            self.executed.append(decision)
+            return ActResult(False, "refused: goal occupied by another object: o1 (test double)")
+        return super().execute(decision, scene, goal)
+
+
+def test_an_occupied_goal_is_not_tried_with_the_other_action():
+    rng = np.random.default_rng(6)
+    goal = Scene(_objects(rng, 2, 0.0))
+    cell = OccupiedGoalCell([SceneObject(o.id, o.code, o.z + 0.2, o.match)
+                             for o in goal.objects])
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success
+    # o0's push is refused for its goal: no pick-place of o0 follows; o1 moves, then o0
+    assert [(d.object_id, d.action) for d in result.decisions] == [
+        ("o0", "push"), ("o1", "pick_place"), ("o0", "push")]
+
+
 class MergingCell(DirectMoveCell):
     """Test double: after the first action, o1 and o2 are seen as one object for two
     observations (touching, segmented as one), then apart again."""

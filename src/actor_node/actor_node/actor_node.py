@@ -111,6 +111,8 @@ class ActorNode(Node):
         self.declare_parameter("observation_timeout_s", 5.0)
         self.declare_parameter("grasp_policy", "gsp")
         self.real_time_factor = float(self.get_parameter("real_time_factor").value)
+        # How long joint_positions waits for a fresh /joint_states (published at 50 Hz).
+        self.fresh_state_s = config.actors().node.fresh_state_s
         self.io_group = ReentrantCallbackGroup()
         self.core = Actor()
         self.robot = RosRobot(self)
@@ -119,6 +121,7 @@ class ActorNode(Node):
         self.active_goal = None
         self._state_lock = threading.Condition()
         self._joints: JointState | None = None
+        self._joints_at = 0.0  # time.monotonic() when the last /joint_states arrived
         self._latest_obs: tuple[float, Observation] | None = None
         self._busy = threading.Lock()
         self.create_subscription(JointState, names.joint_states_topic, self._on_joints, 10,
@@ -133,7 +136,7 @@ class ActorNode(Node):
     # ---- state ------------------------------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
         with self._state_lock:
-            self._joints = msg
+            self._joints, self._joints_at = msg, time.monotonic()
             self._state_lock.notify_all()
 
     def _on_observation(self, msg: Observation) -> None:
@@ -152,8 +155,14 @@ class ActorNode(Node):
         return True
 
     def joint_positions(self) -> np.ndarray:
+        """The arm's state from a /joint_states message that arrived after this call (the
+        latest one if none comes within ``node.fresh_state_s``): every trajectory starts from
+        it, and the robot refuses one that starts off its state (the demo's lift after grasping
+        the mustard bottle was refused 0.063 rad off at joint 2, planned from an older one)."""
         if not self._wait_state(lambda: self._joints is not None, 5.0):
             raise RuntimeError("no /joint_states within 5 s")
+        asked = time.monotonic()
+        self._wait_state(lambda: self._joints_at > asked, self.fresh_state_s)
         js = self._joints
         order = [list(js.name).index(n) for n in self.robot.joint_names]
         return np.array([js.position[i] for i in order])
@@ -220,10 +229,11 @@ class ActorNode(Node):
             t = req.decision.target
             decision = Decision(req.decision.action, np.array([t.x, t.y, t.z]), points_of(obj),
                                 points_of(req.goal) if len(req.goal.points) else None)
-            # The other objects are obstacles to the arm as much as the constraints are.
+            # The other objects are obstacles to the arm as much as the constraints are; given
+            # apart, the actor also knows a push blocked or a goal occupied by one of them.
             constraints = np.concatenate(
-                [np.zeros((0, 3))] + [points_of(c) for c in req.observation.constraints]
-                + [points_of(o) for o in req.observation.objects if o.id != obj.id])
+                [np.zeros((0, 3))] + [points_of(c) for c in req.observation.constraints])
+            others = {o.id: points_of(o) for o in req.observation.objects if o.id != obj.id}
             if req.dry_run:
                 why = self.core.validate(decision)
                 result.success = why is None
@@ -241,7 +251,8 @@ class ActorNode(Node):
                     decision, self.robot, constraints,
                     observe=self.observer(np.asarray(obj.match_features)),
                     progress=progress, should_cancel=lambda: goal_handle.is_cancel_requested,
-                    policy=str(self.get_parameter("grasp_policy").value))
+                    policy=str(self.get_parameter("grasp_policy").value),
+                    object_points=others)
             except RuntimeError as err:  # a robot action timed out or vanished
                 out = None
                 result.message = f"failed: {err}"

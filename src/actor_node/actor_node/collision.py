@@ -451,6 +451,22 @@ class ConstraintScene:
             return None
         return self._describe(data, named.names)
 
+    def overlapped(self, box: Box) -> list[str]:
+        """Names of every solid the box overlaps (not only the first, as ``collide_box``)."""
+        named = _Named()
+        obj = named.make(box.name, box.half, box.pose)
+        request = fcl.CollisionRequest()
+        return [b.name for b, other in zip(self.boxes, self.objects, strict=True)
+                if fcl.collide(obj, other, request, fcl.CollisionResult())]
+
+    def without(self, names: Iterable[str]) -> ConstraintScene:
+        """The same solids less the named ones (support heights unchanged)."""
+        drop = set(names)
+        scene = ConstraintScene([b for b in self.boxes if b.name not in drop],
+                                self.table_height)
+        scene._grid, scene._points_scene = self._grid, self._points_scene
+        return scene
+
     def collide_prism(self, name: str, polygon: np.ndarray, z0: float, z1: float
                       ) -> str | None:
         """'<name> hits <constraint>' if the vertical prism over a convex polygon (N, 2)

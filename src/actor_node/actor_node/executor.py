@@ -7,17 +7,23 @@ Grasp / Move actions and an ``Observe`` backed by the camera and perception, and
 ``ActionResult``. Every input is checked first (a NaN target or an empty cloud is refused
 with a message, before anything moves), the constraint cloud becomes the FCL height map, and
 the action goes to the pick-place or the push executor.
+
+The other objects are obstacles to the arm as much as the constraints are, but not the same
+kind of thing to the object: a support, a step or a wall is a constraint, another object in
+the way blocks a push or occupies a goal. Given apart (``object_points``), they are added to
+the arm's height map and also kept in their own, for those checks; merged into
+``constraint_points`` they are treated as constraints.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from actor_node.collision import ConstraintScene
+from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress
 from actor_node.pick_place import ActionResult, PickPlace
@@ -72,23 +78,39 @@ class Actor:
                 observe: Observe | None = None, rng: np.random.Generator | None = None,
                 progress: Progress | None = None,
                 should_cancel: Callable[[], bool] | None = None,
-                policy: str = "gsp") -> ActionResult:
-        """Plan, check and run one decision; the result says what happened and where."""
+                policy: str = "gsp",
+                object_points: Mapping[str, np.ndarray] | Sequence[np.ndarray] | None = None
+                ) -> ActionResult:
+        """Plan, check and run one decision; the result says what happened and where.
+        ``object_points``: the other objects' points, one array each, by id where given as a
+        mapping (the refusals name them; see the module doc)."""
         t0 = time.perf_counter()
         why = self.validate(decision)
         if why:
             return ActionResult(False, f"refused: {why}", "validation",
                                 time.perf_counter() - t0)
         rng = rng if rng is not None else np.random.default_rng(0)
-        scene = ConstraintScene.from_points(np.asarray(constraint_points, dtype=float)
-                                            .reshape(-1, 3))
+        constraints = np.asarray(constraint_points, dtype=float).reshape(-1, 3)
+        support, others = None, None
+        if object_points is None:
+            scene = ConstraintScene.from_points(constraints)
+        else:
+            named = dict(object_points) if isinstance(object_points, Mapping) else \
+                {f"object {k}": o for k, o in enumerate(object_points)}
+            named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
+            scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
+            support = ConstraintScene.from_points(constraints)
+            # One height map per object, its columns named after it.
+            others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
+                                      for b in ConstraintScene.from_points(o, slab=False).boxes])
         target = np.asarray(decision.target, dtype=float)
         pts = np.asarray(decision.object_points, dtype=float)
         if decision.action == "pick_place":
             return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
-                                       should_cancel)
+                                       should_cancel, support, others)
         if observe is None:
             return ActionResult(False, "refused: a push needs a closed-loop observation",
                                 "validation")
         return self.push.run(robot, observe, target, scene, rng, decision.goal_points,
-                             progress, should_cancel, points=pts)
+                             progress, should_cancel, points=pts, support=support,
+                             others=others)

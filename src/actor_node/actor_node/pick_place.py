@@ -2,6 +2,15 @@
 ranked by the GSP, the best reachable collision-free one executed, the grasp verified from the
 gripper width, the object placed at its goal on the support surface found there, released.
 
+The lift and the rise to the carry height are straight up and are checked twice: the hand
+against everything (a finger brushing a neighbour is a real collision), the carried object's
+padded box against everything except the solids it already overlaps where it stands (in a
+cluster those are the estimate's padding meeting a neighbour a centimetre away, and a
+vertical lift only slides along them; anything over the object would have hidden its top).
+When the other objects are told apart from the constraints (``others``), the support at the
+goal comes from the constraints alone and a goal footprint that meets another object is
+refused: the object would otherwise be set down on top of it.
+
 Placement keeps the hand's grasp orientation (turned about the vertical through the object
 where IK needs it), so the object is carried upright and set down with its bottom
 ``release_height`` above the goal support, whose height comes from the constraint height map
@@ -20,15 +29,32 @@ from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import grasping
 from actor_node import pointcloud as pc
-from actor_node.collision import ConstraintScene
+from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
+from rearrange_common.refusals import GOAL_OCCUPIED
 
 PLACE_YAWS = (0.0, math.pi / 2, -math.pi / 2, math.pi)
 """Turns about the vertical tried at the place pose, in order, when IK or collisions refuse."""
+
+
+def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
+    """The goal, then the points ``slack`` (``grasp.goal_slack``) around it, eight directions
+    each, nearest first (x, y[, z]). Where the goal itself is occupied or its path blocked,
+    these are tried too: success is within tau (3 cm) of the goal, and the demo's flat box
+    overlapped the neighbour beside its goal by 2 mm at the yaw it is pushed in. At most half
+    of tau, so the push's own tolerance still lands within it."""
+    target = np.asarray(target, dtype=float)
+    out = [target]
+    for r in slack:
+        for a in np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False):
+            aim = target.copy()
+            aim[:2] += r * np.array([math.cos(a), math.sin(a)])
+            out.append(aim)
+    return out
 
 
 @dataclass
@@ -159,14 +185,30 @@ class PickPlace:
 
     # ---- planning ---------------------------------------------------------------------------
     def plan(self, points: np.ndarray, target: np.ndarray, scene: ConstraintScene,
-             q_now: np.ndarray, rng: np.random.Generator, policy: str = "gsp"
+             q_now: np.ndarray, rng: np.random.Generator, policy: str = "gsp",
+             support: ConstraintScene | None = None, others: ConstraintScene | None = None
              ) -> PickPlacePlan:
-        """The best candidate that plans end to end, or PlanningError with the reasons."""
+        """The best candidate that plans end to end, or PlanningError with the reasons.
+
+        ``scene`` is everything the arm and the carried object must miss; ``support`` (the
+        constraints alone, default ``scene``) gives the support heights; ``others`` (the
+        other objects, when told apart) are checked against the goal footprint."""
         t0 = time.perf_counter()
-        raw = pc.estimate(points)
-        est = pc.estimate(points, bottom=support_under(scene, raw))
+        support = support if support is not None else scene
+        strays = self.motion.cfg.points
+        raw = pc.estimate(points, settings=strays)
+        est = pc.estimate(points, bottom=support_under(support, raw), settings=strays)
         target = np.asarray(target, dtype=float)
-        place_support = self.place_support(scene, est, target)
+        place_support = self.place_support(support, est, target)
+        if others is not None:
+            why = self.goal_problem(est, target, place_support, others)
+            if why:
+                aims = goal_aims(target, self.cfg.goal_slack)[1:]
+                aim = next((a for a in aims if self.goal_problem(
+                    est, a, place_support, others) is None), None)
+                if aim is None:
+                    raise PlanningError(why)
+                target = aim
         cands, completed = self.candidates(est, rng)
         if not cands:
             raise PlanningError("no grasp candidate fits the gripper (object too wide or "
@@ -198,6 +240,25 @@ class PickPlace:
             if len(heights):
                 return float(np.median(heights))
         return scene.table_height
+
+    def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
+                     others: ConstraintScene) -> str | None:
+        """Why the object cannot be set down at ``target``: its footprint there (the convex
+        outline of its points, in each of the ``PLACE_YAWS`` turns placing may take) meets
+        another object between the support and the object's height. None if one turn
+        fits."""
+        xy = est.points[:, :2] - est.xy
+        hits = []
+        for yaw in PLACE_YAWS:
+            c, s = math.cos(yaw), math.sin(yaw)
+            outline = xy @ np.array([[c, s], [-s, c]]) + np.asarray(target, dtype=float)[:2]
+            hit = others.collide_prism("the footprint at the goal", outline,
+                                       place_support + self.motion.cfg.collision.support_step,
+                                       place_support + est.height)
+            if hit is None:
+                return None
+            hits.append(hit)
+        return f"{GOAL_OCCUPIED}: {hits[0]}"
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,
@@ -231,11 +292,7 @@ class PickPlace:
         start = self._reach(q_now, q_pre, T_pre, scene, rng, max(opening, 0.0))
         T_lift = translate(T_grasp, [0.0, 0.0, cfg.lift_height])
         lift = m.line(q_grasp, T_lift, rng, "lift")
-        m.collision.attach(grasping.object_box_in_grasp(T_grasp, est))
-        try:
-            m.clear(scene, [q_grasp, *lift], cand.width, "lift")
-        finally:
-            m.collision.attach(None)
+        self.clear_rise(scene, [q_grasp, *lift], cand, est, "lift")
         steps = [Step("gripper_move", "approach", width=opening),
                  Step("move", "approach", start),
                  Step("move", "grasp", approach, speed=cfg.approach_speed),
@@ -245,6 +302,21 @@ class PickPlace:
                  Step("move", "lift", lift, speed=cfg.approach_speed),
                  Step("check_held", "lift", width=cfg.min_held_width)]
         return steps, lift[-1], T_lift, opening
+
+    def clear_rise(self, scene: ConstraintScene, qs: list[np.ndarray],
+                   cand: grasping.GraspCandidate, est: pc.ObjectEstimate, what: str) -> None:
+        """PlanningError if a straight-up path of the held object hits something: the hand
+        against every solid, the object's box against those it does not already overlap at
+        the grasp (see the module doc)."""
+        m = self.motion
+        m.clear(scene, qs, cand.width, what)
+        box = grasping.object_box_in_grasp(cand.pose, est)
+        beside = scene.overlapped(Box(box.name, cand.pose @ box.pose, box.half))
+        m.collision.attach(box)
+        try:
+            m.clear(scene.without(beside) if beside else scene, qs, cand.width, what)
+        finally:
+            m.collision.attach(None)
 
     def _obstacle(self, est: pc.ObjectEstimate) -> ConstraintScene:
         """The object to grasp as 1 mm cubes on its completed points, thinned to 4 mm
@@ -285,6 +357,14 @@ class PickPlace:
         clear_z = float(scene.known_heights(ring, scene.table_height).max()) + below \
             + cfg.transfer_clearance
         carry_z = max(T_lift[2, 3], clear_z)
+        # Straight up to the carry height, checked like the lift (a taller neighbour beside
+        # the object is still level with it after the lift).
+        rise: list[np.ndarray] = []
+        if carry_z > T_lift[2, 3] + 1e-3:
+            rise = m.line(q_lift, translate(T_lift, [0.0, 0.0, carry_z - T_lift[2, 3]]), rng,
+                          "carry height")
+            self.clear_rise(scene, [q_lift, *rise], cand, est, "carry height")
+        q_top = rise[-1] if rise else q_lift
         obj_bottom = np.array([est.xy[0], est.xy[1], est.bottom])
         goal_bottom = np.array([target[0], target[1], place_support + cfg.release_height])
         box = grasping.object_box_in_grasp(T_grasp, est)
@@ -294,7 +374,7 @@ class PickPlace:
             for yaw in PLACE_YAWS:
                 try:
                     place = self._place_path(T_grasp, obj_bottom, goal_bottom, yaw, carry_z,
-                                             q_lift, T_lift, scene, rng, cand.width)
+                                             q_top, scene, rng, cand.width)
                     break
                 except PlanningError as err:
                     last = err
@@ -302,7 +382,7 @@ class PickPlace:
                 raise last
         finally:
             m.collision.attach(None)
-        q_up, q_above, descent, T_place = place
+        q_above, descent, T_place = place
         T_retreat = translate(T_place, -T_place[:3, 2] * cfg.retreat_distance)
         retreat = m.line(descent[-1], T_retreat, rng, "retreat")
         m.clear(scene, [descent[-1], *retreat], opening, "retreat")
@@ -314,8 +394,7 @@ class PickPlace:
             q_high = m.ik(T_high, retreat[-1], rng, "retreat high")
             m.clear(scene, [retreat[-1], q_high, q_obs], opening, "return to observe")
             home = [q_high, q_obs]
-        transfer = [q for q in (q_up, q_above) if q is not None]
-        steps += [Step("move", "transfer", transfer),
+        steps += [Step("move", "transfer", [*rise, q_above]),
                   Step("check_held", "transfer", width=cfg.min_held_width),
                   Step("move", "place", descent, speed=cfg.approach_speed, guarded=True),
                   Step("gripper_move", "release", width=opening),
@@ -324,10 +403,10 @@ class PickPlace:
         return steps
 
     def _place_path(self, T_grasp: np.ndarray, obj_bottom: np.ndarray,
-                    goal_bottom: np.ndarray, yaw: float, carry_z: float, q_lift: np.ndarray,
-                    T_lift: np.ndarray, scene: ConstraintScene, rng: np.random.Generator,
-                    width: float):
-        """(q_up or None, q_above, descent waypoints, place pose) for one turn ``yaw``."""
+                    goal_bottom: np.ndarray, yaw: float, carry_z: float, q_top: np.ndarray,
+                    scene: ConstraintScene, rng: np.random.Generator, width: float):
+        """(q_above, descent waypoints, place pose) for one turn ``yaw``, from ``q_top``
+        (the object held at the carry height over its start)."""
         m = self.motion
         c, s = math.cos(yaw), math.sin(yaw)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -335,27 +414,25 @@ class PickPlace:
         T_place[:3, :3] = Rz @ T_grasp[:3, :3]
         T_place[:3, 3] = goal_bottom + Rz @ (T_grasp[:3, 3] - obj_bottom)
         T_above = translate(T_place, [0.0, 0.0, carry_z - T_place[2, 3]])
-        q_up = None
-        if carry_z > T_lift[2, 3] + 1e-3:
-            q_up = m.ik(translate(T_lift, [0.0, 0.0, carry_z - T_lift[2, 3]]), q_lift, rng,
-                        "carry height")
-        q_from = q_up if q_up is not None else q_lift
-        q_above = m.ik(T_above, q_from, rng, "above the goal")
+        q_above = m.ik(T_above, q_top, rng, "above the goal")
         descent = m.line(q_above, T_place, rng, "place")
-        m.clear(scene, [q_lift, *([q_up] if q_up is not None else []), q_above, *descent],
-                width, "transfer and place")
-        return q_up, q_above, descent, T_place
+        m.clear(scene, [q_top, q_above, *descent], width, "transfer and place")
+        return q_above, descent, T_place
 
     # ---- execution --------------------------------------------------------------------------
     def run(self, robot: Robot, points: np.ndarray, target: np.ndarray,
             scene: ConstraintScene, rng: np.random.Generator, policy: str = "gsp",
-            progress: Progress | None = None, should_cancel=None) -> ActionResult:
-        """Plan and execute one pick-place; a failed grasp or a lost object is reported."""
+            progress: Progress | None = None, should_cancel=None,
+            support: ConstraintScene | None = None, others: ConstraintScene | None = None
+            ) -> ActionResult:
+        """Plan and execute one pick-place; a failed grasp or a lost object is reported.
+        ``support`` and ``others``: see ``plan``."""
         if progress:
             progress("planning", 0.0)
         t0 = time.perf_counter()
         try:
-            plan = self.plan(points, target, scene, robot.joint_positions(), rng, policy)
+            plan = self.plan(points, target, scene, robot.joint_positions(), rng, policy,
+                             support, others)
         except (PlanningError, ValueError) as err:
             return ActionResult(False, f"refused: {err}", "planning",
                                 time.perf_counter() - t0)

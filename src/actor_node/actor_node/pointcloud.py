@@ -21,6 +21,8 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import ConvexHull, QhullError
 
+from rearrange_common import config
+
 
 @dataclass(frozen=True)
 class ObjectEstimate:
@@ -101,10 +103,36 @@ def min_area_rect(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return centre, axes, half
 
 
-def estimate(points: np.ndarray, bottom: float | None = None) -> ObjectEstimate:
+def drop_strays(points: np.ndarray, settings: config.ActorPoints | None = None) -> np.ndarray:
+    """The points without isolated strays: a point with fewer than
+    ``points.stray_min_neighbours`` others within ``points.stray_radius`` of it (a
+    mixed-depth pixel at an object's silhouette, measured on the demo scene: one such point
+    7 cm off a mustard bottle stretched its footprint rectangle from 8.5 to 13.4 cm, moved its
+    centre by 2.4 cm and made every push and lift near it hit the neighbour it lay over). On a
+    surface thinned to 3 mm a point has 15-30 neighbours within 1 cm, at a corner still 6 or
+    more, and the thinnest parts in the cell (a mug's handle, a bottle's cap) are wider than
+    1 cm. The footprint rectangle, the top and the shape completion are set by the extreme
+    points, so one stray pixel decides them. Strays are rare (1-4 of ~2,000 points on the
+    demo scene): where more than ``points.stray_max_fraction`` of the points looks isolated,
+    the cloud is sparse (a synthetic or distant view), not noisy, and nothing is dropped."""
+    cfg = settings or config.actors().points
+    min_neighbours = cfg.stray_min_neighbours
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(pts) < 5 * (min_neighbours + 1):
+        return pts
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    _, keep = cloud.remove_radius_outlier(nb_points=min_neighbours + 1, radius=cfg.stray_radius)
+    if len(pts) - len(keep) > cfg.stray_max_fraction * len(pts):
+        return pts
+    return pts[np.asarray(keep, dtype=int)]
+
+
+def estimate(points: np.ndarray, bottom: float | None = None,
+             settings: config.ActorPoints | None = None) -> ObjectEstimate:
     """Summarise an object's points; ``bottom`` (the support height, when known) replaces
-    the lowest observed point, which the camera may not see."""
-    pts = clean(points)
+    the lowest observed point, which the camera may not see. Stray points are dropped
+    first (``drop_strays`` with ``settings``, default the ``points`` section)."""
+    pts = drop_strays(clean(points), settings)
     if len(pts) < 5:
         raise ValueError(f"only {len(pts)} valid object points: cannot locate the object")
     centre_xy, axes, half = min_area_rect(pts[:, :2])

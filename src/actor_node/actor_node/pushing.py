@@ -7,7 +7,12 @@ to the goal must stay on one level (no step up onto a shelf, no drop over its ed
 height map under it changes by more than ``collision.support_step``) and must not cut a
 wall or bin side (the footprint's convex hull swept to the goal, an FCL prism above the
 support, against the constraints); the goal must be within ``push.max_distance_from_base``
-(facts: a wide box flipped beyond it).
+(facts: a wide box flipped beyond it). When the other objects are told apart from the
+constraints (``others``), the height checks see the constraints alone and the swept
+footprint is checked against the objects on its own, so the reason names what is in the way.
+A straight path that is blocked is not the end: a two-leg path through a via point beside it
+(``push.detour_along`` x ``push.detour_side``, shortest first) whose legs both pass the same
+checks and fit a pusher pose is pushed leg by leg, each leg re-planned from a fresh view.
 
 The loop (settings from shared/reference/pybullet-panda-facts.md): the pusher stands
 ``start_gap`` behind the object's points along the push (further, in ``start_step`` steps,
@@ -33,12 +38,13 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import pointcloud as pc
-from actor_node.collision import ConstraintScene
+from actor_node.collision import ConstraintScene, link_boxes
 from actor_node.motion import Motion, Progress, Step, se3, translate
-from actor_node.pick_place import ActionResult, footprint_grid, support_under
+from actor_node.pick_place import ActionResult, footprint_grid, goal_aims, support_under
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
+from rearrange_common.refusals import GOAL_OCCUPIED
 
 MODES = ((False, False), (True, False), (False, True), (True, True))
 """Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
@@ -96,8 +102,10 @@ class Push:
 
     # ---- checks -----------------------------------------------------------------------------
     def path_problem(self, est: pc.ObjectEstimate, target: np.ndarray,
-                     scene: ConstraintScene) -> str | None:
-        """Why the straight push from the object to ``target`` is not possible, or None."""
+                     scene: ConstraintScene, others: ConstraintScene | None = None
+                     ) -> str | None:
+        """Why the straight push from the object to ``target`` is not possible, or None.
+        ``scene``: the constraints (and the other objects, unless ``others`` has them)."""
         target = np.asarray(target, dtype=float)[:2]
         if np.linalg.norm(target) > self.cfg.max_distance_from_base:
             return (f"goal {np.round(target, 3).tolist()} is {np.linalg.norm(target):.2f} m "
@@ -124,11 +132,72 @@ class Push:
                 k = int(np.argmin(h))
                 return (f"path crosses a height discontinuity: the support drops "
                         f"{100 * (z0 - h[k]):.1f} cm at {np.round(under[k], 3)} (a shelf edge)")
-        hit = scene.collide_prism("swept footprint", self.swept(est, target),
-                                  z0 + self.step_tol, est.top + 0.01)
+        swept = self.swept(est, target)
+        hit = scene.collide_prism("swept footprint", swept, z0 + self.step_tol, est.top + 0.01)
         if hit:
             return f"path blocked: {hit}"
+        if others is not None:
+            hit = others.collide_prism("the footprint at the goal", est.points[:, :2] + (
+                target - est.xy), z0 + self.step_tol, est.top)
+            if hit:  # worded as pick-place words it: no action can take the object there now
+                return f"{GOAL_OCCUPIED}: {hit}"
+            hit = others.collide_prism("swept footprint", swept, z0 + self.step_tol,
+                                       est.top + 0.01)
+            if hit:
+                return f"path blocked by another object: {hit}"
         return None
+
+    def route(self, est: pc.ObjectEstimate, target: np.ndarray, support: ConstraintScene,
+              others: ConstraintScene | None, arm: ConstraintScene,
+              rng: np.random.Generator, q_seed=None) -> tuple[list[np.ndarray] | None, str]:
+        """The push's legs: ([target], "") when the straight push is possible, else
+        ([via, target], "") for the shortest detour that is (see the module doc), else
+        (None, why the straight one is not). ``support`` and ``others`` as in
+        ``path_problem``; ``arm``: everything the arm must miss."""
+        target = np.asarray(target, dtype=float)[:2]
+        why, searches, occupied = None, 0, True
+        # the goal, else a free spot within grasp.goal_slack of it
+        for aim in goal_aims(target, self.grasp_cfg.goal_slack):
+            problem = self.path_problem(est, aim, support, others)
+            occupied &= problem is not None and problem.startswith(GOAL_OCCUPIED)
+            if problem is None and searches < self.cfg.max_pose_searches:
+                searches += 1
+                mode, reason = self.choose_mode(est, aim, arm, rng, q_seed)
+                if mode is not None:
+                    return [aim], ""
+                problem = f"no pusher pose fits: {reason}"
+            why = why or problem
+        if occupied or np.linalg.norm(target) > self.cfg.max_distance_from_base:
+            return None, why  # no detour leads to an occupied or too distant goal
+        ws = config.cell().workspace
+        for via in self.detour_points(est, target):
+            if not (ws.x[0] <= via[0] <= ws.x[1] and ws.y[0] <= via[1] <= ws.y[1]):
+                continue
+            there = pc.moved(est, via - est.xy)
+            if self.path_problem(est, via, support, others) is not None \
+                    or self.path_problem(there, target, support, others) is not None:
+                continue
+            if searches >= self.cfg.max_pose_searches:
+                break
+            searches += 1
+            if self.choose_mode(est, via, arm, rng, q_seed)[0] is None \
+                    or self.choose_mode(there, target, arm, rng, q_seed)[0] is None:
+                continue
+            return [via, target], ""
+        return None, f"{why}; no two-leg detour around it either"
+
+    def detour_points(self, est: pc.ObjectEstimate, target: np.ndarray) -> list[np.ndarray]:
+        """Via points beside the straight path, the shortest two-leg path first."""
+        start = est.xy
+        along = np.asarray(target, dtype=float)[:2] - start
+        length = float(np.linalg.norm(along))
+        if length < 1e-6:
+            return []
+        side = np.array([-along[1], along[0]]) / length
+        vias = [start + a * along + sign * s * side for a in self.cfg.detour_along
+                for s in self.cfg.detour_side for sign in (1.0, -1.0)]
+        return sorted(vias, key=lambda v: float(np.linalg.norm(v - start)
+                                                + np.linalg.norm(target[:2] - v)))
 
     def swept(self, est: pc.ObjectEstimate, target: np.ndarray) -> np.ndarray:
         """The footprint's outline swept from the object to ``target`` (the convex hull of
@@ -208,14 +277,26 @@ class Push:
         friction x contact height against its half depth, facts), at
         ``push.tall_pitch_deg``, then at each of ``push.tall_pitch_alternatives_deg`` (near
         the base, a 35-degree hand low behind the object needs joint 4 beyond its limit
-        where a 30-degree one does not), then the upright ones."""
+        where a 30-degree one does not), then the upright ones unless they would tip it
+        (``push.tip_friction``)."""
         plain = [(*m, 0.0) for m in MODES]
         z = self.push_height(est, direction)
-        if self.cfg.tall_pitch_deg <= 0.0 or est.top <= z + self.grasp_cfg.palm_above_target:
+        palm = z + self.grasp_cfg.palm_above_target
+        if self.cfg.tall_pitch_deg <= 0.0 or est.top <= palm:
             return plain
         pitches = dict.fromkeys([self.cfg.tall_pitch_deg, *self.cfg.tall_pitch_alternatives_deg])
-        return [(*m, math.radians(p)) for p in pitches if p > 0.0 for m in MODES
-                if not m[1]] + plain
+        pitched = [(*m, math.radians(p)) for p in pitches if p > 0.0 for m in MODES
+                   if not m[1]]
+        # Upright, the hand's body pushes a tall object over its face, from the palm up to
+        # the hand's top or the object's: an object narrower than friction x that band's
+        # middle tips over (the demo's sugar box, 3.8 cm deep, fell when a narrow-face push
+        # was all that fitted beside its neighbour, the 5.5 cm deep mustard bottle when
+        # pushed towards the base); it is picked instead.
+        hand = 2.0 * float(link_boxes()["panda_hand"][1][2])
+        contact = (palm + min(est.top, palm + hand)) / 2.0
+        if self.cfg.tip_friction * (contact - est.bottom) > est.half[1]:
+            return pitched
+        return pitched + plain
 
     def push_height(self, est: pc.ObjectEstimate, direction: np.ndarray) -> float:
         """Grasp-frame height: mid-height, fingertips above the support, and, where it does
@@ -275,61 +356,82 @@ class Push:
     def run(self, robot: Robot, observe: Observe, target: np.ndarray, scene: ConstraintScene,
             rng: np.random.Generator, goal_points: np.ndarray | None = None,
             progress: Progress | None = None, should_cancel=None,
-            points: np.ndarray | None = None) -> ActionResult:
+            points: np.ndarray | None = None, support: ConstraintScene | None = None,
+            others: ConstraintScene | None = None) -> ActionResult:
         """Push the observed object to ``target`` (x, y[, z]); closed loop on ``observe``.
 
         ``points`` is the decision's view of the object (else a first ``observe()``);
         ``goal_points`` the goal object's points for the MSE (else the current points moved
-        to the target). Refuses, with the reason, a path it cannot push along.
+        to the target). ``scene`` is everything the arm must miss; ``support`` (the
+        constraints alone, default ``scene``) and ``others`` (the other objects, when told
+        apart) are what the path is checked against. Refuses, with the reason, a push it
+        finds no straight or two-leg path for.
         """
         t0 = time.perf_counter()
         target = np.asarray(target, dtype=float)[:2]
+        support = support if support is not None else scene
         if progress:
             progress("planning", 0.0)
         try:
-            est = self.estimate(points if points is not None else observe(), scene)
+            est = self.estimate(points if points is not None else observe(), support)
         except ValueError as err:
             return ActionResult(False, f"refused: {err}", "planning")
-        why = self.path_problem(est, target, scene)
-        if why is None:
-            mode, reason = self.choose_mode(est, target, scene, rng, robot.joint_positions())
-            if mode is None:
-                why = f"no pusher pose fits: {reason}"
-        if why:
+        legs, why = self.route(est, target, support, others, scene, rng,
+                               robot.joint_positions())
+        if legs is None:
             return ActionResult(False, f"refused: {why}", "planning",
                                 time.perf_counter() - t0)
         planning = time.perf_counter() - t0
         n_full = len(est.points)
         goal = None if goal_points is None else pc.clean(goal_points)
-        segments, pushes, message = 0, 0, ""
+        segments, pushes, message, done_legs = 0, 0, "", 0
         exec_t0 = time.perf_counter()
-        while pushes < self.cfg.max_pushes and segments < self.cfg.max_segments:
-            if np.linalg.norm(target - est.xy) <= self.cfg.goal_tolerance:
+        while legs:
+            leg, final = legs[0], len(legs) == 1
+            tolerance = self.cfg.goal_tolerance if final else self.cfg.via_tolerance
+            stop = False
+            while pushes < self.cfg.max_pushes and segments < self.cfg.max_segments:
+                if np.linalg.norm(leg - est.xy) <= tolerance:
+                    break
+                if should_cancel is not None and should_cancel():
+                    return ActionResult(False, "canceled", "push", planning,
+                                        time.perf_counter() - exec_t0)
+                pushes += 1
+                try:
+                    aimed = None if goal is None or not final else \
+                        goal + np.append(leg - target, 0.0)  # the aim may be off the goal
+                    used, est = self._one_push(robot, observe, est, leg, aimed, scene, rng,
+                                               n_full, self.cfg.max_segments - segments,
+                                               progress)
+                except PlanningError as err:
+                    message = f"push {pushes}: {err}"
+                    self._leave(robot, scene, rng, est)
+                    stop = True
+                    break
+                segments += used
+                ok = self._leave(robot, scene, rng, est)
+                if not ok:
+                    message = "could not return to the observation pose"
+                    stop = True
+                    break
+                try:
+                    est = self.estimate(self._look(robot, observe), support)
+                    n_full = len(est.points)
+                except ValueError as err:
+                    message = f"object lost from view: {err}"
+                    stop = True
+                    break
+            done_legs += 1
+            if stop or final or done_legs >= self.cfg.max_legs:
                 break
-            if should_cancel is not None and should_cancel():
-                return ActionResult(False, "canceled", "push", planning,
-                                    time.perf_counter() - exec_t0)
-            pushes += 1
-            try:
-                used, est = self._one_push(robot, observe, est, target, goal, scene, rng,
-                                           n_full, self.cfg.max_segments - segments, progress)
-            except PlanningError as err:
-                message = f"push {pushes}: {err}"
-                self._leave(robot, scene, rng, est)
-                break
-            segments += used
-            ok = self._leave(robot, scene, rng, est)
-            if not ok:
-                message = "could not return to the observation pose"
-                break
-            try:
-                est = self.estimate(self._look(robot, observe), scene)
-                n_full = len(est.points)
-            except ValueError as err:
-                message = f"object lost from view: {err}"
-                break
+            # The next leg from where the object is now (it need not be on the via point).
+            legs, why = self.route(est, target, support, others, scene, rng,
+                                   robot.joint_positions())
+            if legs is None:
+                message = f"after the detour's first leg: {why}"
         error = float(np.linalg.norm(target - est.xy))
-        details = {"pushes": pushes, "segments": segments, "final_error_estimate": error}
+        details = {"pushes": pushes, "segments": segments, "legs": done_legs,
+                   "final_error_estimate": error}
         exec_s = time.perf_counter() - exec_t0
         if error <= config.task().success.tau_m:
             return ActionResult(True, f"pushed to within {error * 1000:.0f} mm", "done",
@@ -350,8 +452,9 @@ class Push:
 
     def estimate(self, points: np.ndarray, scene: ConstraintScene) -> pc.ObjectEstimate:
         """The object from its points, its bottom on the support found next to it."""
-        raw = pc.estimate(points)
-        return pc.estimate(points, bottom=support_under(scene, raw))
+        strays = self.motion.cfg.points
+        raw = pc.estimate(points, settings=strays)
+        return pc.estimate(points, bottom=support_under(scene, raw), settings=strays)
 
     def _one_push(self, robot: Robot, observe: Observe, est: pc.ObjectEstimate,
                   target: np.ndarray, goal: np.ndarray | None, scene: ConstraintScene,

@@ -11,7 +11,8 @@ refused or failed is not offered again until another action succeeds (the policy
 deterministic: it would repeat the same decision); objects are known across frames by their
 matched goal, since perception's ids are per frame. A push the actor refuses (its path is
 blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
-pick-place of the same object, as its own step and at its own cost.
+pick-place of the same object, as its own step and at its own cost - unless the goal itself is
+occupied by another object, which no action on this object can change.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from rearrange_common import config
+from rearrange_common import config, refusals
 
 PUSH, PICK_PLACE = "push", "pick_place"
 
@@ -225,8 +226,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision(decision)
             result = cell.execute(decision, scene, target)
             outcomes.append(result)
-            if result.success or not result.message.startswith("refused:") \
-                    or len(decisions) >= limit:
+            if result.success or not refusals.is_refusal(result.message) \
+                    or refusals.goal_occupied(result.message) or len(decisions) >= limit:
                 break
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)

@@ -82,10 +82,10 @@ class InProcessCell:
 
         obs = self.last
         obj = next(o for o in obs.objects if o.id == decision.object_id)
-        # The other objects are obstacles to the arm as much as the constraints are.
-        constraints = np.concatenate(
-            [np.zeros((0, 3))] + [c.points for c in obs.constraints]
-            + [o.points for o in obs.objects if o.id != obj.id])
+        # The other objects are obstacles to the arm as much as the constraints are, but
+        # nothing to stand on or to measure a goal's height from: they go separately.
+        constraints = np.concatenate([np.zeros((0, 3))] + [c.points for c in obs.constraints])
+        others = {o.id: o.points for o in obs.objects if o.id != obj.id}
         reference = np.asarray(obj.match_features)
 
         def observe_target() -> np.ndarray:
@@ -98,7 +98,8 @@ class InProcessCell:
         t0 = time.perf_counter()
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
                                           obj.points), self.robot, constraints,
-                                 observe=observe_target, rng=self.rng, policy=self.grasp_policy)
+                                 observe=observe_target, rng=self.rng, policy=self.grasp_policy,
+                                 object_points=others)
         self.actions.append({"step": decision.step, "action": decision.action,
                              "object": decision.object_id, "success": out.success,
                              "message": out.message, "phase": out.phase,

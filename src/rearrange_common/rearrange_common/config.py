@@ -468,6 +468,13 @@ class ActorCollision:
 
 
 @dataclass(frozen=True)
+class ActorPoints:
+    stray_radius: float = bounded(0.0, 0.1, lo_open=True)
+    stray_min_neighbours: int = bounded(1, 100)
+    stray_max_fraction: float = bounded(0.0, 1.0)
+
+
+@dataclass(frozen=True)
 class ActorGrasp:
     candidates: int = bounded(1, 10000)
     max_tilt_deg: float = bounded(0.0, 90.0)
@@ -489,6 +496,7 @@ class ActorGrasp:
     completion: str = bounded(choices=("mirror", "extrude", "none"))
     rank_tilt_penalty: float = bounded(0.0, 1.0)
     rank_centre_penalty: float = bounded(0.0, 1.0)
+    goal_slack: tuple[float, ...] = bounded(0.0, 0.05, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -527,6 +535,12 @@ class ActorPush:
     self_filter_margin: float = bounded(0.0, 0.05)
     max_distance_from_base: float = bounded(0.1, 1.0)
     path_clearance: float = bounded(0.0, 0.05)
+    detour_along: tuple[float, ...] = bounded(0.0, 1.0)
+    detour_side: tuple[float, ...] = bounded(0.0, 0.5, lo_open=True)
+    via_tolerance: float = bounded(0.0, 0.1, lo_open=True)
+    max_legs: int = bounded(1, 10)
+    max_pose_searches: int = bounded(1, 100)
+    tip_friction: float = bounded(0.0, 5.0)
 
 
 @dataclass(frozen=True)
@@ -541,14 +555,21 @@ class ActorTrain:
 
 
 @dataclass(frozen=True)
+class ActorNodeSettings:
+    fresh_state_s: float = bounded(0.0, 10.0)
+
+
+@dataclass(frozen=True)
 class ActorsConfig:
     kinematics: ActorKinematics
     trajectory: ActorTrajectory
     collision: ActorCollision
+    points: ActorPoints
     grasp: ActorGrasp
     gsp: ActorGsp
     push: ActorPush
     train: ActorTrain
+    node: ActorNodeSettings
 
     def check(self, where: str) -> None:
         lo, hi = self.grasp.depth
@@ -894,7 +915,8 @@ def objects(folder: str | Path | None = None) -> ObjectsConfig:
 
 
 def actors(folder: str | Path | None = None) -> ActorsConfig:
-    """Actor settings: IK, trajectories, collision checks, grasping, GSP, pushing."""
+    """Actor settings: IK, trajectories, collision checks, object points, grasping, GSP,
+    pushing, GSP training and the actor node."""
     return _load_cached(str(Path(folder or config_dir()) / "actors.yaml"))
 
 

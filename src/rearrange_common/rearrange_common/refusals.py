@@ -1,0 +1,17 @@
+"""Words of the actor's refusals that the coordinator acts on (the ROS contract carries an
+outcome as a message string; these are the parts of it with a meaning on both sides)."""
+
+REFUSED = "refused:"
+"""Every refusal starts with this: nothing was moved."""
+
+GOAL_OCCUPIED = "goal occupied by another object"
+"""The goal footprint meets another object: no action on this object can succeed until that
+object moves, so the coordinator does not try the other action on it."""
+
+
+def is_refusal(message: str) -> bool:
+    return message.startswith(REFUSED)
+
+
+def goal_occupied(message: str) -> bool:
+    return is_refusal(message) and GOAL_OCCUPIED in message

@@ -1,0 +1,134 @@
+"""The actors in clutter (the demo's tabletop: a tight cluster of tall objects, goals on each
+other's start spots): a stray pixel does not stretch an object, a lift beside a neighbour a
+centimetre away plans, another object in the way is gone around, a goal another object
+stands on is refused (not built on), and a tall narrow box is not pushed upright."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from actor_node import pointcloud as pc
+from actor_node.collision import ConstraintScene
+from actor_node.motion import Motion
+from actor_node.pick_place import PickPlace
+from actor_node.pushing import Push
+from actor_node.trajectories import PlanningError
+from rearrange_common import config
+
+
+def _dense_box(centre, size, yaw=0.0, step=0.004) -> np.ndarray:
+    """Top and side samples every ``step`` of an upright box on the table (as perception's
+    thinned points are dense)."""
+    hx, hy, h = size[0] / 2.0, size[1] / 2.0, size[2]
+    gx, gy = np.arange(-hx, hx + 1e-9, step), np.arange(-hy, hy + 1e-9, step)
+    gz = np.arange(0.0, h + 1e-9, step)
+    parts = [np.array([[x, y, h] for x in gx for y in gy])]
+    parts += [np.array([[s * hx, y, z] for y in gy for z in gz]) for s in (-1, 1)]
+    parts += [np.array([[x, s * hy, z] for x in gx for z in gz]) for s in (-1, 1)]
+    pts = np.concatenate(parts)
+    c, s = np.cos(yaw), np.sin(yaw)
+    pts[:, :2] = pts[:, :2] @ np.array([[c, s], [-s, c]])
+    return pts + [centre[0], centre[1], 0.0]
+
+
+def _table() -> np.ndarray:
+    g = np.arange(0.2, 0.8, 0.01)
+    x, y = np.meshgrid(g, g - 0.5)
+    return np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+
+
+def _scenes(objects: dict[str, np.ndarray]):
+    """(arm scene, support scene, others) as ``Actor.execute`` builds them."""
+    from actor_node.collision import Box
+
+    table = _table()
+    arm = ConstraintScene.from_points(np.concatenate([table, *objects.values()]))
+    support = ConstraintScene.from_points(table)
+    others = ConstraintScene([Box(k, b.pose, b.half) for k, o in objects.items()
+                              for b in ConstraintScene.from_points(o, slab=False).boxes])
+    return arm, support, others
+
+
+@pytest.fixture(scope="module")
+def push() -> Push:
+    return Push(Motion())
+
+
+def test_a_stray_point_does_not_stretch_the_footprint():
+    box = _dense_box((0.5, 0.3), (0.085, 0.055, 0.14))
+    stray = np.array([[0.5 - 0.11, 0.3, 0.06]])  # a mixed-depth pixel 7 cm off its side
+    est = pc.estimate(np.concatenate([box, stray]))
+    assert np.allclose(est.half, [0.0425, 0.0275], atol=0.003)
+    assert np.allclose(est.xy, [0.5, 0.3], atol=0.003)
+
+
+def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
+    arm, support, others = _scenes({"bottle": _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))})
+    est = push.estimate(_dense_box((0.45, 0.10), (0.05, 0.05, 0.08)), support)
+    why = push.path_problem(est, np.array([0.45, -0.10]), support, others)
+    assert why is not None and why.startswith("goal occupied by another object: ")
+    assert "bottle" in why
+    legs, why = push.route(est, np.array([0.45, -0.10]), support, others, arm,
+                           np.random.default_rng(0))
+    assert legs is None and "goal occupied" in why
+
+
+def test_a_push_blocked_by_another_object_goes_around_it(push):
+    target = np.array([0.45, -0.12])
+    arm, support, others = _scenes({"can": _dense_box((0.45, 0.0), (0.06, 0.06, 0.10))})
+    est = push.estimate(_dense_box((0.45, 0.12), (0.05, 0.05, 0.06)), support)
+    why = push.path_problem(est, target, support, others)
+    assert why == "path blocked by another object: swept footprint hits can"
+    legs, why = push.route(est, target, support, others, arm, np.random.default_rng(0),
+                           config.sim().arm.park)
+    assert legs is not None and len(legs) == 2, why
+    via = legs[0]
+    assert push.path_problem(est, via, support, others) is None
+    assert push.path_problem(pc.moved(est, via - est.xy), target, support, others) is None
+
+
+def test_a_goal_overlapped_by_a_few_millimetres_is_aimed_beside(push):
+    """The goal's footprint meets a neighbour by 3 mm: a spot within grasp.goal_slack
+    is free."""
+    target = np.array([0.50, 0.10])
+    arm, support, others = _scenes({"box": _dense_box((0.50, 0.10 + 0.025 + 0.03 - 0.003),
+                                                      (0.06, 0.06, 0.10))})
+    est = push.estimate(_dense_box((0.50, -0.05), (0.05, 0.05, 0.06)), support)
+    assert push.path_problem(est, target, support, others) is not None
+    legs, why = push.route(est, target, support, others, arm, np.random.default_rng(0),
+                           config.sim().arm.park)
+    assert legs is not None and len(legs) == 1, why
+    off = float(np.linalg.norm(legs[0] - target))
+    assert 0.0 < off <= max(config.actors().grasp.goal_slack) + 1e-9
+
+
+def test_a_tall_narrow_box_is_not_pushed_upright(push):
+    """The sugar box (9 x 3.8 x 17.5 cm): upright, the hand's body pushes it 5-15 cm up and
+    it tips over its 1.9 cm half depth; only the pitched modes (fingertips leading) are
+    offered. A 12 cm wide box of the same height may be pushed upright too."""
+    est = push.estimate(_dense_box((0.45, 0.1), (0.09, 0.038, 0.175)),
+                        ConstraintScene.from_points(_table()))
+    modes = push.modes(est, np.array([0.0, -1.0]))
+    assert modes and all(pitch > 0.0 for *_, pitch in modes)
+    wide = push.estimate(_dense_box((0.45, 0.1), (0.12, 0.12, 0.175)),
+                         ConstraintScene.from_points(_table()))
+    assert any(pitch == 0.0 for *_, pitch in push.modes(wide, np.array([0.0, -1.0])))
+
+
+def test_pick_place_lifts_from_beside_a_close_neighbour_and_refuses_an_occupied_goal():
+    """A box 4 mm from a taller neighbour: its padded box overlaps the neighbour's columns
+    where it stands, which no longer refuses the lift; a goal the neighbour stands on is
+    refused with the reason instead of being built on."""
+    box = _dense_box((0.40, 0.20), (0.05, 0.04, 0.12))
+    neighbour = _dense_box((0.40 + 0.025 + 0.004 + 0.03, 0.20), (0.06, 0.06, 0.20))
+    arm, support, others = _scenes({"bottle": neighbour})
+    pp = PickPlace(Motion())
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    plan = pp.plan(box, np.array([0.40, -0.10, 0.0]), arm, q, np.random.default_rng(0),
+                   "random", support, others)
+    assert plan.steps
+    occupied = "goal occupied by another object: the footprint at the goal hits bottle"
+    with pytest.raises(PlanningError, match=occupied):
+        pp.plan(box, np.array([0.465, 0.20, 0.0]), arm, q, np.random.default_rng(0),
+                "random", support, others)
