@@ -75,10 +75,10 @@ def make_crop(color: np.ndarray, depth: np.ndarray, mask: np.ndarray, points: np
     valid = m & (d > 0)
     med = float(np.median(d[valid])) if valid.any() else 1.0
     rel = np.where(valid, np.clip((d - med) / depth_range, -1.0, 1.0), 0.0).astype(np.float32)
-    rgb = cv2.resize(np.where(m[..., None], c, 0).astype(np.uint8), (size, size),
-                     interpolation=cv2.INTER_AREA)
+    m8 = np.ascontiguousarray(m, dtype=np.uint8)
+    rgb = cv2.resize(cv2.bitwise_and(c, c, mask=m8), (size, size), interpolation=cv2.INTER_AREA)
     rel = cv2.resize(rel, (size, size), interpolation=cv2.INTER_NEAREST)
-    mk = cv2.resize(m.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
+    mk = cv2.resize(m8, (size, size), interpolation=cv2.INTER_NEAREST) > 0
     height, long_side, short_side = footprint_sides(points)
     metric_side = side * med / fx
     extras = np.array([height, long_side, short_side, metric_side], dtype=np.float32)
