@@ -91,19 +91,31 @@ def test_matching_is_one_to_one():
 
 
 class RefusingCell(DirectMoveCell):
-    """Test double: refuses every action on object o0, moves the others directly."""
+    """Test double: refuses a decision with the message ``refusal(decision, executed)``
+    returns (None: moves the object directly)."""
+
+    def __init__(self, objects, refusal):
+        super().__init__(objects)
+        self.refusal = refusal
 
     def execute(self, decision, scene, goal):
-        if decision.object_id == "o0":
+        message = self.refusal(decision, self.executed)
+        if message is not None:
             self.executed.append(decision)
-            return ActResult(False, "refused: test double")
+            return ActResult(False, message)
         return super().execute(decision, scene, goal)
+
+
+def _away(goal):
+    return [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects]
 
 
 def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     rng = np.random.default_rng(4)
     goal = Scene(_objects(rng, 3, 0.0))
-    cell = RefusingCell([SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects])
+    # every action on o0 is refused
+    cell = RefusingCell(_away(goal), lambda d, _: "refused: test double"
+                        if d.object_id == "o0" else None)
     result = run_episode(goal, cell, FirstMovable())
     chosen = [(d.object_id, d.action) for d in result.decisions]
     # o0's refused push is followed by its pick-place (refused too); then o1, then o0 again
@@ -113,21 +125,12 @@ def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     assert not result.success and result.steps == 6
 
 
-class PushRefusingCell(DirectMoveCell):
-    """Test double: refuses every push (a blocked path), moves the others directly."""
-
-    def execute(self, decision, scene, goal):
-        if decision.action == "push":
-            self.executed.append(decision)
-            return ActResult(False, "refused: path blocked (test double)")
-        return super().execute(decision, scene, goal)
-
-
 def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     rng = np.random.default_rng(5)
     goal = Scene(_objects(rng, 2, 0.0))
-    cell = PushRefusingCell([SceneObject(o.id, o.code, o.z + 0.2, o.match)
-                             for o in goal.objects])
+    # every push is refused (a blocked path)
+    cell = RefusingCell(_away(goal), lambda d, _: "refused: path blocked (test double)"
+                        if d.action == "push" else None)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success
     assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
@@ -136,21 +139,13 @@ def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     assert [o.success for o in result.outcomes] == [False, True, True]
 
 
-class OccupiedGoalCell(DirectMoveCell):
-    """Test double: o0's goal is occupied (by o1, as the actor would say) until o1 moves."""
-
-    def execute(self, decision, scene, goal):
-        if decision.object_id == "o0" and not any(d.object_id == "o1" for d in self.executed):
-            self.executed.append(decision)
-            return ActResult(False, "refused: goal occupied by another object: o1 (test double)")
-        return super().execute(decision, scene, goal)
-
-
 def test_an_occupied_goal_is_not_tried_with_the_other_action():
     rng = np.random.default_rng(6)
     goal = Scene(_objects(rng, 2, 0.0))
-    cell = OccupiedGoalCell([SceneObject(o.id, o.code, o.z + 0.2, o.match)
-                             for o in goal.objects])
+    # o0's goal is occupied (by o1, as the actor would say) until o1 has moved
+    cell = RefusingCell(_away(goal), lambda d, done: (
+        "refused: goal occupied by another object: o1 (test double)"
+        if d.object_id == "o0" and not any(e.object_id == "o1" for e in done) else None))
     result = run_episode(goal, cell, FirstMovable())
     assert result.success
     # o0's push is refused for its goal: no pick-place of o0 follows; o1 moves, then o0
