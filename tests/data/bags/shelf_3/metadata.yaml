@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 38923127802
+    nanoseconds: 72623787707
   files:
   - duration:
-      nanoseconds: 38923127802
-    message_count: 90
+      nanoseconds: 72623787707
+    message_count: 146
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797430408358855100
-  message_count: 90
+      nanoseconds_since_epoch: 1797445217900209588
+  message_count: 146
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797430408358855100
+    nanoseconds_since_epoch: 1797445217900209588
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 64
+  - message_count: 120
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 135483501203
+    nanoseconds: 84351089508
   files:
   - duration:
-      nanoseconds: 135483501203
-    message_count: 247
+      nanoseconds: 84351089508
+    message_count: 170
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797430226405653899
-  message_count: 247
+      nanoseconds_since_epoch: 1797445086245019966
+  message_count: 170
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797430226405653899
+    nanoseconds_since_epoch: 1797445086245019966
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 220
+  - message_count: 143
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
