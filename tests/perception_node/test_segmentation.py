@@ -61,6 +61,12 @@ def test_observation_has_every_ingredient(bins_scene):
     # The same frame matched to itself: the identity.
     assert [(i, j) for i, j, _ in match(obs, obs)] == [(k, k) for k in range(len(obs.objects))]
     assert obs.latency_ms > 0
+    # locate (the closed-loop push's re-observation) picks the object observe + nearest
+    # match feature picks, with the same points.
+    for o in obs.objects:
+        np.testing.assert_array_equal(
+            perception.locate(r.frame.color, r.frame.depth, o.match_features,
+                              r.sim_camera.camera_info()), o.points)
 
 
 def test_fallback_without_empty_scene_finds_the_table(bins_scene):

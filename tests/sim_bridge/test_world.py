@@ -221,3 +221,22 @@ def test_park_keeps_the_arm_out_of_the_workspace_pixels(world):
     hits = frame.mask[uv[inside, 1], uv[inside, 0]]
     assert not np.any(hits == world.robot)
     assert np.all(hits == world.plane)
+
+
+def test_resting_objects_sleep_and_every_teleport_wakes_them(world):
+    """Objects at rest sleep (sim.yaml physics.sleep_threshold, a 5x cheaper step); a
+    sleeping object put in the air must still fall, and one hit by another must move."""
+    from sim_bridge.objects import ObjectSpec, spawn_object
+
+    spec = ObjectSpec.from_dict({"name": "box", "shape": "box", "dims": [0.04, 0.04, 0.04],
+                                 "mass": 0.1, "color": [0.8, 0.2, 0.2, 1.0]})
+    top = config.cell().workspace.table_height
+    a = spawn_object(world.client, spec, [0.45, 0.0, top + 0.02])
+    world.step(round(3.0 / world.dt))  # at rest for longer than Bullet's 2 s: asleep
+    world.set_body_pose(a, [0.45, 0.0, top + 0.2])
+    world.step(round(1.0 / world.dt))
+    assert world.body_pose(a)[0][2] < top + 0.03, "a teleported sleeping object hovered"
+    world.step(round(3.0 / world.dt))
+    b = spawn_object(world.client, spec, [0.45, 0.0, top + 0.1])
+    world.step(round(1.0 / world.dt))
+    assert world.body_pose(b)[0][2] > top + 0.05, "a box dropped on a sleeping one fell through"

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import pybullet_data
+from scipy.linalg.lapack import dposv
 
 from rearrange_common import config
 
@@ -165,31 +166,42 @@ class PandaKinematics:
                 and rot_err <= math.radians(self.cfg.orientation_tolerance_deg))
 
     def _solve(self, target: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, float, float, int]:
-        """One DLS run from ``q0``: (q, position error, orientation error, iterations)."""
+        """One DLS run from ``q0``: (q, position error, orientation error, iterations).
+
+        Stops early when the error has not fallen to ``stall_ratio`` of what it was
+        ``stall_window`` iterations before (the arm pressed against a limit, or a pose out
+        of reach): a converging run shrinks it far faster, and a stalled one would spend all
+        ``max_iterations`` of every restart (most of the cost of a refused pose)."""
         model, data, fid = self.model, self.data, self.frame_id
-        lam, step = self.cfg.damping, self.cfg.step
+        lam, step, window = self.cfg.damping, self.cfg.step, self.cfg.stall_window
+        lo, hi = self._lo, self._hi
         q = q0.copy()
-        eye6 = np.eye(6)
         pos_err = rot_err = math.inf
+        history: list[float] = []
         for it in range(1, self.cfg.max_iterations + 1):
             pin.forwardKinematics(model, data, q)
             current = pin.updateFramePlacement(model, data, fid)
             delta = current.actInv(target)  # target in the current frame
             err = pin.log6(delta).vector
-            pos_err = float(np.linalg.norm(target.translation - current.translation))
-            rot_err = float(np.linalg.norm(err[3:]))
+            dp = target.translation - current.translation
+            pos_err = math.sqrt(float(dp @ dp))
+            rot_err = math.sqrt(float(err[3:] @ err[3:]))
             if self._converged(pos_err, rot_err):
+                return q, pos_err, rot_err, it
+            score = pos_err + 0.1 * rot_err
+            history.append(score)
+            if it > window and score > self.cfg.stall_ratio * history[-1 - window]:
                 return q, pos_err, rot_err, it
             J = pin.Jlog6(delta) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             # Damping grows with the squared error (Sugihara's rule): Gauss-Newton near the
             # solution, a gradient-like step far from it.
-            damp = (lam + 0.5 * float(err @ err)) * eye6
-            q_new = q + step * (J.T @ np.linalg.solve(J @ J.T + damp, err))
-            blocked = (q_new < self._lo) | (q_new > self._hi)
+            damp = lam + 0.5 * float(err @ err)
+            q_new = q + step * (J.T @ _spd_solve(J @ J.T, damp, err))
+            blocked = (q_new < lo) | (q_new > hi)
             if blocked.any():  # active set: joints at a limit drop out, the rest compensate
                 J[:, blocked] = 0.0
-                q_new = q + step * (J.T @ np.linalg.solve(J @ J.T + damp, err))
-            q = np.clip(q_new, self._lo, self._hi)
+                q_new = q + step * (J.T @ _spd_solve(J @ J.T, damp, err))
+            q = np.minimum(np.maximum(q_new, lo), hi)
         return q, pos_err, rot_err, self.cfg.max_iterations
 
     def pose_error(self, q, target: pin.SE3) -> tuple[float, float]:
@@ -197,6 +209,17 @@ class PandaKinematics:
         current = self.fk(q)
         rot = float(np.linalg.norm(pin.log3(current.rotation.T @ target.rotation)))
         return float(np.linalg.norm(current.translation - target.translation)), rot
+
+
+def _spd_solve(jjt: np.ndarray, damp: float, rhs: np.ndarray) -> np.ndarray:
+    """(J J^T + damp I)^-1 rhs by LAPACK's Cholesky solver: the matrix is symmetric
+    positive definite, and ``dposv`` costs a fifth of ``np.linalg.solve``'s call overhead
+    on a 6x6 system (IK runs thousands of them per decision)."""
+    jjt[np.diag_indices_from(jjt)] += damp
+    _, x, info = dposv(jjt, rhs)
+    if info != 0:  # cannot happen for damp > 0; fall back rather than return garbage
+        return np.linalg.solve(jjt, rhs)
+    return x
 
 
 @functools.cache

@@ -250,17 +250,26 @@ def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations
     pts = clean(seen)
     if len(pts) < 5:
         raise ValueError(f"only {len(pts)} valid object points: cannot track the object")
+    # One tree on the model as it is; each iteration takes the seen points back into the
+    # model's pose instead of moving the model (the same nearest pairs, one tree).
+    tree = cKDTree(model.points)
+    centre = np.asarray(model.xy, dtype=float)
+    model_xy_t = np.ascontiguousarray((model.points[:, :2] - centre).T)  # (2, N)
+    seen_t = np.ascontiguousarray(pts.T)  # (3, M): axis-1 reductions (fast) below
     shift, yaw = np.asarray(guess, dtype=float)[:2].copy(), 0.0
     for _ in range(iterations):
-        cur = moved(model, shift, yaw)
-        dist, idx = cKDTree(cur.points).query(pts)
+        c, s = np.cos(yaw), np.sin(yaw)
+        R = np.array([[c, -s], [s, c]])
+        rel = seen_t[:2] - (centre + shift)[:, None]  # seen, about the moved centre
+        back = np.vstack([R.T @ rel + centre[:, None], seen_t[2:]])
+        dist, idx = tree.query(back.T)
         keep = dist <= gate
         if keep.sum() < 5:
             break
-        a = cur.points[idx[keep], :2] - cur.xy  # model side, about its centre
-        b = pts[keep, :2] - cur.xy
-        ma, mb = a.mean(axis=0), b.mean(axis=0)
-        h = (a - ma).T @ (b - mb)
+        a = R @ model_xy_t[:, idx[keep]]  # model side, about the moved centre
+        b = rel[:, keep]
+        ma, mb = a.mean(axis=1), b.mean(axis=1)
+        h = (a - ma[:, None]) @ (b - mb[:, None]).T
         dyaw = float(np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1]))
         c, s = np.cos(dyaw), np.sin(dyaw)
         dt = mb - np.array([[c, -s], [s, c]]) @ ma

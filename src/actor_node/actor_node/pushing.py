@@ -99,6 +99,7 @@ class Push:
         self.step_tol = self.motion.cfg.collision.support_step
         self.observe_q = np.asarray(observe_q if observe_q is not None
                                     else config.sim().arm.park, dtype=float)
+        self._object_scene: tuple[pc.ObjectEstimate, ConstraintScene] | None = None
 
     # ---- checks -----------------------------------------------------------------------------
     def path_problem(self, est: pc.ObjectEstimate, target: np.ndarray,
@@ -591,9 +592,15 @@ class Push:
 
     def object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
         """The pushed object's points as small cubes: the descent must miss it (its points
-        only: the arm may stand right behind it, which a footprint box would forbid)."""
+        only: the arm may stand right behind it, which a footprint box would forbid).
+        Kept for the last estimate: every pusher mode's start search asks for it, and its
+        thousand FCL boxes cost more to build than the checks that use them."""
+        if self._object_scene is not None and self._object_scene[0] is est:
+            return self._object_scene[1]
         pts = pc.clean(est.points, 0.004)
-        return ConstraintScene.from_cubes(pts[pts[:, 2] > est.bottom + 0.003], 0.001)
+        scene = ConstraintScene.from_cubes(pts[pts[:, 2] > est.bottom + 0.003], 0.001)
+        self._object_scene = (est, scene)
+        return scene
 
     def _mpc(self, est: pc.ObjectEstimate, target: np.ndarray, goal: np.ndarray | None,
              d_goal: np.ndarray, step: float) -> list[np.ndarray]:

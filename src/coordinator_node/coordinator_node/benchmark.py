@@ -51,8 +51,10 @@ PAPER_TRIALS = 51  # trials per scene and method in the paper (Sec. V-A)
 _worker: dict = {}
 
 
-def _setup_worker() -> None:
-    """One simulated cell, perception and actor per worker process."""
+def _setup_worker(renderer: str | None = None) -> None:
+    """One simulated cell, perception and actor per worker process. The camera renders like
+    the sim_bridge's (``render.bridge_renderer``) unless told otherwise, so the benchmark's
+    perception sees the images the node graph sees."""
     import torch
 
     from actor_node.executor import Actor
@@ -62,7 +64,7 @@ def _setup_worker() -> None:
     from sim_bridge.world import SimWorld
 
     torch.set_num_threads(1)
-    world = SimWorld()
+    world = SimWorld(renderer=renderer or config.sim().render.bridge_renderer)
     _worker["cell"] = InProcessCell(world, SimCamera(renderer=world.renderer), Perception(),
                                     Actor())
     _worker["policies"] = {}
@@ -253,6 +255,9 @@ def main(argv: list[str] | None = None) -> dict:
                         "every task)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--renderer", choices=["egl", "tiny"], default=None,
+                        help="camera renderer (default: sim.yaml render.bridge_renderer, "
+                        "as the sim_bridge node)")
     parser.add_argument("--json", type=Path, required=True)
     args = parser.parse_args(argv)
     methods = args.methods.split(",")
@@ -279,7 +284,8 @@ def main(argv: list[str] | None = None) -> dict:
             if (s, m, i, seed) not in have]
     t0 = time.monotonic()
     if jobs:
-        with log.open("a") as sink, mp.get_context("spawn").Pool(args.workers) as pool:
+        with log.open("a") as sink, mp.get_context("spawn").Pool(
+                args.workers, initializer=_setup_worker, initargs=(args.renderer,)) as pool:
             for rec in tqdm(pool.imap_unordered(_episode, jobs), total=len(jobs),
                             desc="episodes"):
                 sink.write(json.dumps(rec) + "\n")

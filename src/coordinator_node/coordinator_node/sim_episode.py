@@ -89,11 +89,8 @@ class InProcessCell:
         reference = np.asarray(obj.match_features)
 
         def observe_target() -> np.ndarray:
-            fresh = self._perceive()
-            if not fresh.objects:
-                return np.zeros((0, 3))
-            dist = [np.linalg.norm(o.match_features - reference) for o in fresh.objects]
-            return fresh.objects[int(np.argmin(dist))].points
+            frame = self.camera.render(self.world.client)
+            return self.perception.locate(frame.color, frame.depth, reference)
 
         t0 = time.perf_counter()
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),

@@ -234,9 +234,25 @@ class Perception:
     def describe(self, color: np.ndarray, seg: Segmentation, camera: CameraModel,
                  constraints: list[ConstraintObservation]) -> list[ObjectObservation]:
         """Points, grid, code and match feature of every segmented instance."""
-        gcfg, mcfg = self.cfg.geometry, self.cfg.matching
+        gcfg = self.cfg.geometry
         supports = [s for c in constraints for s in c.supports]
-        masks, points, geoms, crops = [], [], [], []
+        instances = self._instances(color, seg, camera)
+        if not instances:
+            return []
+        geoms = [object_geometry(pts, supports, self.cfg) for _, pts, _ in instances]
+        codes = self.encoder.encode_sparse(np.stack([g.voxels.occupancy for g in geoms]))
+        feats = self.matcher.embed([crop for _, _, crop in instances])
+        return [ObjectObservation(f"object_{k}", mask, subsample(pts, gcfg.max_points),
+                                  g.centroid, g.extents, g.voxels,
+                                  codes[k].numpy().astype(np.float32),
+                                  feats[k].astype(np.float32), g.support_z)
+                for k, ((mask, pts, _), g) in enumerate(zip(instances, geoms, strict=True))]
+
+    def _instances(self, color: np.ndarray, seg: Segmentation, camera: CameraModel
+                   ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(mask, base-frame points, matching crop) of every instance with 3 points or more."""
+        mcfg = self.cfg.matching
+        out = []
         windows = ndimage.find_objects(seg.labels + 1)
         for k in range(seg.count):
             mask = seg.labels == k
@@ -244,20 +260,31 @@ class Perception:
             if len(pts) < 3:
                 continue
             pts = to_base(pts, camera)
-            masks.append(mask)
-            points.append(pts)
-            geoms.append(object_geometry(pts, supports, self.cfg))
-            crops.append(make_crop(color, seg.depth, mask, pts, camera.fx, mcfg.crop,
-                                   mcfg.crop_margin, mcfg.depth_range_m, windows[k]))
-        if not masks:
-            return []
-        codes = self.encoder.encode_sparse(np.stack([g.voxels.occupancy for g in geoms]))
-        feats = self.matcher.embed(crops)
-        return [ObjectObservation(f"object_{k}", mask, subsample(pts, gcfg.max_points),
-                                  g.centroid, g.extents, g.voxels,
-                                  codes[k].numpy().astype(np.float32),
-                                  feats[k].astype(np.float32), g.support_z)
-                for k, (mask, pts, g) in enumerate(zip(masks, points, geoms, strict=True))]
+            out.append((mask, pts, make_crop(color, seg.depth, mask, pts, camera.fx,
+                                             mcfg.crop, mcfg.crop_margin, mcfg.depth_range_m,
+                                             windows[k])))
+        return out
+
+    def locate(self, color: np.ndarray, depth: np.ndarray, reference: np.ndarray,
+               camera_info: Any = None) -> np.ndarray:
+        """The points (base frame, as ``observe`` gives them) of the instance whose match
+        feature is nearest ``reference``; (0, 3) when nothing is segmented.
+
+        ``observe`` without the shape codes and geometry that only the coordinator needs:
+        the closed-loop push re-observes after every segment and wants just the pushed
+        object back, picked exactly as ``observe`` + nearest match feature would pick it.
+        """
+        camera = self.camera if camera_info is None else CameraModel.from_camera_info(
+            camera_info)
+        color, depth = check_frame(color, depth, camera)
+        seg = segment(color, depth, camera, self.background, self.cfg, self.seed)
+        instances = self._instances(color, seg, camera)
+        if not instances:
+            return np.zeros((0, 3))
+        feats = self.matcher.embed([crop for _, _, crop in instances])
+        dist = np.linalg.norm(np.asarray(feats, dtype=np.float32)
+                              - np.asarray(reference, dtype=np.float32), axis=1)
+        return subsample(instances[int(np.argmin(dist))][1], self.cfg.geometry.max_points)
 
 
 def match(current: Observation, goal: Observation) -> list[tuple[int, int, float]]:

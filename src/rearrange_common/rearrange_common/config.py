@@ -158,6 +158,7 @@ class Physics:
     time_step: float = bounded(0.0, 0.05, lo_open=True)
     solver_iterations: int = bounded(1, 1000)
     gravity: float = bounded(-20.0, 0.0)
+    sleep_threshold: float = bounded(0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -440,6 +441,8 @@ class ActorKinematics:
     grasp_frame: str = bounded()
     damping: float = bounded(0.0, 1.0, lo_open=True)
     max_iterations: int = bounded(1, 10000)
+    stall_window: int = bounded(1, 10000)
+    stall_ratio: float = bounded(0.0, 1.0, lo_open=True)
     step: float = bounded(0.0, 1.0, lo_open=True)
     restarts: int = bounded(1, 100)
     position_tolerance: float = bounded(0.0, 0.01, lo_open=True)

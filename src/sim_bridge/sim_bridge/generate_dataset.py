@@ -169,7 +169,7 @@ def _render(scene: str, params: dict, specs: list, configs: list, level: int) ->
             for i, body in enumerate(bodies):
                 pos, quat = ((placed[i].pos, placed[i].quat) if placed is not None
                              else (_FAR + (i, 0, 0), (0, 0, 0, 1)))
-                p.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=c)
+                ob.place_body(c, body, pos, quat)
             frame = camera.render(c)
             labels = _labels(frame.mask, bodies, statics, world.robot)
             depth_mm = camera.depth_to_uint16_mm(frame.depth)

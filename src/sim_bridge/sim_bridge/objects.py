@@ -233,6 +233,17 @@ def _mesh_shapes(client: int, spec: ObjectSpec) -> tuple[int, int]:
     return col, vis
 
 
+def place_body(client: int, body: int, pos: Sequence[float],
+                quat: Sequence[float] = IDENTITY) -> None:
+    """Teleport an object, stop it and wake it: PyBullet leaves a sleeping body asleep where
+    it is put, so an object teleported into the air would hover there (objects sleep at
+    rest, sim.yaml physics.sleep_threshold). Every object teleport goes through here."""
+    p.resetBasePositionAndOrientation(body, list(pos), list(quat), physicsClientId=client)
+    p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=client)
+    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
+                     physicsClientId=client)
+
+
 def spawn_object(client: int, spec: ObjectSpec, pos: Sequence[float],
                  quat: Sequence[float] = IDENTITY) -> int:
     """Create the object as a dynamic body with its pose, mass and friction; returns its id."""
@@ -255,6 +266,10 @@ def spawn_object(client: int, spec: ObjectSpec, pos: Sequence[float],
                          spinningFriction=sim.friction.spinning,
                          rollingFriction=config.objects().physics.rolling_friction,
                          physicsClientId=client)
+        if sim.physics.sleep_threshold > 0.0:
+            p.changeDynamics(body, link, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+                             sleepThreshold=sim.physics.sleep_threshold,
+                             physicsClientId=client)
         if spec.color is not None and spec.shape == "urdf":
             p.changeVisualShape(body, link, rgbaColor=list(spec.color), physicsClientId=client)
     return body

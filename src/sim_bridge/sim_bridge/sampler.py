@@ -123,7 +123,7 @@ class _Sampler:
                     np.subtract((*xy, z), goal[i].pos)) < cfg.min_displacement:
                 self.stats.draws["at_goal"] += 1
                 continue
-            p.resetBasePositionAndOrientation(body, (*xy, z), quat, physicsClientId=self.client)
+            ob.place_body(self.client, body, (*xy, z), quat)
             if self._collides(body, placed):
                 self.stats.draws["collision"] += 1
                 continue
@@ -134,9 +134,7 @@ class _Sampler:
         """Drop every object (start if ``goal`` is given) and keep the settled poses."""
         c = self.client
         for i, body in enumerate(self.bodies):
-            p.resetBasePositionAndOrientation(body, _PARK + (3.0 * i, 0, 0), (0, 0, 0, 1),
-                                              physicsClientId=c)
-            p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+            ob.place_body(c, body, _PARK + (3.0 * i, 0, 0))
         drawn: dict[int, _Placed] = {}
         for i in self.order:
             pose = self._draw(i, [self.bodies[j] for j in drawn], goal)

@@ -21,7 +21,7 @@ import pybullet as p
 
 from rearrange_common import config
 from sim_bridge import scenes
-from sim_bridge.objects import ObjectSpec, SpecError, spawn_object
+from sim_bridge.objects import ObjectSpec, SpecError, place_body, spawn_object
 
 TASK_VERSION = 1
 STATES = ("start", "goal")
@@ -321,9 +321,7 @@ def set_state(world_or_client: Any, task: Task, bodies: dict[str, int], state: s
     client = _client_of(world_or_client)
     for o in task.objects:
         pose = o.pose(state)
-        p.resetBasePositionAndOrientation(bodies[o.id], pose[:3], pose[3:],
-                                          physicsClientId=client)
-        p.resetBaseVelocity(bodies[o.id], (0, 0, 0), (0, 0, 0), physicsClientId=client)
+        place_body(client, bodies[o.id], pose[:3], pose[3:])
     if do_settle:
         _settle_any(world_or_client, list(bodies.values()))
 

@@ -24,6 +24,7 @@ from scipy.interpolate import CubicHermiteSpline
 from rearrange_common import config
 from rearrange_common.limits import check_trajectory
 from sim_bridge import camera as camera_mod
+from sim_bridge.objects import place_body
 
 PANDA_URDF = "franka_panda/panda.urdf"
 PLANE_URDF = "plane.urdf"
@@ -187,9 +188,7 @@ class SimWorld:
     def set_body_pose(self, body: int, pos: Sequence[float],
                       quat: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> None:
         """Teleport a body and stop it."""
-        p.resetBasePositionAndOrientation(body, list(pos), list(quat),
-                                          physicsClientId=self.client)
-        p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+        place_body(self.client, body, pos, quat)
 
     # ---- teleports ------------------------------------------------------------------------
     def reset_arm(self, q7: Sequence[float], finger_width: float | None = None) -> None:
