@@ -30,6 +30,29 @@ from rearrange_common import config
 from rearrange_common.limits import check_trajectory
 
 
+def _sample_profile(traj: RuckigTrajectory, times: np.ndarray) -> np.ndarray:
+    """(N, 3) position, velocity and acceleration of a 1-DoF Ruckig trajectory at ``times``.
+
+    Ruckig's profile is seven phases of constant jerk, each with its start state; this
+    evaluates those cubics for every sample at once (what ``at_time`` does one call at a
+    time; a Python loop over ``at_time`` was most of a trajectory's generation time).
+    A profile with a braking pre-phase (not rest-to-rest) is sampled with ``at_time``."""
+    prof = traj.profiles[0][0]
+    if prof.brake.duration > 0.0:
+        return np.array([[v[0] for v in traj.at_time(float(t))] for t in times])
+    dur = np.asarray(prof.t, dtype=float)
+    start = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
+    k = np.clip(np.searchsorted(start, times, side="right") - 1, 0, len(dur) - 1)
+    tau = times - start[k]
+    j = np.asarray(prof.j, dtype=float)[k]
+    a = np.asarray(prof.a, dtype=float)[:-1][k]
+    v = np.asarray(prof.v, dtype=float)[:-1][k]
+    p = np.asarray(prof.p, dtype=float)[:-1][k]
+    return np.stack([p + tau * (v + tau * (a / 2.0 + tau * j / 6.0)),
+                     v + tau * (a + tau * j / 2.0),
+                     a + tau * j], axis=1)
+
+
 def interpolate(T0: pin.SE3, T1: pin.SE3, s: float) -> pin.SE3:
     """Pose a fraction ``s`` along the straight line from T0 to T1, the rotation turning
     uniformly about a fixed axis (not the screw motion of SE3's exponential, whose
@@ -175,7 +198,7 @@ class TrajectoryGenerator:
         times[-1] = duration
         if n > 2 and times[-1] - times[-2] < 1e-6:
             times = np.delete(times, -2)
-        path = np.array([[v[0] for v in out.at_time(float(t))] for t in times])  # s, s', s''
+        path = _sample_profile(out, times)  # s, s', s''
         q = q0 + path[:, :1] * dq
         qd = path[:, 1:2] * dq
         qdd = path[:, 2:3] * dq

@@ -45,7 +45,8 @@ def _matrix(name: str, values, n: int, problems: list[str]) -> np.ndarray | None
         problems.append(f"{name}: shape {arr.shape}, expected ({n}, 7) for {n} samples of "
                         f"7 joints")
         return None
-    bad = np.argwhere(~np.isfinite(arr))
+    finite = np.isfinite(arr)
+    bad = np.argwhere(~finite) if not finite.all() else ()
     if len(bad):
         i, j = bad[0]
         problems.append(f"{name}: non-finite value {arr[i, j]} at sample {i}, joint {j + 1} "
@@ -61,6 +62,8 @@ def _bound(kind: str, values: np.ndarray, limit: np.ndarray, names: tuple[str, .
     ``span`` > 0 marks values from differences over samples i..i+span.
     """
     excess = np.abs(values) > limit * (1.0 + REL_TOL)
+    if not excess.any():  # the usual case: skip argwhere's cost
+        return
     for i, j in np.argwhere(excess):
         where = f"samples {i}-{i + span}" if span else f"sample {i}"
         out.append(f"{names[j]}: {kind} {values[i, j]:+.6g} exceeds the limit {limit[j]:.6g} "
@@ -117,7 +120,7 @@ def check_trajectory(
     out: list[str] = []
     low = q < lower - REL_TOL * np.abs(lower)
     high = q > upper + REL_TOL * np.abs(upper)
-    for i, j in np.argwhere(low | high):
+    for i, j in np.argwhere(low | high) if (low.any() or high.any()) else ():
         side, lim = ("below the lower", lower[j]) if low[i, j] else ("above the upper", upper[j])
         out.append(f"{names[j]}: position {q[i, j]:+.6g} {side} limit {lim:+.6g} at sample {i}")
 
