@@ -29,5 +29,11 @@ def ros_nodes(*names: str) -> Iterator[list[Node]]:
         executor.shutdown()
         thread.join(timeout=10)
         for node in nodes:
+            # destroy_node leaves action servers and clients (waitables) alone, and each one
+            # keeps the node, and with it the DDS participant and its endpoints, on the graph
+            # until the garbage collector frees it: an action server nobody serves any more.
+            for waitable in list(node.waitables):
+                if hasattr(waitable, "destroy"):
+                    waitable.destroy()
             node.destroy_node()
         rclpy.shutdown(context=ctx)

@@ -5,8 +5,9 @@ No camera, no simulator and no robot: the test plays the bag's empty-cell frames
 perception takes its empty-scene model, calls /rearrange with the bag's goal image pair, and
 serves the actor's action itself as a dry run that answers with the outcome recorded for each
 step. After decision k it holds the camera until perception is idle, then plays the frame of
-decision k + 1, so every decision is taken on the frame it was recorded on (the coordinator
-stamps a decision with its frame, and the test checks that too). The bags are rewritten by
+decision k + 1 and answers only once perception has published an observation of that frame,
+so every decision is taken on the frame it was recorded on (the coordinator stamps a decision
+with its frame, and the test checks that too). The bags are rewritten by
 `record_regression` (tests/data/bags/README.md); a bag recorded with other weights than the
 ones it names fails here with that command in the message.
 """
@@ -32,6 +33,7 @@ from coordinator_node.record_regression import (
     ROOT,
     camera_topics,
     file_digest,
+    header_stamp_ns,
     load_bag,
     shipped_bags,
 )
@@ -46,7 +48,8 @@ NAMES = config.cell().ros
 BAGS = shipped_bags()
 REGENERATE = "regenerate the bags: `ros2run coordinator_node record_regression`"
 MAX_TOTAL_BYTES = 8_000_000
-QUIET_S = 1.5  # perception has published nothing this long: no stale frame is in flight
+QUIET_S = 1.5  # the camera is off and perception has published nothing this long
+SETTLE_S = 10.0  # the longest wait for perception's observation of a frame just shown
 
 
 def test_bags_are_shipped_and_small():
@@ -109,11 +112,16 @@ class CameraPump:
 
 class DryRunActor:
     """The actor's action served in the test: records each decision, answers with the outcome
-    the bag recorded for that step, and moves the camera on to the next recorded frame."""
+    the bag recorded for that step, and moves the camera on to the next recorded frame.
+
+    Its action server lives as long as the fixture's node: tests.ros_fixtures.ros_nodes
+    destroys it with the node, after the executor has stopped."""
 
     def __init__(self, node, pump: CameraPump) -> None:
         self.pump = pump
         self.last_observation = 0.0
+        self.observed: dict[int, float] = {}  # frame stamp (ns) -> last observation received
+        self.problems: list[str] = []
         self.bag = None
         self.received: list = []
         group = ReentrantCallbackGroup()
@@ -122,22 +130,47 @@ class DryRunActor:
         self.server = ActionServer(node, ExecuteDecision, NAMES.execute_decision_action,
                                    self._execute, callback_group=group)
 
-    def _observed(self, _msg: Observation) -> None:
-        self.last_observation = time.monotonic()
+    def _observed(self, msg: Observation) -> None:
+        now = time.monotonic()
+        self.observed[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = now
+        self.last_observation = now
 
-    def start(self, bag) -> None:
-        self.bag, self.received = bag, []
-        self.pump.show(bag.decision_frame(0))
+    def show_settled(self, frame: dict[str, bytes]) -> bool:
+        """Show ``frame`` once no other frame is in flight, and wait until perception has
+        published an observation of it (False, and a problem noted, if it does not).
+
+        Perception perceives the newest frame pair on one worker thread and drops older ones,
+        so once an observation of ``frame`` is out every frame shown before it has been
+        published or dropped: the next observation the coordinator takes is of ``frame``.
+        Silence alone proves nothing: right after the empty-scene capture perception has
+        published nothing yet while it still works on a leftover empty-cell frame, whose
+        0-object observation would then be taken for the first decision's frame. The camera
+        is stopped first until perception is quiet, so that no older frame can still be
+        queued behind this one in perception's subscriptions."""
+        self.pump.show(None)
+        stopped = time.monotonic()
+        wait_for(lambda: time.monotonic() - max(self.last_observation, stopped) > QUIET_S,
+                 10.0)
+        stamp = header_stamp_ns(frame["color"])
+        shown = time.monotonic()
+        self.pump.show(frame)
+        if wait_for(lambda: self.observed.get(stamp, 0.0) > shown, SETTLE_S):
+            return True
+        self.problems.append(f"perception published no observation of the replayed frame "
+                             f"{stamp} within {SETTLE_S:.0f} s")
+        return False
+
+    def start(self, bag) -> bool:
+        self.bag, self.received, self.problems = bag, [], []
+        return self.show_settled(bag.decision_frame(0))
 
     def _execute(self, goal_handle):
         k = len(self.received)
         self.received.append(goal_handle.request.decision)
-        self.pump.show(None)
-        wait_for(lambda: time.monotonic() - self.last_observation > QUIET_S, 10.0)
         recorded = self.bag.meta["decisions"]
         outcome = recorded[k]["actor_success"] if k < len(recorded) else False
         nxt = min(k + 1, len(self.bag.decisions) - 1)
-        self.pump.show(self.bag.decision_frame(nxt))
+        self.show_settled(self.bag.decision_frame(nxt))
         result = ExecuteDecision.Result(success=bool(outcome))
         said = recorded[k].get("actor_message") if k < len(recorded) else None
         if outcome is None:
@@ -174,23 +207,24 @@ def replay(tmp_path_factory):
 def test_replay_gives_the_recorded_decisions(replay, path):
     node, pump, actor = replay
     bag = load_bag(path)
+    # Perception sees only the empty cell before it takes its model: no frame of the
+    # previous bag is left to be taken for one of this bag's empty-cell frames.
+    assert actor.show_settled(bag.background[0]), actor.problems
     done, future, _ = call_async(node, Trigger, NAMES.capture_background_service,
                                  Trigger.Request())
-    pump.show(bag.background[0])
     assert done.wait(20.0), "perception took no empty-scene model from the replayed frames"
     assert future.result().success, future.result().message
-    pump.show(None)
-    wait_for(lambda: time.monotonic() - actor.last_observation > QUIET_S, 10.0)
 
     request = Rearrange.Request(max_steps=bag.meta["case"]["steps"])
     request.goal_color = deserialize_message(bag.goal["color"], Image)
     request.goal_depth = deserialize_message(bag.goal["depth"], Image)
     request.goal_camera_info = deserialize_message(bag.goal["info"], CameraInfo)
-    actor.start(bag)
+    assert actor.start(bag), actor.problems
     done, future, _ = call_async(node, Rearrange, NAMES.rearrange_service, request)
     assert done.wait(30.0 + 15.0 * len(bag.decisions)), "/rearrange did not answer"
     pump.show(None)
     reply = future.result()
+    assert not actor.problems, f"{reply.message}; " + "; ".join(actor.problems)
     recorded = [(d.object_id, d.action) for d in bag.decisions]
     replayed = [(d.object_id, d.action) for d in reply.decisions]
     assert replayed[:len(recorded)] == recorded, f"{reply.message}; recorded {recorded}"

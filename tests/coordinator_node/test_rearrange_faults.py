@@ -74,6 +74,12 @@ class Cell:
             GoalStatusArray, f"{NAMES.execute_decision_action}/_action/status",
             lambda m: self.actor_status.update(
                 {bytes(s.goal_info.goal_id.uuid): s.status for s in m.status_list}), 10)
+        # The probe's own client of the actor, for the dry run that shows it is up. It lives
+        # as long as the probe: destroying an action client while the probe's executor spins
+        # can kill the executor thread (rclpy adds the freed client to its next wait set:
+        # "action client pointer is invalid"), and the probe then hears nothing more.
+        self.actor_client = ActionClient(probe.node, ExecuteDecision,
+                                         NAMES.execute_decision_action)
         self.goals: dict[str, tuple[Image, Image]] = {}
 
     def load(self, task: str, state: str) -> None:
@@ -92,6 +98,12 @@ class Cell:
                                       request)
         assert done.wait(timeout), f"no answer from /rearrange within {timeout:.0f} s"
         return future.result(), time.monotonic() - t0
+
+    def actor_on_graph(self) -> bool:
+        """Whether any node serves the actor's action. Only a server counts: the names of
+        get_service_names_and_types include the coordinator's own action client."""
+        return self.probe.node.count_services(
+            f"{NAMES.execute_decision_action}/_action/send_goal") > 0
 
     def process(self, executable: str):
         return next(p for spec, p in self.graph.procs if spec.executable == executable)
@@ -112,6 +124,7 @@ def cell(tmp_path_factory):
     with running_graph([sim, perception, coordinator], tmp / "logs", ready_timeout_s=120.0,
                        echo=lambda _: None) as g:
         probe = Probe()
+        c = None
         try:
             c = Cell(g, probe, tasks)
             c.capture_background("valid")
@@ -124,7 +137,9 @@ def cell(tmp_path_factory):
             c.load("valid", "start")
             yield c
         finally:
-            probe.close()
+            probe.close()  # the executor stops first, then the client can go
+            if c is not None:
+                c.actor_client.destroy()
     print("\n/rearrange fault cases and their messages:")
     for case, message in MESSAGES.items():
         print(f"  {case}: {message}")
@@ -221,6 +236,8 @@ def test_infeasible_goal(cell):
 def test_still_serves_a_valid_request_without_an_actor(cell):
     """After every refusal: a valid goal is perceived, its first decision is published, and
     with no actor on the graph the episode ends with that said, not with a hang."""
+    assert not cell.actor_on_graph(), "an actor action server is on this module's graph " \
+        "before the actor was started: a node another test left behind?"
     cell.decisions.clear()
     reply, seconds = cell.rearrange(goal_request(*cell.goals["valid"]), 20.0)
     MESSAGES["valid_request_no_actor"] = f"{reply.message} ({seconds:.1f} s)"
@@ -236,21 +253,18 @@ def test_still_serves_a_valid_request_without_an_actor(cell):
 def actor_answers(cell: Cell, timeout: float) -> bool:
     """Whether the actor answers a dry run: its action shows on the graph as soon as the node
     exists, but goals are only served once it has loaded its models and spins."""
-    client = ActionClient(cell.probe.node, ExecuteDecision, NAMES.execute_decision_action)
+    client = cell.actor_client
     deadline = time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline:
-            if not client.wait_for_server(timeout_sec=1.0):
-                continue
-            goal = ExecuteDecision.Goal(dry_run=True)
-            goal.decision.object_id = "none"
-            sent = client.send_goal_async(goal)
-            if wait_for(sent.done, 2.0) and sent.result().accepted:
-                result = sent.result().get_result_async()
-                return wait_for(result.done, 10.0)
-        return False
-    finally:
-        client.destroy()
+    while time.monotonic() < deadline:
+        if not client.wait_for_server(timeout_sec=1.0):
+            continue
+        goal = ExecuteDecision.Goal(dry_run=True)
+        goal.decision.object_id = "none"
+        sent = client.send_goal_async(goal)
+        if wait_for(sent.done, 2.0) and sent.result().accepted:
+            result = sent.result().get_result_async()
+            return wait_for(result.done, 10.0)
+    return False
 
 
 def test_actor_killed_during_a_decision(cell, tmp_path):

@@ -101,10 +101,13 @@ class RosCell:
 
     def observe(self) -> Scene:
         timeout = self.node.timeouts["observation_timeout_s"]
-        msg = self.node.wait_observation(self.after, timeout)
-        if msg is None:
+        got = self.node.wait_observation(self.after, timeout)
+        if got is None:
             raise EpisodeError(f"no observation from perception within {timeout:g} s "
                                "(camera or perception down?)")
+        # A retry (the loop re-observes after a flickering segmentation) must see a newer
+        # frame, not the same message again.
+        self.after, msg = got
         self.node.last_observation = msg
         scene = scene_from_msg(msg)
         if not self.checked and len(scene.objects) == len(self.goal.objects):
@@ -192,7 +195,10 @@ class CoordinatorNode(Node):
             self._latest = (time.time(), msg)
             self._obs_lock.notify_all()
 
-    def wait_observation(self, after: float, timeout: float) -> Observation | None:
+    def wait_observation(self, after: float, timeout: float
+                         ) -> tuple[float, Observation] | None:
+        """The latest observation received after wall time ``after``, with its receive time;
+        None if none arrives within ``timeout`` seconds."""
         deadline = time.monotonic() + timeout
         with self._obs_lock:
             while self._latest is None or self._latest[0] <= after:
@@ -200,7 +206,7 @@ class CoordinatorNode(Node):
                 if remaining <= 0:
                     return None
                 self._obs_lock.wait(remaining)
-            return self._latest[1]
+            return self._latest
 
     def _wait(self, future, timeout: float):
         done = threading.Event()
