@@ -4,11 +4,12 @@ physics:
   time_step: 0.004166666666666667   # 1/240 s
   solver_iterations: 50
   gravity: -9.81
-  # Objects at rest sleep (Bullet deactivation): a resting object costs ~0.12 ms a step
-  # awake and nothing asleep, and a 7-object scene steps 5x faster. An object sleeps after
-  # 2 s with |v|^2 + |w|^2 below this (1 cm/s); contact with the arm or a moving object
-  # wakes it, and every teleport wakes it (objects.place_body).
-  sleep_threshold: 1.0e-4
+  # Bullet deactivation of objects at rest: |v|^2 + |w|^2 below this for 2 s puts an object
+  # to sleep (0 = never). A sleeping 7-object scene steps 5x faster (0.2 vs 1.0 ms), but the
+  # closing fingers do not reliably wake it: off-centre grasps closed through sleeping
+  # objects (pantry, 8 random-candidate grasps: 1 held with 1e-4, 6 without). Off until
+  # that is solved; every teleport wakes objects anyway (objects.place_body).
+  sleep_threshold: 0.0
 friction:
   finger_lateral: 1.0
   object_lateral: 1.0

@@ -223,10 +223,18 @@ def test_park_keeps_the_arm_out_of_the_workspace_pixels(world):
     assert np.all(hits == world.plane)
 
 
-def test_resting_objects_sleep_and_every_teleport_wakes_them(world):
-    """Objects at rest sleep (sim.yaml physics.sleep_threshold, a 5x cheaper step); a
-    sleeping object put in the air must still fall, and one hit by another must move."""
+def test_resting_objects_sleep_and_every_teleport_wakes_them(world, monkeypatch):
+    """With sleeping on (sim.yaml physics.sleep_threshold, off by default), a sleeping
+    object put in the air must still fall, and one dropped on it must land on it."""
+    import dataclasses
+
+    from sim_bridge import objects
     from sim_bridge.objects import ObjectSpec, spawn_object
+
+    sim = config.sim()
+    sleepy = dataclasses.replace(sim, physics=dataclasses.replace(sim.physics,
+                                                                  sleep_threshold=1.0e-4))
+    monkeypatch.setattr(objects.config, "sim", lambda: sleepy)
 
     spec = ObjectSpec.from_dict({"name": "box", "shape": "box", "dims": [0.04, 0.04, 0.04],
                                  "mass": 0.1, "color": [0.8, 0.2, 0.2, 1.0]})
