@@ -26,6 +26,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from actor_node.executor import Actor, Decision
 from actor_node.trajectories import PlanningError, TrajectoryGenerator
 from rearrange_common import config
+from rearrange_common.action_client import SafeActionClient
 from rearrange_common.node_main import spin_node
 from rearrange_interfaces.action import ExecuteDecision, FollowJointTrajectory, Grasp, Move
 from rearrange_interfaces.msg import GraspEpsilon, Observation
@@ -46,10 +47,10 @@ class RosRobot:
         self.node = node
         names = config.cell().ros
         group = node.io_group
-        self.trajectory = ActionClient(node, FollowJointTrajectory, names.trajectory_action,
+        self.trajectory = SafeActionClient(node, FollowJointTrajectory, names.trajectory_action,
                                        callback_group=group)
-        self.grasp_client = ActionClient(node, Grasp, names.grasp_action, callback_group=group)
-        self.move_client = ActionClient(node, Move, names.move_action, callback_group=group)
+        self.grasp_client = SafeActionClient(node, Grasp, names.grasp_action, callback_group=group)
+        self.move_client = SafeActionClient(node, Move, names.move_action, callback_group=group)
         self.joint_names = list(config.cell().robot.joint_names)
         self.names = {id(self.trajectory): names.trajectory_action,
                       id(self.grasp_client): names.grasp_action,

@@ -22,7 +22,6 @@ import time
 import cv2
 import numpy as np
 from geometry_msgs.msg import Point
-from rclpy.action import ActionClient
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
@@ -43,6 +42,7 @@ from coordinator_node.goal_input import (
 )
 from coordinator_node.policy import LearnedPolicy
 from rearrange_common import config
+from rearrange_common.action_client import SafeActionClient
 from rearrange_common.node_main import spin_node
 from rearrange_common.schema import ConfigError
 from rearrange_interfaces.action import ExecuteDecision
@@ -180,7 +180,7 @@ class CoordinatorNode(Node):
         self.decision_pub = self.create_publisher(Decision, names.decision_topic, 10)
         self.goal_client = self.create_client(ObserveGoal, names.observe_goal_service,
                                               callback_group=io_group)
-        self.actor = ActionClient(self, ExecuteDecision, names.execute_decision_action,
+        self.actor = SafeActionClient(self, ExecuteDecision, names.execute_decision_action,
                                   callback_group=io_group)
         self.create_service(Rearrange, names.rearrange_service, self.rearrange,
                             callback_group=MutuallyExclusiveCallbackGroup())

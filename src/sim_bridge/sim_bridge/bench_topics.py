@@ -40,12 +40,12 @@ def _when_done(event: threading.Event):
 def _swing_arm(node: Node, names, robot, stop: threading.Event) -> None:
     """Keep the arm moving (joint 1 back and forth) so every frame must be rendered anew."""
     from builtin_interfaces.msg import Duration
-    from rclpy.action import ActionClient
     from trajectory_msgs.msg import JointTrajectoryPoint
 
+    from rearrange_common.action_client import SafeActionClient
     from rearrange_interfaces.action import FollowJointTrajectory
 
-    client = ActionClient(node, FollowJointTrajectory, names.trajectory_action)
+    client = SafeActionClient(node, FollowJointTrajectory, names.trajectory_action)
     if not client.wait_for_server(timeout_sec=20.0):
         raise RuntimeError("no trajectory action server")
     home = list(robot.home)  # the node starts the arm at home
