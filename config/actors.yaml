@@ -7,8 +7,9 @@ kinematics:
   grasp_frame: panda_grasptarget
   damping: 1.0e-4            # damped least squares lambda (facts: 1e-4 gave < 0.01 mm)
   max_iterations: 60         # per restart
-  stall_window: 10           # a restart stops when its error is above stall_ratio x the error
-  stall_ratio: 0.9           # ... stall_window iterations before (pressed on a limit, out of reach)
+  stall_window: 15           # a restart stops when its error is above stall_ratio x the error
+  stall_ratio: 0.97          # ... stall_window iterations before (pressed on a limit, out of reach);
+                             # 400 hard poses: 255 solved as without it, 2.4x faster (10 / 0.9: 254)
   step: 1.0                  # fraction of the DLS step taken per iteration
   restarts: 6                # seed from the current state first, then home, then random
   position_tolerance: 0.0005  # converged below 0.5 mm ...

@@ -77,11 +77,14 @@ class BagRecorder:
         return write
 
     def close(self) -> dict[str, int]:
+        """Stop recording and finish the bag. The subscriptions stay until the node goes
+        (raw messages, dropped from now on): destroying one while another thread spins the
+        node's executor crashes that executor in rclpy 7.1 (InvalidHandle), which in
+        ``make demo`` took the camera away before the after-picture."""
         with self._lock:
-            self._open = False
-            for sub in self._subs:
-                self.node.destroy_subscription(sub)
-            self.writer.close()
+            if self._open:
+                self._open = False
+                self.writer.close()
         return dict(self.counts)
 
 
