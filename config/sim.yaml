@@ -45,9 +45,10 @@ render:
   near_m: 0.05                       # below the D415's depth_min so nothing close is clipped
   far_m: 5.0                         # beyond depth_max; the far plane is "no return"
   light_direction: [0.4, -0.3, 1.0]  # towards the light, in panda_link0
-  # tiny: ER_TINY_RENDERER, always available, ~90 ms per 640x480 frame on 2 cores.
-  # egl: hardware OpenGL through pybullet's eglRenderer plugin (Mesa llvmpipe without a
-  # GPU), ~25 ms per frame; needs libEGL, and is loaded before any body is created.
+  # tiny: ER_TINY_RENDERER, always available. egl: hardware OpenGL through pybullet's
+  # eglRenderer plugin (Mesa llvmpipe without a GPU); needs libEGL, and is loaded before any
+  # body is created. Per 640x480 frame of a 7-test-object tabletop, this 2-core VM
+  # (2026-12-16): tiny 330-380 ms, egl 155-200 ms (an earlier VM: ~90 and ~25 ms).
   renderer: tiny
   # The sim_bridge node renders on its own sim thread while the arm moves: with egl it keeps
   # ~14 Hz on the camera topics, with tiny ~9 Hz (python -m sim_bridge.bench_topics).

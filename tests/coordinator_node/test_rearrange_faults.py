@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from rclpy.action import ActionClient
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, JointState
 
 from coordinator_node.bad_requests import bad_requests, goal_request
 from coordinator_node.bringup import graph_nodes, running_graph
@@ -81,6 +81,15 @@ class Cell:
         self.actor_client = ActionClient(probe.node, ExecuteDecision,
                                          NAMES.execute_decision_action)
         self.goals: dict[str, tuple[Image, Image]] = {}
+        self.arm_speed = float("inf")  # the fastest arm joint in the latest joint state (rad/s)
+        arm = list(config.cell().robot.joint_names)
+
+        def joints(msg: JointState) -> None:
+            speeds = dict(zip(msg.name, msg.velocity, strict=False))
+            if all(n in speeds for n in arm):
+                self.arm_speed = max(abs(speeds[n]) for n in arm)
+
+        probe.node.create_subscription(JointState, NAMES.joint_states_topic, joints, 10)
 
     def load(self, task: str, state: str) -> None:
         self.probe.load(self.tasks[task], state)
@@ -289,6 +298,12 @@ def test_actor_killed_during_a_decision(cell, tmp_path):
     MESSAGES["actor_killed"] = f"{reply.message} ({after_kill:.1f} s after the kill)"
     assert not reply.success and reply.message.startswith("fatal: the actor")
     assert len(reply.decisions) == 1 and after_kill < TIMEOUTS["actor_timeout_s"] + 1.0
+    # The failed episode leaves the robot stopped: the arm comes to rest (the segment it was
+    # sent finishes or is cancelled) and stays there, with nothing commanding it any more.
+    assert wait_for(lambda: cell.arm_speed < 0.01, 20.0), \
+        f"the arm still moves at {cell.arm_speed:.3f} rad/s after the failed episode"
+    time.sleep(2.0)
+    assert cell.arm_speed < 0.01, f"the arm moved again ({cell.arm_speed:.3f} rad/s)"
 
 
 def test_camera_stopped(cell):
