@@ -209,15 +209,7 @@ class Perception:
     def observe(self, color: np.ndarray, depth: np.ndarray, camera_info: Any = None,
                 stamp: Any = None) -> Observation:
         """Perceive one frame: checked, segmented, and every object's features."""
-        camera = self.camera if camera_info is None else CameraModel.from_camera_info(
-            camera_info)
-        if self.background is not None and (camera.width, camera.height) != (
-                self.background.camera.width, self.background.camera.height):
-            raise PerceptionError(f"frame camera is {camera.width}x{camera.height} but the "
-                                  f"empty-scene model was taken at "
-                                  f"{self.background.camera.width}x"
-                                  f"{self.background.camera.height}")
-        color, depth = check_frame(color, depth, camera)
+        camera, color, depth = self._checked(color, depth, camera_info)
         t0 = time.perf_counter()
         seg = segment(color, depth, camera, self.background, self.cfg, self.seed)
         t1 = time.perf_counter()
@@ -230,6 +222,21 @@ class Perception:
         return Observation(objects, constraints, seg.labels, 1000.0 * (t2 - t0),
                            camera.frame_id, stamp,
                            {"segmentation": 1000.0 * (t1 - t0), "features": 1000.0 * (t2 - t1)})
+
+    def _checked(self, color: np.ndarray, depth: np.ndarray, camera_info: Any
+                 ) -> tuple[CameraModel, np.ndarray, np.ndarray]:
+        """The frame's camera and the checked images (PerceptionError if they are unusable
+        or taken with another camera size than the empty-scene model)."""
+        camera = self.camera if camera_info is None else CameraModel.from_camera_info(
+            camera_info)
+        if self.background is not None and (camera.width, camera.height) != (
+                self.background.camera.width, self.background.camera.height):
+            raise PerceptionError(f"frame camera is {camera.width}x{camera.height} but the "
+                                  f"empty-scene model was taken at "
+                                  f"{self.background.camera.width}x"
+                                  f"{self.background.camera.height}")
+        color, depth = check_frame(color, depth, camera)
+        return camera, color, depth
 
     def describe(self, color: np.ndarray, seg: Segmentation, camera: CameraModel,
                  constraints: list[ConstraintObservation]) -> list[ObjectObservation]:
@@ -274,9 +281,7 @@ class Perception:
         the closed-loop push re-observes after every segment and wants just the pushed
         object back, picked exactly as ``observe`` + nearest match feature would pick it.
         """
-        camera = self.camera if camera_info is None else CameraModel.from_camera_info(
-            camera_info)
-        color, depth = check_frame(color, depth, camera)
+        camera, color, depth = self._checked(color, depth, camera_info)
         seg = segment(color, depth, camera, self.background, self.cfg, self.seed)
         instances = self._instances(color, seg, camera)
         if not instances:
