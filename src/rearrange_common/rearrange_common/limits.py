@@ -46,8 +46,8 @@ def _matrix(name: str, values, n: int, problems: list[str]) -> np.ndarray | None
                         f"7 joints")
         return None
     finite = np.isfinite(arr)
-    bad = np.argwhere(~finite) if not finite.all() else ()
-    if len(bad):
+    if not finite.all():  # argwhere only when something is wrong: it is the costly part
+        bad = np.argwhere(~finite)
         i, j = bad[0]
         problems.append(f"{name}: non-finite value {arr[i, j]} at sample {i}, joint {j + 1} "
                         f"({len(bad)} in all)")
@@ -120,7 +120,8 @@ def check_trajectory(
     out: list[str] = []
     low = q < lower - REL_TOL * np.abs(lower)
     high = q > upper + REL_TOL * np.abs(upper)
-    for i, j in np.argwhere(low | high) if (low.any() or high.any()) else ():
+    outside = low | high
+    for i, j in np.argwhere(outside) if outside.any() else ():
         side, lim = ("below the lower", lower[j]) if low[i, j] else ("above the upper", upper[j])
         out.append(f"{names[j]}: position {q[i, j]:+.6g} {side} limit {lim:+.6g} at sample {i}")
 
