@@ -97,9 +97,12 @@ def mug(radius: float, height: float, wall: float, handle_reach: float) -> list[
     bar = 0.012
     z_lo, z_hi = 0.3 * height, 0.75 * height
     x_out = radius + handle_reach
+    # The wall stands on the base (one disc on the support, not 12 staves with 4 contact
+    # points each: the staves made a resting mug cost 0.5 ms a physics step, 3x any other
+    # object); base and wall make the same solid as a wall down to the support would.
     return [
-        _cyl(radius - wall / 2, wall, 0.0),
-        *_ring(radius, radius, 0.0, height, wall),
+        _cyl(radius, wall, 0.0),
+        *_ring(radius, radius, wall, height, wall),
         _box((handle_reach + wall, bar, bar), (radius + handle_reach / 2, 0.0, z_hi)),
         _box((handle_reach + wall, bar, bar), (radius + handle_reach / 2, 0.0, z_lo)),
         _box((bar, bar, z_hi - z_lo + bar), (x_out - bar / 2, 0.0, (z_lo + z_hi) / 2)),
