@@ -92,6 +92,7 @@ push:
   min_visible_fraction: 0.15  # fewer points than this share of the push's first view: the prediction stands in
   track_iterations: 20       # ICP iterations fitting the first view to a partial one after each segment
   track_gate: 0.02           # ... pairs further apart than this are left out
+  track_voxel: 0.005         # ... the seen points thinned to one per this first (3 mm: 2.8x the points and the time)
   track_max_residual: 0.004  # ... a fit whose median distance exceeds this is not trusted
   self_filter_margin: 0.006  # observed points this close to the arm's link boxes are the arm's, not the object's
   max_distance_from_base: 0.65  # facts: a wide box flipped at 0.70 m

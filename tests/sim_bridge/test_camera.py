@@ -62,6 +62,13 @@ def _ray_box(origin, dirs, pos, quat, half) -> np.ndarray:
     return np.where(near <= far, near, np.nan)
 
 
+def test_frame_without_mask_has_the_same_images(scene):
+    world, camera, frame, _ = scene
+    bare = camera.render(world.client, noise=False, stamp=world.sim_time, mask=False)
+    assert bare.mask is None
+    assert np.array_equal(bare.color, frame.color) and np.array_equal(bare.depth, frame.depth)
+
+
 def test_frame_shapes_dtypes_and_masks(scene):
     world, camera, frame, ids = scene
     cfg = config.cell().camera

@@ -235,7 +235,7 @@ def moved(est: ObjectEstimate, shift: np.ndarray, yaw: float = 0.0) -> ObjectEst
 
 
 def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations: int,
-          gate: float) -> tuple[ObjectEstimate, float]:
+          gate: float, voxel: float = 0.003) -> tuple[ObjectEstimate, float]:
     """Where the object of ``model`` (a full view) is now, from a partial view ``seen``:
     a planar rigid fit (x, y, yaw; point-to-point ICP from the seen points to their nearest
     model points, pairs further than ``gate`` left out), started at the shift ``guess``.
@@ -247,7 +247,7 @@ def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations
     """
     from scipy.spatial import cKDTree
 
-    pts = clean(seen)
+    pts = clean(seen, voxel)
     if len(pts) < 5:
         raise ValueError(f"only {len(pts)} valid object points: cannot track the object")
     # One tree on the model as it is; each iteration takes the seen points back into the

@@ -515,7 +515,7 @@ class Push:
             return predicted
         try:
             fit, residual = pc.track(model, seen, predicted.xy - model.xy, c.track_iterations,
-                                     c.track_gate)
+                                     c.track_gate, c.track_voxel)
         except ValueError:
             return predicted
         return fit if residual <= c.track_max_residual else predicted

@@ -101,7 +101,7 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
             task = sample_task(scene, n, "test", seed=seed)
         policy = _policy(method, task, seed)
         rec = asdict(run_sim_episode(_worker["cell"], task, policy,
-                                     config.task().success.tau_m))
+                                     config.task().success.tau_m, seed=seed))
         if hasattr(policy, "history"):  # a baseline's reasons, step by step
             rec["extra"]["choices"] = policy.history
     except Exception as err:  # a crashed episode is a failed episode, recorded as such

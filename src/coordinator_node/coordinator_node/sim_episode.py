@@ -49,17 +49,21 @@ class InProcessCell:
         self.actions: list[dict] = []
 
     # ---- task set-up (the operator's part) --------------------------------------------------
-    def load(self, task) -> Scene:
+    def load(self, task, seed: int | None = None) -> Scene:
         """Load ``task``: capture the empty scene, perceive the goal image, reset to the start.
-        Returns the goal Scene (what a user's goal image gives the coordinator)."""
+        Returns the goal Scene (what a user's goal image gives the coordinator). ``seed``
+        restarts the actor's random stream, so an episode does not depend on the episodes
+        the cell ran before it (the benchmark's workers run them in any order)."""
         from sim_bridge.tasks import load_task, set_state
         from sim_bridge.views import render_empty
 
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
         self.loaded = load_task(self.world, task, "start")
         self.world.park()
         empty = render_empty(self.world, self.camera, self.loaded, "goal")
         self.perception.set_background([empty.depth])
-        goal_frame = self.camera.render(self.world.client)
+        goal_frame = self.camera.render(self.world.client, mask=False)
         self.goal_observation = self.perception.observe(goal_frame.color, goal_frame.depth)
         goal = scene_from_observation(self.goal_observation)
         set_state(self.world, task, self.loaded, "start")
@@ -68,7 +72,7 @@ class InProcessCell:
 
     # ---- Cell -------------------------------------------------------------------------------
     def _perceive(self):
-        frame = self.camera.render(self.world.client)
+        frame = self.camera.render(self.world.client, mask=False)
         return self.perception.observe(frame.color, frame.depth)
 
     def observe(self) -> Scene:
@@ -89,10 +93,10 @@ class InProcessCell:
         reference = np.asarray(obj.match_features)
 
         def observe_target() -> np.ndarray:
-            frame = self.camera.render(self.world.client)
+            frame = self.camera.render(self.world.client, mask=False)
             return self.perception.locate(frame.color, frame.depth, reference)
 
-        t0 = time.perf_counter()
+        t0, sim0 = time.perf_counter(), self.world.sim_time
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
                                           obj.points), self.robot, constraints,
                                  observe=observe_target, rng=self.rng, policy=self.grasp_policy,
@@ -100,7 +104,9 @@ class InProcessCell:
         self.actions.append({"step": decision.step, "action": decision.action,
                              "object": decision.object_id, "success": out.success,
                              "message": out.message, "phase": out.phase,
-                             "wall_s": round(time.perf_counter() - t0, 3)})
+                             "wall_s": round(time.perf_counter() - t0, 3),
+                             "sim_s": round(self.world.sim_time - sim0, 3),
+                             "details": _plain(out.details)})
         return ActResult(out.success, out.message)
 
     # ---- scoring (ground truth) -------------------------------------------------------------
@@ -117,6 +123,11 @@ class InProcessCell:
         return {oid: tuple(float(v) for part in p.getBasePositionAndOrientation(
                     body, physicsClientId=self.world.client) for v in part)
                 for oid, body in self.loaded.items()}
+
+
+def _plain(details: dict) -> dict:
+    """An action's details with numpy scalars as Python numbers (the records go to JSON)."""
+    return {k: v.item() if isinstance(v, np.generic) else v for k, v in details.items()}
 
 
 @dataclass
@@ -136,10 +147,11 @@ class EpisodeRecord:
 
 
 def run_sim_episode(cell: InProcessCell, task, policy: Policy, tau: float,
-                    max_steps: int = 0) -> EpisodeRecord:
-    """One full rearrangement of ``task`` in-process, scored against ground truth."""
+                    max_steps: int = 0, seed: int | None = None) -> EpisodeRecord:
+    """One full rearrangement of ``task`` in-process, scored against ground truth; ``seed``
+    as in ``InProcessCell.load``."""
     t0, sim0 = time.perf_counter(), cell.world.sim_time
-    goal = cell.load(task)
+    goal = cell.load(task, seed)
     result = run_episode(goal, cell, policy, max_steps)
     errors = cell.true_errors()
     return EpisodeRecord(

@@ -534,6 +534,7 @@ class ActorPush:
     min_visible_fraction: float = bounded(0.0, 1.0)
     track_iterations: int = bounded(1, 200)
     track_gate: float = bounded(0.0, 0.1, lo_open=True)
+    track_voxel: float = bounded(0.0, 0.02)
     track_max_residual: float = bounded(0.0, 0.05, lo_open=True)
     self_filter_margin: float = bounded(0.0, 0.05)
     max_distance_from_base: float = bounded(0.1, 1.0)

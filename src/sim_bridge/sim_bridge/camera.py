@@ -56,7 +56,8 @@ class Frame:
 
     color: np.ndarray  # (H, W, 3) uint8 RGB
     depth: np.ndarray  # (H, W) float32 metres along the optical axis, 0 = no return
-    mask: np.ndarray  # (H, W) int32 PyBullet body unique id, -1 = background
+    mask: np.ndarray | None  # (H, W) int32 PyBullet body unique id, -1 = background; None
+    # when not rendered
     stamp: float  # simulated seconds
 
 
@@ -130,12 +131,15 @@ class SimCamera:
 
     # ---- rendering ------------------------------------------------------------------------
     def render(self, client: int, noise: bool | config.DepthNoise | None = None,
-               rng: np.random.Generator | None = None, stamp: float = 0.0) -> Frame:
+               rng: np.random.Generator | None = None, stamp: float = 0.0,
+               mask: bool = True) -> Frame:
         """Render colour, metric depth and body-id masks from the current simulation state.
 
         ``noise``: None follows ``camera.noise.enabled`` (off by default), True / False force
         the configured model on / off, a ``DepthNoise`` replaces it (its ``enabled`` honoured).
         ``rng`` defaults to the camera's own seeded generator, so runs are reproducible.
+        ``mask=False`` leaves the ground-truth mask out (``Frame.mask`` None): what a real
+        camera gives, and cheaper with egl (a 640x480 frame here: 160 -> 125 ms).
         """
         # PyBullet silently swaps renderers (tiny without the plugin, the plugin for every
         # request once loaded), which would put the image half a pixel off its intrinsics.
@@ -147,12 +151,15 @@ class SimCamera:
         _, _, rgba, zbuf, seg = p.getCameraImage(
             self.width, self.height, self.view_matrix, self.projection_matrix,
             renderer=RENDERERS[self.renderer], shadow=0,
-            lightDirection=list(self.render_cfg.light_direction), physicsClientId=client)
+            lightDirection=list(self.render_cfg.light_direction), physicsClientId=client,
+            **({} if mask else {"flags": p.ER_NO_SEGMENTATION_MASK}))
         color = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3]
         depth = self.linearize(np.asarray(zbuf, dtype=np.float64).reshape(self.height,
                                                                            self.width))
-        raw = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
-        mask = np.where(raw >= 0, raw & OBJECT_ID_BITS, -1).astype(np.int32)
+        ids = None
+        if mask:
+            raw = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
+            ids = np.where(raw >= 0, raw & OBJECT_ID_BITS, -1).astype(np.int32)
         if isinstance(noise, config.DepthNoise):
             noise_cfg, noisy = noise, noise.enabled
         else:
@@ -162,7 +169,7 @@ class SimCamera:
             depth = self.apply_noise(depth, rng or self._rng, noise_cfg)
         depth = self._clip_range(depth)
         return Frame(color=np.ascontiguousarray(color), depth=depth.astype(np.float32),
-                     mask=mask, stamp=float(stamp))
+                     mask=ids, stamp=float(stamp))
 
     def linearize(self, zbuf: np.ndarray) -> np.ndarray:
         """OpenGL depth-buffer values in [0, 1] to metres along the optical axis (0 = none)."""
