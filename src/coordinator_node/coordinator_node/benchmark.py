@@ -26,6 +26,8 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import subprocess
+import sys
 import time
 from collections.abc import Iterable
 from dataclasses import asdict
@@ -108,6 +110,20 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
         rec = {"success": False, "message": f"error: {err!r}", "steps": 0,
                "planning_cost": 0.0, "wall_s": round(time.perf_counter() - t0, 2)}
     return {"scene": scene_key, "method": method, "trial": trial, "seed": seed, **rec}
+
+
+def git_commit() -> str:
+    """The checkout's short commit (with "+dirty" for uncommitted changes), "unknown" outside
+    git: a results table names the code that made it."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True,
+                              timeout=10, cwd=Path(__file__).resolve().parent).stdout.strip()
+    try:
+        head = git("rev-parse", "--short", "HEAD")
+        return head + ("+dirty" if git("status", "--porcelain", "--untracked-files=no")
+                       else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
 
 
 def scene_key(task: Task) -> str:
@@ -297,6 +313,9 @@ def main(argv: list[str] | None = None) -> dict:
     trials = args.trials if args.trials is not None or args.tasks else PAPER_TRIALS
     report = {"scenes": scenes, "methods": methods, "trials": trials,
               "tasks": None if args.tasks is None else str(args.tasks), "seed": args.seed,
+              "workers": args.workers, "commit": git_commit(),
+              "command": "python -m coordinator_node.benchmark " + " ".join(
+                  sys.argv[1:] if argv is None else argv),
               "wall_s_this_run": round(time.monotonic() - t0, 1), "results": rows}
     args.json.write_text(json.dumps(report, indent=2) + "\n")
     args.json.with_suffix(".md").write_text(markdown(rows) + "\n")

@@ -1,0 +1,163 @@
+"""results_doc --json OUT [--doc docs/results.md]: a benchmark run next to the paper.
+
+Reads the summary JSON that ``benchmark`` writes and writes a markdown page: the paper's
+Tables I-IV laid out as in the paper with our figure and the paper's in each cell, the
+issue's acceptance checks computed from the run (ours at least 96 % in every scene, planning
+cost at most 1.10 x the expert's, cheaper than every baseline in every scene and better on
+mean success), and how the run was made (command, commit, trials, wall time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from coordinator_node.benchmark import METHODS, _method_order, _scene_order, git_commit
+
+# The paper's simulated results (Sec. V-A, Tables I-IV, 51 trials each): success rate (%)
+# and planning cost (# actions) per scene, in METHODS order. It has no simulated "novel".
+PAPER_SUCCESS = {
+    "tabletop-5": (94.12, 98.04, 88.24, 94.12, 98.04, 100.00),
+    "tabletop-6": (90.02, 92.16, 90.20, 98.04, 98.04, 100.00),
+    "tabletop-7": (84.27, 88.24, 82.35, 90.20, 94.12, 100.00),
+    "shelf": (88.24, 96.08, 82.36, 98.04, 98.04, 100.00),
+    "bins": (82.35, 78.43, 72.55, 84.31, 98.04, 100.00),
+    "pantry": (84.31, 82.35, 72.55, 88.24, 94.12, 100.00),
+}
+PAPER_COST = {
+    "tabletop-5": (12.33, 10.12, 13.49, 19.41, 9.67, 8.42),
+    "tabletop-6": (15.42, 15.47, 16.69, 22.13, 11.91, 10.12),
+    "tabletop-7": (18.96, 18.41, 26.58, 24.27, 15.60, 13.54),
+    "shelf": (16.64, 16.12, 17.58, 21.56, 14.19, 13.82),
+    "bins": (20.56, 18.08, 18.91, 24.83, 15.64, 14.21),
+    "pantry": (18.16, 17.45, 19.83, 22.21, 14.68, 13.65),
+}
+OURS, EXPERT = "hetgnn", "expert"
+BASELINES = ("model", "plan", "gnn", "nerp_push")
+MIN_SUCCESS, MAX_COST_RATIO = 0.96, 1.10  # issue 8's acceptance
+
+
+def _paper(table: dict, scene: str, method: str) -> float | None:
+    row = table.get(scene)
+    return None if row is None or method not in METHODS else row[METHODS.index(method)]
+
+
+def tables(rows: list[dict]) -> str:
+    """The two tables, each cell "ours (paper)"."""
+    methods = _method_order(r["method"] for r in rows)
+    scenes = _scene_order(r["scene"] for r in rows)
+    cell = {(r["scene"], r["method"]): r for r in rows}
+    out = []
+    for title, key, paper, scale in (("Success rate (%)", "success_rate", PAPER_SUCCESS, 100.0),
+                                     ("Planning cost (# actions)", "planning_cost", PAPER_COST,
+                                      1.0)):
+        out += [f"### {title}: this run (paper)", "", "| | " + " | ".join(methods) + " |",
+                "|---" * (len(methods) + 1) + "|"]
+        for s in scenes:
+            vals = []
+            for m in methods:
+                r = cell.get((s, m))
+                ref = _paper(paper, s, m)
+                text = "" if r is None else f"{scale * r[key]:.2f}"
+                vals.append(text + ("" if ref is None else f" ({ref:.2f})"))
+            out.append(f"| {s} | " + " | ".join(vals) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def acceptance(rows: list[dict]) -> list[tuple[str, bool, str]]:
+    """(check, met, the figures behind it) for each of issue 8's acceptance figures that the
+    run can answer."""
+    cell = {(r["scene"], r["method"]): r for r in rows}
+    scenes = _scene_order(r["scene"] for r in rows)
+    ours = [cell[(s, OURS)] for s in scenes if (s, OURS) in cell]
+    checks = []
+    if ours:
+        low = min(ours, key=lambda r: r["success_rate"])
+        checks.append((f"ours succeeds in at least {100 * MIN_SUCCESS:.0f} % in every scene",
+                       all(r["success_rate"] >= MIN_SUCCESS for r in ours),
+                       f"lowest {100 * low['success_rate']:.1f} % ({low['scene']})"))
+    ratios = [(s, cell[(s, OURS)]["planning_cost"] / cell[(s, EXPERT)]["planning_cost"])
+              for s in scenes if (s, OURS) in cell and (s, EXPERT) in cell
+              and cell[(s, EXPERT)]["planning_cost"] > 0]
+    if ratios:
+        worst = max(ratios, key=lambda x: x[1])
+        checks.append((f"ours costs at most {MAX_COST_RATIO:.2f} x the expert in every scene",
+                       all(r <= MAX_COST_RATIO for _, r in ratios),
+                       f"highest {worst[1]:.2f} x ({worst[0]})"))
+    for base in BASELINES:
+        pairs = [(s, cell[(s, OURS)], cell[(s, base)]) for s in scenes
+                 if (s, OURS) in cell and (s, base) in cell]
+        if not pairs:
+            continue
+        lost = [s for s, o, b in pairs if o["planning_cost"] >= b["planning_cost"]]
+        checks.append((f"ours is cheaper than {base} in every scene", not lost,
+                       "cheaper everywhere" if not lost else f"not in {', '.join(lost)}"))
+        mean_o = sum(o["success_rate"] for _, o, _ in pairs) / len(pairs)
+        mean_b = sum(b["success_rate"] for _, _, b in pairs) / len(pairs)
+        checks.append((f"ours beats {base} on mean success", mean_o > mean_b,
+                       f"{100 * mean_o:.1f} % vs {100 * mean_b:.1f} %"))
+    return checks
+
+
+def document(report: dict, command: str, commit: str, notes: str = "") -> str:
+    rows = report["results"]
+    trials = sorted({r["trials"] for r in rows})
+    episodes = sum(r["trials"] for r in rows)
+    wall = report.get("wall_s_this_run")
+    lines = ["# Benchmark results (paper Sec. V-A, Tables I-IV)", "",
+             f"Trials per scene and method: {'/'.join(map(str, trials))} (the paper: 51). "
+             f"Episodes: {episodes}. Seed: {report.get('seed')}. Commit: `{commit}`.", "",
+             "Reproduce:", "", f"    {command}", ""]
+    if wall is not None:
+        lines += [f"Wall time of the run: {wall / 60:.1f} min with "
+                  f"{report.get('workers', 2)} workers on this 2-core machine "
+                  "(a resumed run counts only its own part).", ""]
+    lines += ["Success: every object within tau = 3 cm of its goal at the end (ground truth), "
+              "at most 2N steps. Planning cost: push 1, pick-place 3, every attempted action "
+              "counted, failed episodes included.", "", tables(rows),
+              "### Acceptance (issue 8)", "", "| check | met | figures |", "|---|---|---|"]
+    lines += [f"| {name} | {'yes' if ok else 'no'} | {why} |"
+              for name, ok, why in acceptance(rows)]
+    lines += ["", "### Per scene and method", "",
+              "| scene | method | trials | success % | cost | cost (successful) | steps "
+              "| decision ms | wall s / episode |", "|---" * 9 + "|"]
+    for r in rows:
+        ok_cost = r.get("planning_cost_successful")
+        lines.append(f"| {r['scene']} | {r['method']} | {r['trials']} | "
+                     f"{100 * r['success_rate']:.1f} | {r['planning_cost']:.2f} | "
+                     f"{'' if ok_cost is None else f'{ok_cost:.2f}'} | {r['steps']:.1f} | "
+                     f"{r['decision_ms_median']:.1f} | {r['wall_s_mean']:.1f} |")
+    if notes:
+        lines += ["", notes.strip()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, required=True, help="benchmark summary JSON")
+    parser.add_argument("--doc", type=Path, default=Path("docs/results.md"))
+    parser.add_argument("--command", help="the benchmark command line that made the run "
+                        "(default: as the JSON records it)")
+    parser.add_argument("--commit", help="the commit that made the run (default: as the "
+                        "JSON records it, else HEAD)")
+    parser.add_argument("--notes", type=Path, help="a markdown file appended to the page")
+    args = parser.parse_args(argv)
+    if not args.json.is_file():
+        parser.error(f"--json {str(args.json)!r} does not exist (run the benchmark first)")
+    report = json.loads(args.json.read_text())
+    if not report.get("results"):
+        parser.error(f"{args.json} holds no results")
+    command = args.command or report.get("command") or "python -m coordinator_node.benchmark"
+    commit = args.commit or report.get("commit") or git_commit()
+    notes = args.notes.read_text() if args.notes else ""
+    text = document(report, command, commit, notes)
+    args.doc.parent.mkdir(parents=True, exist_ok=True)
+    args.doc.write_text(text)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
