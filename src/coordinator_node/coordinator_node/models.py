@@ -29,7 +29,12 @@ from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
 from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
-from coordinator_node.hetero_attention import fused_hetero_gatv2, supports_fusion
+from coordinator_node.hetero_attention import (
+    RelationPlan,
+    fused_hetero_gatv2,
+    plan_relations,
+    supports_fusion,
+)
 from rearrange_common import config
 
 ARCHS = ("hetgnn", "gnn", "nerp")
@@ -99,9 +104,18 @@ class HetGNN(nn.Module):
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
+        all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
+        sizes = {t: v.size(0) for t, v in x.items()}
+        plans: dict[tuple, RelationPlan] = {}  # layers with the same edge types share one
         for conv, types in zip(self.convs, self.layer_edges, strict=True):
-            edges = {et: data[et].edge_index for et in types}
-            out = fused_hetero_gatv2(conv, types, x, edges) if self.fused else conv(x, edges)
+            edges = {et: all_edges[et] for et in types}
+            if self.fused:
+                plan = plans.get(tuple(types))
+                if plan is None:
+                    plan = plans[tuple(types)] = plan_relations(conv, types, sizes, edges)
+                out = fused_hetero_gatv2(conv, types, x, edges, plan)
+            else:
+                out = conv(x, edges)
             x = {t: x[t] + nn.functional.elu(out[t]) if t in out else x[t] for t in NODE_TYPES}
         cur = x[CURRENT]
         return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
