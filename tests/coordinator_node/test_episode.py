@@ -135,7 +135,8 @@ def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     assert result.success
     assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
         (0, "o0", "push"), (1, "o0", "pick_place"), (2, "o1", "pick_place")]
-    assert result.planning_cost == 1 + 3 + 3
+    assert result.planning_cost == 3 + 3  # the refused push moved nothing: no cost
+    assert result.refused == 1 and result.steps == 3
     assert [o.success for o in result.outcomes] == [False, True, True]
 
 

@@ -3,7 +3,8 @@
 The paper's simulated experiments (Sec. V-A, Tables I-IV) in our cell: every method runs the
 same tasks through the same in-process episode loop (camera -> perception -> coordinator ->
 actor on the simulated Panda), scored by ground truth: success = every object within tau at
-the end (at most 2N steps), planning cost = push 1 + pick-place 3. Episodes are independent
+the end (at most 2N steps), planning cost = push 1 + pick-place 3 for every action taken (a
+decision the actor refuses before moving costs nothing but uses a step). Episodes are independent
 jobs over worker processes; finished ones are kept in OUT.episodes.jsonl, so a rerun resumes.
 
 Methods, in the paper's column order: model, plan, gnn, nerp_push, hetgnn (ours), expert.
@@ -180,6 +181,7 @@ def summarise(records: list[dict]) -> list[dict]:
                 "planning_cost_successful": round(float(np.mean(
                     [r["planning_cost"] for r in ok])), 3) if ok else None,
                 "steps": round(float(np.mean([r["steps"] for r in eps])), 2),
+                "refused": round(float(np.mean([r.get("refused", 0) for r in eps])), 2),
                 "decision_ms_median": round(float(np.median(
                     [r.get("decision_ms_median", 0.0) for r in eps])), 3),
                 "wall_s_mean": round(float(np.mean([r["wall_s"] for r in eps])), 2)})

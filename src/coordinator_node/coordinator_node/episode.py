@@ -11,8 +11,10 @@ refused or failed is not offered again until another action succeeds (the policy
 deterministic: it would repeat the same decision); objects are known across frames by their
 matched goal, since perception's ids are per frame. A push the actor refuses (its path is
 blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
-pick-place of the same object, as its own step and at its own cost - unless the goal itself is
-occupied by another object, which no action on this object can change.
+pick-place of the same object, as its own step - unless the goal itself is occupied by another
+object, which no action on this object can change. Planning cost is the paper's "number of
+actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing,
+but its step counts towards the 2N limit (and ``refused`` counts them).
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ class EpisodeResult:
     decision_seconds: list[float] = field(default_factory=list)
     wall_seconds: float = 0.0
     outcomes: list[ActResult] = field(default_factory=list)  # the actor's answer per decision
+    refused: int = 0  # decisions the actor refused before moving (no cost, but a step)
 
 
 def match_objects(current: Sequence[SceneObject], goal: Sequence[SceneObject]) -> np.ndarray:
@@ -172,9 +175,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
 
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
+        refused = sum(not r.success and refusals.is_refusal(r.message) for r in outcomes)
         return EpisodeResult(success, message, len(decisions), cost, decisions,
                              [o.id for o in scene.objects], [float(e) for e in errors], times,
-                             time.monotonic() - start, outcomes)
+                             time.monotonic() - start, outcomes, refused)
 
     while True:
         step = len(decisions)  # steps taken (a refused push and its pick-place are two)
@@ -221,11 +225,12 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         for action in (PUSH, PICK_PLACE) if push else (PICK_PLACE,):
             decision = StepDecision(len(decisions), obj.id, action, p_o, p_a, aim)
             decisions.append(decision)
-            cost += costs.push if action == PUSH else costs.pick_place
             if on_decision is not None:
                 on_decision(decision)
             result = cell.execute(decision, scene, target)
             outcomes.append(result)
+            if result.success or not refusals.is_refusal(result.message):  # it moved
+                cost += costs.push if action == PUSH else costs.pick_place
             if result.success or not refusals.is_refusal(result.message) \
                     or refusals.goal_occupied(result.message) or len(decisions) >= limit:
                 break

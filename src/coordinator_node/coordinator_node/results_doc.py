@@ -115,19 +115,21 @@ def document(report: dict, command: str, commit: str, notes: str = "") -> str:
                   f"{report.get('workers', 2)} workers on this 2-core machine "
                   "(a resumed run counts only its own part).", ""]
     lines += ["Success: every object within tau = 3 cm of its goal at the end (ground truth), "
-              "at most 2N steps. Planning cost: push 1, pick-place 3, every attempted action "
-              "counted, failed episodes included.", "", tables(rows),
+              "at most 2N steps. Planning cost: push 1, pick-place 3 for every action taken, "
+              "failed episodes included; a decision the actor refused before moving costs "
+              "nothing but uses one of the 2N steps (column refused).", "", tables(rows),
               "### Acceptance (issue 8)", "", "| check | met | figures |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else 'no'} | {why} |"
               for name, ok, why in acceptance(rows)]
     lines += ["", "### Per scene and method", "",
               "| scene | method | trials | success % | cost | cost (successful) | steps "
-              "| decision ms | wall s / episode |", "|---" * 9 + "|"]
+              "| refused | decision ms | wall s / episode |", "|---" * 10 + "|"]
     for r in rows:
         ok_cost = r.get("planning_cost_successful")
         lines.append(f"| {r['scene']} | {r['method']} | {r['trials']} | "
                      f"{100 * r['success_rate']:.1f} | {r['planning_cost']:.2f} | "
                      f"{'' if ok_cost is None else f'{ok_cost:.2f}'} | {r['steps']:.1f} | "
+                     f"{r.get('refused', 0):.1f} | "
                      f"{r['decision_ms_median']:.1f} | {r['wall_s_mean']:.1f} |")
     if notes:
         lines += ["", notes.strip()]

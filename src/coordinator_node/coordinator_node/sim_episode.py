@@ -143,6 +143,7 @@ class EpisodeRecord:
     decision_ms_median: float
     wall_s: float
     sim_s: float = 0.0
+    refused: int = 0  # decisions the actor refused before moving (a step each, no cost)
     extra: dict = field(default_factory=dict)
 
 
@@ -163,4 +164,5 @@ def run_sim_episode(cell: InProcessCell, task, policy: Policy, tau: float,
         actions=list(cell.actions),
         decision_ms_median=1000 * float(np.median(result.decision_seconds))
         if result.decision_seconds else 0.0,
-        wall_s=round(time.perf_counter() - t0, 2), sim_s=round(cell.world.sim_time - sim0, 2))
+        wall_s=round(time.perf_counter() - t0, 2), sim_s=round(cell.world.sim_time - sim0, 2),
+        refused=result.refused)
