@@ -167,12 +167,14 @@ class SimCell:
     def _render_clean(self) -> Frame:
         key = self._state_key()
         if self._render_cache is None or self._render_cache[0] != key:
-            frame = self.camera.render(self.world.client, noise=False, stamp=self.world.sim_time)
+            frame = self.camera.render(self.world.client, noise=False, stamp=self.world.sim_time,
+                                       mask=False)
             self._render_cache = (key, frame)
         return self._render_cache[1]
 
     def render(self) -> Frame:
-        """One RGB-D + mask frame of the current state.
+        """One RGB-D frame of the current state (no ground-truth mask: the node publishes
+        what the D415 gives, and the mask costs a fifth more with egl).
 
         Rendering costs tens of milliseconds, so a static scene reuses its last clean render;
         depth noise, when on, is drawn afresh for every frame as a real sensor's would be.
