@@ -154,6 +154,21 @@ def test_an_occupied_goal_is_not_tried_with_the_other_action():
         ("o0", "push"), ("o1", "pick_place"), ("o0", "push")]
 
 
+def test_an_object_refused_for_an_occupied_goal_waits_for_its_occupant():
+    rng = np.random.default_rng(7)
+    goal = Scene(_objects(rng, 3, 0.0))
+    # o0's goal is occupied by o2 until o2 has moved
+    cell = RefusingCell(_away(goal), lambda d, done: (
+        "refused: goal occupied by another object: the footprint at the goal hits o2"
+        if d.object_id == "o0" and not any(e.object_id == "o2" for e in done) else None))
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success
+    # o1's success does not bring o0 back before o2 has moved
+    assert [(d.object_id, d.action) for d in result.decisions] == [
+        ("o0", "push"), ("o1", "pick_place"), ("o2", "push"), ("o0", "push")]
+    assert result.refused == 1
+
+
 class MergingCell(DirectMoveCell):
     """Test double: after the first action, o1 and o2 are seen as one object for two
     observations (touching, segmented as one), then apart again."""

@@ -305,11 +305,14 @@ class ExpertPolicy(_TruthPolicy):
         plan = plan_task(now, geometry)
         ids = [o.id for o in now.objects]
         # The plan's first move, unless the loop withholds that object (its last action
-        # failed and nothing changed since): then the plan's next move on an offered object.
+        # failed and nothing changed since): then the plan's next move on an offered object
+        # whose goal is free now (a later move may count on the withheld one clearing it).
         for n, step in enumerate(plan.steps):
             k = ids.index(step["object"])
             i = int(current[k])
             if i < 0 or not movable[i]:
+                continue
+            if n > 0 and step["to"] == "goal" and _goal_taken(now, geometry, k):
                 continue
             if step["to"] == "goal":
                 target = np.asarray(goal.objects[goals[k]].z, dtype=float) \
@@ -326,6 +329,15 @@ class ExpertPolicy(_TruthPolicy):
         return self._to_goal(now, geometry, k, int(current[k]), int(goals[k]), goal,
                              f"no plan step offered (plan cost {plan.cost:g}): "
                              f"{ids[k]} straight to its goal")
+
+
+def _goal_taken(now: Task, geometry: ea.SceneGeometry, k: int) -> bool:
+    """Whether another object stands on object k's goal now (the expert's own test)."""
+    o = now.objects[k]
+    dst = geometry.placement(o.spec, o.goal, o.goal_surface)
+    return any(ea.occupies(geometry.placement(other.spec, other.start, other.start_surface),
+                           dst, geometry.cfg.block_clearance)
+               for m, other in enumerate(now.objects) if m != k)
 
 
 def _first_misplaced(now: Task, current: np.ndarray, movable: np.ndarray) -> int:

@@ -12,7 +12,9 @@ deterministic: it would repeat the same decision); objects are known across fram
 matched goal, since perception's ids are per frame. A push the actor refuses (its path is
 blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
 pick-place of the same object, as its own step - unless the goal itself is occupied by another
-object, which no action on this object can change. Planning cost is the paper's "number of
+object, which no action on this object can change: such an object is then withheld until the
+object the actor named as the occupant has been moved (the policy would otherwise choose it
+again after any other success, for another refused step). Planning cost is the paper's "number of
 actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing,
 but its step counts towards the 2N limit (and ``refused`` counts them).
 """
@@ -172,6 +174,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     outcomes: list[ActResult] = []
     cost = 0.0
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
+    waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
 
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
@@ -206,6 +209,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         movable = (errors >= tau) & (corr >= 0)
         if not movable.any():
             return finish(False, disagree, scene, corr)
+        free = movable & ~np.isin(corr, list(waiting))
+        if free.any():
+            movable = free
         retry = movable & ~np.isin(corr, list(failed_goals))
         if retry.any():
             movable = retry
@@ -238,8 +244,13 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             return finish(False, result.message, scene, corr)
         if result.success:
             failed_goals.clear()
+            waiting = {g: o for g, o in waiting.items() if o != int(corr[index])}
         else:
             failed_goals.add(int(corr[index]))
+            named = refusals.occupant(result.message)
+            k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
+            if k is not None and corr[k] >= 0:
+                waiting[int(corr[index])] = int(corr[k])
     budget = f"{limit} steps = 2N" if max_steps <= 0 else f"{limit} steps, as asked"
     return finish(False, f"step limit reached ({budget}) with objects still away from their "
                   "goals", scene, corr)

@@ -1,6 +1,8 @@
 """Words of the actor's refusals that the coordinator acts on (the ROS contract carries an
 outcome as a message string; these are the parts of it with a meaning on both sides)."""
 
+import re
+
 REFUSED = "refused:"
 """Every refusal starts with this: nothing was moved."""
 
@@ -15,3 +17,12 @@ def is_refusal(message: str) -> bool:
 
 def goal_occupied(message: str) -> bool:
     return is_refusal(message) and GOAL_OCCUPIED in message
+
+
+def occupant(message: str) -> str | None:
+    """The id of the object a goal-occupied refusal names ("... the footprint at the goal
+    hits object_3"), or None."""
+    if not goal_occupied(message):
+        return None
+    found = re.search(r"hits (\S+)", message)
+    return found.group(1).rstrip(";,.") if found else None
