@@ -197,3 +197,14 @@ def test_a_temporary_merge_does_not_end_the_episode():
     result = run_episode(goal, MergingCell(start), FirstMovable(), observe_retries=0)
     assert result.success, result.message
     assert result.steps == 4
+
+
+def test_the_occupant_is_read_from_the_refusal():
+    from rearrange_common import refusals
+
+    msg = ("refused: goal occupied by another object: the footprint at the goal hits "
+           "object_3; no two-leg detour around it either")
+    assert refusals.occupant(msg) == "object_3"
+    assert refusals.occupant("refused: path blocked by another object: swept footprint hits "
+                             "object_4") is None
+    assert refusals.occupant("refused: goal occupied by another object") is None
