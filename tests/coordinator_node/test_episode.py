@@ -134,9 +134,10 @@ def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     result = run_episode(goal, cell, FirstMovable())
     assert result.success
     assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
-        (0, "o0", "push"), (1, "o0", "pick_place"), (2, "o1", "pick_place")]
+        (0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place")]
     assert result.planning_cost == 3 + 3  # the refused push moved nothing: no cost
-    assert result.refused == 1 and result.steps == 3
+    # the push and its pick-place are one planning step: the policy chose once
+    assert result.refused == 1 and result.steps == 2
     assert [o.success for o in result.outcomes] == [False, True, True]
 
 

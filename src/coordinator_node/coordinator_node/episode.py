@@ -11,12 +11,13 @@ refused or failed is not offered again until another action succeeds (the policy
 deterministic: it would repeat the same decision); objects are known across frames by their
 matched goal, since perception's ids are per frame. A push the actor refuses (its path is
 blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
-pick-place of the same object, as its own step - unless the goal itself is occupied by another
+pick-place of the same object, within the same planning step (the coordinator chose the object;
+the actor found the action that can move it) - unless the goal itself is occupied by another
 object, which no action on this object can change: such an object is then withheld until the
 object the actor named as the occupant has been moved (the policy would otherwise choose it
 again after any other success, for another refused step). Planning cost is the paper's "number of
-actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing,
-but its step counts towards the 2N limit (and ``refused`` counts them).
+actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing
+(``refused`` counts them). The 2N limit counts planning steps: the policy's choices.
 """
 
 from __future__ import annotations
@@ -176,15 +177,16 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
     waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
 
+    steps = 0  # planning steps: the policy's choices (a refused push's pick-place is in one)
+
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
         refused = sum(not r.success and refusals.is_refusal(r.message) for r in outcomes)
-        return EpisodeResult(success, message, len(decisions), cost, decisions,
+        return EpisodeResult(success, message, steps, cost, decisions,
                              [o.id for o in scene.objects], [float(e) for e in errors], times,
                              time.monotonic() - start, outcomes, refused)
 
     while True:
-        step = len(decisions)  # steps taken (a refused push and its pick-place are two)
         scene = cell.observe()
         for _ in range(observe_retries):  # one flickering segmentation is not a failure
             if len(scene.objects) == n:
@@ -196,13 +198,13 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         # Before the first action a count mismatch means a wrong goal; later it is usually
         # two objects pushed into touching, seen as one, which acting on the matched
         # objects can undo: go on with those, but never declare success on it.
-        if len(scene.objects) != n and step == 0:
+        if len(scene.objects) != n and steps == 0:
             return finish(False, disagree, scene, corr)
         errors = perceived_errors(scene, goal, corr)
         if len(scene.objects) == n and (errors < tau).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
-                          f"{len(decisions)} steps", scene, corr)
-        if step >= limit:
+                          f"{steps} steps", scene, corr)
+        if steps >= limit:
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
@@ -218,6 +220,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         t0 = time.perf_counter()
         index, push, p_o, p_a = policy.choose(scene, goal, corr, movable)
         times.append(time.perf_counter() - t0)
+        steps += 1
         obj = scene.objects[index]
         target = goal.objects[corr[index]]
         aim = np.asarray(target.z, dtype=float)
@@ -227,9 +230,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if chosen is not None:
                 aim = np.asarray(chosen, dtype=float)
         # The actor sees what the policy cannot: a push path blocked by another object or a
-        # wall. A refused push is followed by a pick-place of the same object (its own step).
+        # wall. A refused push is followed by a pick-place of the same object (same step).
         for action in (PUSH, PICK_PLACE) if push else (PICK_PLACE,):
-            decision = StepDecision(len(decisions), obj.id, action, p_o, p_a, aim)
+            decision = StepDecision(steps - 1, obj.id, action, p_o, p_a, aim)
             decisions.append(decision)
             if on_decision is not None:
                 on_decision(decision)
@@ -238,7 +241,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if result.success or not refusals.is_refusal(result.message):  # it moved
                 cost += costs.push if action == PUSH else costs.pick_place
             if result.success or not refusals.is_refusal(result.message) \
-                    or refusals.goal_occupied(result.message) or len(decisions) >= limit:
+                    or refusals.goal_occupied(result.message):
                 break
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)

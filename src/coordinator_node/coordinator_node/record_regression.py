@@ -168,7 +168,9 @@ class FrameRecorder:
         self.decisions: list[Decision] = []
         self.missing: list[int] = []
         self.statuses: dict[bytes, tuple[float, int]] = {}
-        self.actor_messages: dict[int, str] = {}  # step -> the actor's message, from /rosout
+        # the actor's message per decision, in order, from /rosout (a refused push and its
+        # pick-place share a step number)
+        self.actor_messages: list[str] = []
         node.create_subscription(Log, "/rosout", self._rosout, 100)
         for key, topic in self.cams.items():
             node.create_subscription(types[key], topic, self._camera(key),
@@ -258,7 +260,7 @@ class FrameRecorder:
         m = self._OUTCOME.match(msg.msg)
         if m:
             with self._lock:
-                self.actor_messages[int(m.group(1))] = m.group(2) or ""
+                self.actor_messages.append(m.group(2) or "")
 
     def actor_outcomes(self) -> list[bool | None]:
         """Per decision, in order: the actor's outcome (True succeeded, False aborted or
@@ -345,7 +347,8 @@ def record_case(case: RegressionCase, out: Path, weights: Path | None, arch: str
                   "p_o": round(float(d.p_o), 4), "p_a": round(float(d.p_a), 4),
                   "frame_stamp_ns": d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec,
                   "actor_success": outcomes[k] if k < len(outcomes) else None,
-                  "actor_message": recorder.actor_messages.get(int(d.step))}
+                  "actor_message": recorder.actor_messages[k]
+                  if k < len(recorder.actor_messages) else None}
                  for k, d in enumerate(recorder.decisions)]
     rel = weights_file
     meta = {

@@ -115,9 +115,11 @@ def document(report: dict, command: str, commit: str, notes: str = "") -> str:
                   f"{report.get('workers', 2)} workers on this 2-core machine "
                   "(a resumed run counts only its own part).", ""]
     lines += ["Success: every object within tau = 3 cm of its goal at the end (ground truth), "
-              "at most 2N steps. Planning cost: push 1, pick-place 3 for every action taken, "
-              "failed episodes included; a decision the actor refused before moving costs "
-              "nothing but uses one of the 2N steps (column refused).", "", tables(rows),
+              "at most 2N planning steps (the coordinator's choices: a push the actor refuses and "
+              "the pick-place of the same object that follows are one step). Planning cost: "
+              "push 1, pick-place 3 for every action taken, failed episodes included; a "
+              "decision the actor refused before moving costs nothing (column refused: "
+              "refusals per episode).", "", tables(rows),
               "### Acceptance (issue 8)", "", "| check | met | figures |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else 'no'} | {why} |"
               for name, ok, why in acceptance(rows)]
