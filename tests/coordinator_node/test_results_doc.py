@@ -50,3 +50,19 @@ def test_main_writes_the_page(tmp_path):
     results_doc.main(["--json", str(summary), "--doc", str(doc)])
     text = doc.read_text()
     assert "Commit: `abc1234`" in text and "--trials 5" in text and "10.0 min" in text
+
+
+def test_main_reads_the_episodes_of_an_unfinished_run(tmp_path):
+    episodes = tmp_path / "run.episodes.jsonl"
+    lines = [{"scene": "tabletop-5", "method": m, "trial": t, "seed": t, "success": ok,
+              "planning_cost": cost, "steps": 5, "refused": 1, "wall_s": 60.0,
+              "decision_ms_median": 3.0}
+             for t in range(2) for m, ok, cost in (("hetgnn", True, 9.0), ("expert", True, 8.0))]
+    episodes.write_text("\n".join(json.dumps(r) for r in lines) + "\n")
+    doc = tmp_path / "results.md"
+    results_doc.main(["--json", str(episodes), "--doc", str(doc), "--commit", "abc1234",
+                      "--command", "python -m coordinator_node.benchmark --trials 2"])
+    text = doc.read_text()
+    assert "Episodes' wall time: 4.0 min in all, about 2 min with 2 workers" in text
+    assert "| tabletop-5 | hetgnn | 2 | 100.0 | 9.00 |" in text
+    assert "highest 1.12 x (tabletop-5)" in text

@@ -13,7 +13,13 @@ import argparse
 import json
 from pathlib import Path
 
-from coordinator_node.benchmark import METHODS, _method_order, _scene_order, git_commit
+from coordinator_node.benchmark import (
+    METHODS,
+    _method_order,
+    _scene_order,
+    git_commit,
+    summarise,
+)
 
 # The paper's simulated results (Sec. V-A, Tables I-IV, 51 trials each): success rate (%)
 # and planning cost (# actions) per scene, in METHODS order. It has no simulated "novel".
@@ -114,6 +120,11 @@ def document(report: dict, command: str, commit: str, notes: str = "") -> str:
         lines += [f"Wall time of the run: {wall / 60:.1f} min with "
                   f"{report.get('workers', 2)} workers on this 2-core machine "
                   "(a resumed run counts only its own part).", ""]
+    elif report.get("episode_wall_s_total"):
+        total = report["episode_wall_s_total"]
+        lines += [f"Episodes' wall time: {total / 60:.1f} min in all, about "
+                  f"{total / 60 / report.get('workers', 2):.0f} min with "
+                  f"{report.get('workers', 2)} workers on this 2-core machine.", ""]
     lines += ["Success: every object within tau = 3 cm of its goal at the end (ground truth), "
               "at most 2N planning steps (the coordinator's choices: a push the actor refuses and "
               "the pick-place of the same object that follows are one step). Planning cost: "
@@ -140,7 +151,13 @@ def document(report: dict, command: str, commit: str, notes: str = "") -> str:
 
 def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", type=Path, required=True, help="benchmark summary JSON")
+    parser.add_argument("--json", type=Path, required=True, help="benchmark summary JSON, or "
+                        "its OUT.episodes.jsonl (a run still going or stopped: its finished "
+                        "episodes)")
+    parser.add_argument("--seed", type=int, default=0, help="with an episodes file: the "
+                        "run's --seed")
+    parser.add_argument("--workers", type=int, default=2, help="with an episodes file: the "
+                        "run's --workers")
     parser.add_argument("--doc", type=Path, default=Path("docs/results.md"))
     parser.add_argument("--command", help="the benchmark command line that made the run "
                         "(default: as the JSON records it)")
@@ -150,7 +167,12 @@ def main(argv: list[str] | None = None) -> str:
     args = parser.parse_args(argv)
     if not args.json.is_file():
         parser.error(f"--json {str(args.json)!r} does not exist (run the benchmark first)")
-    report = json.loads(args.json.read_text())
+    if args.json.suffix == ".jsonl":
+        records = [json.loads(line) for line in args.json.read_text().splitlines() if line]
+        report = {"results": summarise(records), "seed": args.seed, "workers": args.workers,
+                  "episode_wall_s_total": sum(r["wall_s"] for r in records)}
+    else:
+        report = json.loads(args.json.read_text())
     if not report.get("results"):
         parser.error(f"{args.json} holds no results")
     command = args.command or report.get("command") or "python -m coordinator_node.benchmark"
