@@ -6,6 +6,7 @@ objects), perception a Scene whose locations sit a few millimetres off the true 
 the boxes' surfaces. Each test checks one decision (or a short run of them), not an episode.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,12 +114,22 @@ def test_model_is_seeded():
     assert run(3) == run(3)
 
 
+def _baseline_plan(task):
+    """The plan the expert baseline makes: its planner settings (objects as path obstacles)."""
+    return plan_task(task, ea.SceneGeometry(scene_layout(task.scene, task.scene_params),
+                                            bl._planner_cfg()))
+
+
+def test_expert_plans_with_the_objects_as_path_obstacles():
+    assert bl._planner_cfg().path_obstacles == "constraints_and_objects"
+
+
 def test_expert_takes_the_plans_first_move():
     task = _task(BLOCKED)
     scene, goal, corr = _perceived(task, ORDER)
     policy = bl.ExpertPolicy(FakeTruth(task, _start_poses(task)))
     index, push, _, _ = policy.choose(scene, goal, corr, np.ones(2, dtype=bool))
-    plan = plan_task(task)
+    plan = _baseline_plan(task)
     first = plan.steps[0]
     assert first["object"] == "b" and first["to"] == "goal"
     assert scene.objects[index].id == "object_0" and push == (first["action"] == "push")
@@ -130,7 +141,7 @@ def test_expert_buffer_target_is_carried_into_the_perceived_frame():
     scene, goal, corr = _perceived(task, ORDER)
     policy = bl.ExpertPolicy(FakeTruth(task, _start_poses(task)))
     index, _, _, _ = policy.choose(scene, goal, corr, np.ones(2, dtype=bool))
-    first = plan_task(task).steps[0]
+    first = _baseline_plan(task).steps[0]
     assert first["to"].startswith("buffer")
     k = [o.id for o in task.objects].index(first["object"])
     assert scene.objects[index].id == f"object_{ORDER.index(k)}"
@@ -234,7 +245,10 @@ def test_plan_runs_its_sequence_open_loop():
     task = _task(SWAP)
     scene, goal, corr = _perceived(task, ORDER)
     masks = _masks(task, ORDER)
-    policy = bl.PlanPolicy(masks, task.scene, task.scene_params)
+    # paths blocked by constraints only: the swap is three pushes (with the objects as
+    # obstacles, the baselines' default, one of them is a pick-place)
+    cfg = dataclasses.replace(bl._planner_cfg(), path_obstacles="constraints")
+    policy = bl.PlanPolicy(masks, task.scene, task.scene_params, cfg)
     movable = np.ones(2, dtype=bool)
     first = policy.choose(scene, goal, corr, movable)
     steps = policy.steps

@@ -259,8 +259,11 @@ class _GeometryCache:
 
 def _planner_cfg() -> config.ExpertPlanner:
     """The expert's planner settings, without the tie enumeration that only labels need
-    (a baseline acts on one optimal sequence)."""
-    return dataclasses.replace(config.expert().planner, enumerate_ties=False)
+    (a baseline acts on one optimal sequence), and with the baselines' path obstacles (they
+    act through actors that refuse a push through another object)."""
+    planner = config.expert().planner
+    return dataclasses.replace(planner, enumerate_ties=False,
+                               path_obstacles=planner.baseline_path_obstacles)
 
 
 class _TruthPolicy(BaselinePolicy):

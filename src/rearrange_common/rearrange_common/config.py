@@ -722,6 +722,7 @@ SCHEMAS["perception.yaml"] = PerceptionConfig
 @dataclass(frozen=True)
 class ExpertPlanner:
     path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
+    baseline_path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
     path_lift: float = bounded(0.0, 0.05)
     block_clearance: float = bounded(0.0, 0.1)
     buffer_grid: float = bounded(0.005, 0.2)
