@@ -16,6 +16,9 @@ planner:
   block_clearance: 0.005        # an object closer than this to another's goal occupies it
   buffer_grid: 0.02             # candidate buffer spots: a grid of this pitch per surface
   buffer_clearance: 0.01        # a buffer closer than this to a placement overlaps it
+  buffer_max_distance: 0.0      # buffers at most this far from the base (0: anywhere; the
+                                # benchmark's baselines use actors.yaml push.max_distance_from_base,
+                                # beyond which the actor refuses a push)
   buffer_candidates: 60         # candidate spots examined per occupant (nearest first)
   buffers_per_object: 4         # spots kept per occupant, each with other overlaps
   max_expansions: 200000        # A* gives up beyond this many nodes (reported infeasible)

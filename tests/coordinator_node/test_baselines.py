@@ -120,8 +120,16 @@ def _baseline_plan(task):
                                             bl._planner_cfg()))
 
 
-def test_expert_plans_with_the_objects_as_path_obstacles():
-    assert bl._planner_cfg().path_obstacles == "constraints_and_objects"
+def test_baselines_plan_what_the_actors_accept():
+    from rearrange_common import config
+
+    cfg = bl._planner_cfg()
+    assert cfg.path_obstacles == "constraints_and_objects"
+    reach = config.actors().push.max_distance_from_base
+    assert cfg.buffer_max_distance == reach
+    geometry = ea.SceneGeometry(scene_layout("tabletop", scene_params("tabletop")), cfg)
+    spots = geometry.grid(next(iter(geometry.surfaces)))
+    assert len(spots) and np.hypot(spots[:, 0], spots[:, 1]).max() <= reach
 
 
 def test_expert_takes_the_plans_first_move():

@@ -723,6 +723,7 @@ SCHEMAS["perception.yaml"] = PerceptionConfig
 class ExpertPlanner:
     path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
     baseline_path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
+    buffer_max_distance: float = bounded(0.0, 2.0)
     path_lift: float = bounded(0.0, 0.05)
     block_clearance: float = bounded(0.0, 0.1)
     buffer_grid: float = bounded(0.005, 0.2)

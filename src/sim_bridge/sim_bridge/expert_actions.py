@@ -216,7 +216,8 @@ class SceneGeometry:
         return self._graspable[pl.key]
 
     def grid(self, name: str) -> np.ndarray:
-        """Candidate centres on a surface: a regular grid inside its polygon, off its holes."""
+        """Candidate centres on a surface: a regular grid inside its polygon, off its holes,
+        and within ``buffer_max_distance`` of the base where that is set (> 0)."""
         if name not in self._grids:
             s, step = self.surfaces[name], self.cfg.buffer_grid
             lo, hi = s.polygon.min(axis=0), s.polygon.max(axis=0)
@@ -224,6 +225,8 @@ class SceneGeometry:
             ys = np.arange(lo[1] + step / 2, hi[1], step)
             pts = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
             keep = g2.contains(s.polygon, pts)
+            if self.cfg.buffer_max_distance > 0.0:
+                keep &= np.hypot(pts[:, 0], pts[:, 1]) <= self.cfg.buffer_max_distance
             for hole in s.holes:
                 keep &= ~g2.contains(hole, pts)
             self._grids[name] = pts[keep]
