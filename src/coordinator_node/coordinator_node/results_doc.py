@@ -107,7 +107,8 @@ def acceptance(rows: list[dict]) -> list[tuple[str, bool, str]]:
     return checks
 
 
-def document(report: dict, command: str, commit: str, notes: str = "") -> str:
+def document(report: dict, command: str, commit: str, notes: str = "",
+             source: str = "") -> str:
     rows = report["results"]
     trials = sorted({r["trials"] for r in rows})
     episodes = sum(r["trials"] for r in rows)
@@ -116,6 +117,10 @@ def document(report: dict, command: str, commit: str, notes: str = "") -> str:
              f"Trials per scene and method: {'/'.join(map(str, trials))} (the paper: 51). "
              f"Episodes: {episodes}. Seed: {report.get('seed')}. Commit: `{commit}`.", "",
              "Reproduce:", "", f"    {command}", ""]
+    if source:
+        lines += [f"The tables and checks below: `python -m coordinator_node.results_doc "
+                  f"--json {source}`" + ("; the notes at the end are written by hand." if notes
+                                          else "."), ""]
     if wall is not None:
         lines += [f"Wall time of the run: {wall / 60:.1f} min with "
                   f"{report.get('workers', 2)} workers on this 2-core machine "
@@ -178,7 +183,7 @@ def main(argv: list[str] | None = None) -> str:
     command = args.command or report.get("command") or "python -m coordinator_node.benchmark"
     commit = args.commit or report.get("commit") or git_commit()
     notes = args.notes.read_text() if args.notes else ""
-    text = document(report, command, commit, notes)
+    text = document(report, command, commit, notes, str(args.json))
     args.doc.parent.mkdir(parents=True, exist_ok=True)
     args.doc.write_text(text)
     print(text)
