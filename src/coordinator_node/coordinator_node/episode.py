@@ -238,10 +238,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision(decision)
             result = cell.execute(decision, scene, target)
             outcomes.append(result)
-            if result.success or not refusals.is_refusal(result.message):  # it moved
+            acted = result.success or not refusals.is_refusal(result.message)
+            if acted:  # the arm moved: the action counts, whatever came of it
                 cost += costs.push if action == PUSH else costs.pick_place
-            if result.success or not refusals.is_refusal(result.message) \
-                    or refusals.goal_occupied(result.message):
+            if acted or refusals.goal_occupied(result.message):
                 break
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
