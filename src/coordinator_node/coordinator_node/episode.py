@@ -106,7 +106,7 @@ class EpisodeResult:
     decision_seconds: list[float] = field(default_factory=list)
     wall_seconds: float = 0.0
     outcomes: list[ActResult] = field(default_factory=list)  # the actor's answer per decision
-    refused: int = 0  # decisions the actor refused before moving (no cost, but a step)
+    refused: int = 0  # decisions the actor refused before moving (no cost)
 
 
 def match_objects(current: Sequence[SceneObject], goal: Sequence[SceneObject]) -> np.ndarray:

@@ -63,7 +63,7 @@ class InProcessCell:
         self.world.park()
         empty = render_empty(self.world, self.camera, self.loaded, "goal")
         self.perception.set_background([empty.depth])
-        goal_frame = self.camera.render(self.world.client, mask=False)
+        goal_frame = self._frame()
         self.goal_observation = self.perception.observe(goal_frame.color, goal_frame.depth)
         goal = scene_from_observation(self.goal_observation)
         set_state(self.world, task, self.loaded, "start")
@@ -71,8 +71,12 @@ class InProcessCell:
         return goal
 
     # ---- Cell -------------------------------------------------------------------------------
+    def _frame(self):
+        """What the D415 gives: colour and depth, no ground-truth mask."""
+        return self.camera.render(self.world.client, mask=False)
+
     def _perceive(self):
-        frame = self.camera.render(self.world.client, mask=False)
+        frame = self._frame()
         return self.perception.observe(frame.color, frame.depth)
 
     def observe(self) -> Scene:
@@ -93,7 +97,7 @@ class InProcessCell:
         reference = np.asarray(obj.match_features)
 
         def observe_target() -> np.ndarray:
-            frame = self.camera.render(self.world.client, mask=False)
+            frame = self._frame()
             return self.perception.locate(frame.color, frame.depth, reference)
 
         t0, sim0 = time.perf_counter(), self.world.sim_time
@@ -143,7 +147,7 @@ class EpisodeRecord:
     decision_ms_median: float
     wall_s: float
     sim_s: float = 0.0
-    refused: int = 0  # decisions the actor refused before moving (a step each, no cost)
+    refused: int = 0  # decisions the actor refused before moving (no cost)
     extra: dict = field(default_factory=dict)
 
 
