@@ -4,14 +4,13 @@
 # Lengths in metres.
 
 planner:
-  # What a direct pushing path must not touch: the constraint boxes only (the brief's rule),
-  # or also the other objects where they stand at that moment (state-dependent paths).
-  path_obstacles: constraints   # constraints | constraints_and_objects
-  # The expert and model baselines of the benchmark act through the real actors, which refuse a
-  # push whose path meets another object: they plan with the objects as obstacles (tabletop-5,
-  # seeds 0-2: cost 6/5/5 all pushes with constraints, 8/7/9 with objects, a blocked push a
-  # pick-place), as the paper's expert cost of 8.42 there suggests it did.
-  baseline_path_obstacles: constraints_and_objects
+  # What a direct pushing path must not touch: the constraint boxes only, or also the other
+  # objects where they stand at that moment (state-dependent paths). The labels, the expert
+  # and the model/plan baselines all use the objects too, because the push actor refuses a
+  # path through another object: with constraints only, the first benchmark (docs/results.md,
+  # 312d4d6) saw 604 refused pushes against 93 made. The paper's expert cost of 8.42 on
+  # tabletop-5 also suggests it (ours, seeds 0-2: 6/5/5 with constraints, 8/7/9 with objects).
+  path_obstacles: constraints_and_objects   # constraints | constraints_and_objects
   path_lift: 0.003              # the swept prism starts this far above its support surface
   block_clearance: 0.005        # an object closer than this to another's goal occupies it
   buffer_grid: 0.02             # candidate buffer spots: a grid of this pitch per surface

@@ -241,11 +241,12 @@ def test_a_swap_goes_through_a_buffer():
     a, b = _box("a", 0.05, 0.05), _box("b", 0.05, 0.05)
     task = _task(layout, [(a, ("table", 0.45, 0.0), ("table", 0.60, 0.0)),
                           (b, ("table", 0.60, 0.0), ("table", 0.45, 0.0))])
-    plan = plan_task(task)
+    geometry = _geometry(layout, path_obstacles="constraints")  # each push misses the other
+    plan = plan_task(task, geometry)
     assert plan.cost == 3 * COSTS.push and plan.lower_bound == 2 * COSTS.push
     assert plan.steps[0]["to"].startswith("buffer")
     assert plan.first_objects == ["a", "b"] and plan.first_to_buffer == ["a", "b"]
-    built = build_problem(task)
+    built = build_problem(task, geometry)
     assert exhaustive(built.problem) == plan.cost
     buffer = built.buffers[0][0].placement
     assert not ea.occupies(buffer, built.goals[1], 0.0)
@@ -256,7 +257,8 @@ def test_objects_on_the_path_move_first_when_they_count_as_obstacles():
     a, c = _box("a", 0.05, 0.05), _box("c", 0.05, 0.05)
     task = _task(layout, [(a, ("table", 0.35, 0.0), ("table", 0.70, 0.0)),
                           (c, ("table", 0.52, 0.0), ("table", 0.52, 0.3))])
-    assert plan_task(task).cost == 2  # constraints only: both push, any order
+    constraints_only = _geometry(layout, path_obstacles="constraints")
+    assert plan_task(task, constraints_only).cost == 2  # both push, any order
     plan = plan_task(task, _geometry(layout, path_obstacles="constraints_and_objects"))
     assert plan.cost == 2 and plan.first_objects == ["c"]
     assert plan.direct == [False, True] and plan.push == [0, 1]

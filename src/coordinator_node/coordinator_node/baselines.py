@@ -259,12 +259,10 @@ class _GeometryCache:
 
 def _planner_cfg() -> config.ExpertPlanner:
     """The expert's planner settings, without the tie enumeration that only labels need
-    (a baseline acts on one optimal sequence), and with the baselines' path obstacles (they
-    act through actors that refuse a push through another object, or one beyond
-    push.max_distance_from_base: no buffer spot further out)."""
+    (a baseline acts on one optimal sequence), and no buffer spot beyond the actor's
+    push.max_distance_from_base (it refuses a push further out)."""
     planner = config.expert().planner
     return dataclasses.replace(planner, enumerate_ties=False,
-                               path_obstacles=planner.baseline_path_obstacles,
                                buffer_max_distance=config.actors().push.max_distance_from_base)
 
 

@@ -722,7 +722,6 @@ SCHEMAS["perception.yaml"] = PerceptionConfig
 @dataclass(frozen=True)
 class ExpertPlanner:
     path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
-    baseline_path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
     buffer_max_distance: float = bounded(0.0, 2.0)
     path_lift: float = bounded(0.0, 0.05)
     block_clearance: float = bounded(0.0, 0.1)

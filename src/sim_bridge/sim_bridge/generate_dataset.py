@@ -20,6 +20,7 @@ card.md); the last line printed is the card as JSON.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing as mp
@@ -63,6 +64,12 @@ class Draw:
 
 class GroupError(RuntimeError):
     """No layout / object set gave enough valid configurations within the tries."""
+
+
+def planner_settings() -> dict:
+    """What the labels hang on: the expert planner's settings and tau, recorded in each group
+    (``relabel_dataset`` replans the groups labelled under other settings)."""
+    return {**dataclasses.asdict(config.expert().planner), "tau_m": config.task().success.tau_m}
 
 
 def plan_groups(images: int, pairs: int, per_group: int) -> list[GroupSpec]:
@@ -238,10 +245,21 @@ def _render(scene: str, params: dict, specs: list, configs: list, level: int) ->
 def _label_pairs(rng: np.random.Generator, scene: str, params: dict, specs: list,
                  configs: list, want: int) -> tuple[dict, list, Counter]:
     """Draw ordered pairs within the group and label them with the expert."""
-    ids = [s.name for s in specs]
     k = len(configs)
     order = [(a, b) for a in range(k) for b in range(k) if a != b]
     order = [order[i] for i in rng.permutation(len(order))]
+    poses = [[(*c.pos, *c.quat) for c in placed] for placed in configs]
+    surfaces = [[c.surface for c in placed] for placed in configs]
+    return label_pairs(scene, params, specs, poses, surfaces, order, want)
+
+
+def label_pairs(scene: str, params: dict, specs: list, poses: list, surfaces: list,
+                order: list[tuple[int, int]], want: int) -> tuple[dict, list, Counter]:
+    """Label the pairs of ``order`` (start, goal image) with the expert until ``want`` are
+    kept; infeasible pairs and pairs with nothing to do are skipped and counted. ``poses[k][i]``
+    is object i's pose (x, y, z, qx, qy, qz, qw) in image k, ``surfaces[k][i]`` its support.
+    Shared by generation and ``relabel_dataset``: the labels depend only on these."""
+    ids = [s.name for s in specs]
     geometry = ea.SceneGeometry(scenes.scene_layout(scene, params))
     tau = config.task().success.tau_m
     rows: dict[str, list] = {key: [] for key in ("pair", "cost", "lower_bound", "expanded",
@@ -251,9 +269,8 @@ def _label_pairs(rng: np.random.Generator, scene: str, params: dict, specs: list
     for a, b in order:
         if len(plans) == want:
             break
-        objs = [TaskObject(ids[i], specs[i], (*configs[a][i].pos, *configs[a][i].quat),
-                           (*configs[b][i].pos, *configs[b][i].quat), configs[a][i].surface,
-                           configs[b][i].surface) for i in range(len(specs))]
+        objs = [TaskObject(ids[i], specs[i], tuple(poses[a][i]), tuple(poses[b][i]),
+                           surfaces[a][i], surfaces[b][i]) for i in range(len(specs))]
         plan = plan_task(Task(scene, params, objs, tau), geometry)
         if not plan.feasible:
             skipped["infeasible"] += 1
@@ -317,6 +334,7 @@ def make_group(spec: GroupSpec, out: Path, seed: int, draw: Draw | None = None) 
         "object_grid_side_m": config.perception().geometry.object_grid_side_m,
         "constraint_grid_side_m": config.perception().constraints.grid_side_m,
         "path_obstacles": cfg.planner.path_obstacles, "tau_m": config.task().success.tau_m,
+        "planner": planner_settings(),
         "renderer": cfg.dataset.renderer,
         "pairs_wanted": spec.pairs, "pairs_skipped": dict(skipped),
         "sampler": stats.to_dict(),
