@@ -6,9 +6,11 @@ model (``Perception.set_background``), and every object's grid, 3-D location and
 from its depth pixels (the median-filtered frame, as live) through
 ``perception_node.pipeline.object_geometry`` and E_phi. Only the instance masks are the
 simulator's (the dataset's ground truth; live segmentation agrees to a mean IoU of 0.97).
-Features depend on the encoder weights and on perception.yaml, so the featurised graphs are
-cached per dataset group under DIR/features/<digest of both>/, and recomputed when either
-changes.
+Features depend on the encoder weights and on perception.yaml, so they are cached per dataset
+group under DIR/features/<digest of both>/gNNNNN.pt, with a digest of the group's images: a
+group regenerated with new images is featurised again, one only relabelled
+(``sim_bridge.relabel_dataset``) is not. The graphs are rebuilt from the cached features and
+the group's current labels at every load (a fraction of a second per group).
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from tqdm import tqdm
 
 from coordinator_node.graph import CURRENT, GraphInputs, attach_labels, build_graph
 
-FEATURES_VERSION = 2  # bump when the way features are computed from the images changes
+FEATURES_VERSION = 3  # bump when the way features are computed from the images changes
+# (3: the cache holds per-image features and the images' digest, not the labelled graphs)
 
 
 def encoder_digest() -> str:
@@ -104,6 +107,48 @@ def group_graphs(group, features: dict[str, np.ndarray]) -> list[HeteroData]:
     return graphs
 
 
+def _featurise_one(job: tuple[str, int]) -> bool:
+    """Worker: cache one group's features unless they are cached already; True if made."""
+    from perception_node.pipeline import Perception
+    from sim_bridge.dataset import Dataset
+
+    root, i = job
+    ds = Dataset(root)
+    group = ds.group(i)
+    path = Path(root) / "features" / features_digest() / (ds.paths[i].stem + ".pt")
+    try:
+        if cached_features(path, group) is not None:
+            return False
+        global _PERCEPTION
+        if _PERCEPTION is None:
+            _PERCEPTION = Perception(threads=1)
+        save_features(path, group, group_features(group, _PERCEPTION))
+        return True
+    finally:
+        group.close()
+
+
+_PERCEPTION = None
+
+
+def featurise(root: str | Path, workers: int = 2, limit_groups: int | None = None,
+              progress: bool = True) -> int:
+    """Fill the feature cache of every group in ``workers`` processes (one Perception each);
+    ``load_graphs`` then only reads it. Returns the number of groups featurised."""
+    import multiprocessing as mp
+
+    from sim_bridge.dataset import Dataset
+
+    n = len(Dataset(root).paths)
+    n = min(n, limit_groups) if limit_groups else n
+    (Path(root) / "features" / features_digest()).mkdir(parents=True, exist_ok=True)
+    jobs = [(str(root), i) for i in range(n)]
+    with mp.get_context("spawn").Pool(workers) as pool:
+        made = list(tqdm(pool.imap_unordered(_featurise_one, jobs), total=n,
+                         desc="features", disable=not progress))
+    return sum(made)
+
+
 def load_graphs(root: str | Path, limit_groups: int | None = None,
                 progress: bool = True) -> list[HeteroData]:
     """Every pair of the dataset under ``root`` as a labelled graph (cached features)."""
@@ -117,17 +162,38 @@ def load_graphs(root: str | Path, limit_groups: int | None = None,
     graphs: list[HeteroData] = []
     paths = ds.paths[:limit_groups] if limit_groups else ds.paths
     for i, path in enumerate(tqdm(paths, desc="graphs", disable=not progress)):
-        cached = cache / (path.stem + ".pt")
-        if cached.is_file() and cached.stat().st_mtime >= path.stat().st_mtime:
-            graphs.extend(torch.load(cached, weights_only=False))
-            continue
-        perception = perception or Perception(threads=None)
         group = ds.group(i)
-        made = group_graphs(group, group_features(group, perception))
+        features = cached_features(cache / (path.stem + ".pt"), group)
+        if features is None:
+            perception = perception or Perception(threads=None)
+            features = group_features(group, perception)
+            save_features(cache / (path.stem + ".pt"), group, features)
+        graphs.extend(group_graphs(group, features))
         group.close()
-        torch.save(made, cached)
-        graphs.extend(made)
     return graphs
+
+
+def images_digest(group) -> str:
+    """What a group's features hang on besides the encoder: its stored images."""
+    h = hashlib.sha256(np.ascontiguousarray(group["png"]).tobytes())
+    h.update(np.ascontiguousarray(group["png_offsets"]).tobytes())
+    return h.hexdigest()[:16]
+
+
+def cached_features(path: Path, group) -> dict[str, np.ndarray] | None:
+    """The cached features of ``group``, or None if absent or made from other images."""
+    if not path.is_file():
+        return None
+    saved = torch.load(path, weights_only=False)
+    if not isinstance(saved, dict) or saved.get("images") != images_digest(group):
+        return None
+    return {"objects": saved["objects"], "constraints": saved["constraints"]}
+
+
+def save_features(path: Path, group, features: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({**features, "images": images_digest(group)}, tmp)
+    tmp.replace(path)
 
 
 def split_by_group(graphs: list[HeteroData], val_fraction: float,

@@ -20,6 +20,7 @@ import torch
 from coordinator_node.graph_data import (
     encoder_digest,
     features_digest,
+    featurise,
     load_graphs,
     split_by_group,
 )
@@ -49,6 +50,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--epochs", type=int, help="override coordinator.yaml train.epochs")
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
     parser.add_argument("--groups", type=int, help="use only the first N dataset groups")
+    parser.add_argument("--feature-workers", type=int, default=2,
+                        help="processes that fill the feature cache first (1: in this one)")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = config.coordinator()
@@ -56,6 +59,8 @@ def main(argv: list[str] | None = None) -> dict:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=args.epochs))
+    if args.feature_workers > 1:
+        featurise(args.data, args.feature_workers, args.groups)
     graphs = load_graphs(args.data, limit_groups=args.groups)
     train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     archs = ARCHS if args.arch == "all" else (args.arch,)

@@ -1,0 +1,56 @@
+"""The training graphs: features cached per group, labels always read from the group file."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from coordinator_node import graph_data as gd
+from coordinator_node.graph import CURRENT
+from sim_bridge import dataset as ds
+
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "dataset_sample"
+
+
+@pytest.fixture
+def data(tmp_path):
+    shutil.copytree(SAMPLE, tmp_path / "data", ignore=shutil.ignore_patterns("features"))
+    return tmp_path / "data"
+
+
+def _no_featurising(*_args, **_kwargs):
+    raise AssertionError("features were recomputed")
+
+
+def test_features_are_cached_and_labels_follow_the_group_file(data, monkeypatch):
+    graphs = gd.load_graphs(data, limit_groups=1, progress=False)
+    grp = ds.Dataset(data).group(0)
+    assert len(graphs) == grp.n_pairs
+    for p, g in enumerate(graphs):
+        want = torch.as_tensor(grp["select"][p], dtype=torch.float32)
+        assert torch.equal(g[CURRENT].y_object, want)
+    cache = data / "features" / gd.features_digest() / (grp.path.stem + ".pt")
+    assert cache.is_file()
+
+    monkeypatch.setattr(gd, "group_features", _no_featurising)
+    again = gd.load_graphs(data, limit_groups=1, progress=False)  # read back, not recomputed
+    assert all(torch.equal(a[CURRENT].x, b[CURRENT].x) for a, b in zip(graphs, again, strict=True))
+
+    # A relabelled group (same images, new labels): the cache stands, the labels are new.
+    with np.load(grp.path) as z:
+        arrays = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(str(z["meta"]))
+    arrays["select"] = 1 - arrays["select"]
+    ds.write_group(grp.path, arrays, meta)
+    relabelled = gd.load_graphs(data, limit_groups=1, progress=False)
+    assert torch.equal(relabelled[0][CURRENT].y_object,
+                       torch.as_tensor(arrays["select"][0], dtype=torch.float32))
+
+    # Features made from other images are not used.
+    saved = torch.load(cache, weights_only=False)
+    torch.save({**saved, "images": "other"}, cache)
+    with pytest.raises(AssertionError, match="recomputed"):
+        gd.load_graphs(data, limit_groups=1, progress=False)
