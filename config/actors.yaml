@@ -56,6 +56,8 @@ grasp:
   min_held_width: 0.004      # a closed gripper wider than this holds something
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
   open_margin: 0.01          # open this much wider than the object on each side
+  way_in_margin: 0.001       # sampling keeps a candidate only if the open hand, grown by this, misses the object all the way in
+                             # from the pre-grasp (the joint path strays from the line; 60 on a tall box: 0 mm let 6 through that FCL refused, 1 mm none, 4 lost)
   completion: extrude        # shape completion: extrude (rims down to the support) | mirror (+ reflection) | none
   rank_tilt_penalty: 0.1    # GSP ranking: score minus this x tilt / max_tilt ... (grasp data: lifted and
   rank_centre_penalty: 0.05 # ... held 98 % top-down vs 71 % at 35 deg; 93 % within 5 mm of the centre vs 67 %

@@ -201,6 +201,22 @@ class RobotCollisionModel:
             self._attached.setTransform(_tf(T))
         self.manager.update()
 
+    def hand_in_grasp_frame(self, width: float) -> list[Box]:
+        """The hand's padded boxes (palm and fingers ``width`` apart) as poses relative to
+        the grasp frame: fixed by the hand's geometry, whatever the arm's configuration."""
+        q = np.zeros(self.kin.model.nq)  # any configuration: the hand is rigid
+        self.place(q, width)
+        T_target = self.kin.fk(q).homogeneous
+        inv = np.linalg.inv(T_target)
+        out = []
+        for name in HAND_LINKS:
+            obj = self.objects[name]
+            T = np.eye(4)
+            T[:3, :3] = obj.getRotation()
+            T[:3, 3] = obj.getTranslation()
+            out.append(Box(name, inv @ T, self.local[name][1]))
+        return out
+
     def link_poses(self) -> dict[str, Box]:
         """The current boxes (for debugging and plots)."""
         out = {}
@@ -532,6 +548,29 @@ def _convex_ccw(xy: np.ndarray) -> np.ndarray:
     except (QhullError, ValueError):
         lo, hi = xy.min(axis=0) - 5e-4, xy.max(axis=0) + 5e-4
         return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+def swept_box_hits(points: np.ndarray, box: Box, direction: np.ndarray, length: float
+                   ) -> np.ndarray:
+    """Mask of the points that ``box`` meets while it moves ``length`` along ``direction``
+    (a unit vector, in the points' frame): per box axis, the interval of travel over which a
+    point lies within the box's extent, intersected over the axes and with [0, length]."""
+    R, t = box.pose[:3, :3], box.pose[:3, 3]
+    local = (np.asarray(points, dtype=float) - t) @ R  # the points in the box's axes
+    d = R.T @ np.asarray(direction, dtype=float)  # the box's travel in its own axes
+    lo = np.zeros(len(local))
+    hi = np.full(len(local), float(length))
+    for k in range(3):
+        # box centre at s * d: |p_k - s d_k| <= h_k
+        if abs(d[k]) < 1e-12:
+            inside = np.abs(local[:, k]) <= box.half[k]
+            lo = np.where(inside, lo, np.inf)
+            continue
+        a = (local[:, k] - box.half[k]) / d[k]
+        b = (local[:, k] + box.half[k]) / d[k]
+        lo = np.maximum(lo, np.minimum(a, b))
+        hi = np.minimum(hi, np.maximum(a, b))
+    return lo <= hi
 
 
 def _table_slab(top: float, depth: float) -> Box:

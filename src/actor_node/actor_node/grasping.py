@@ -17,6 +17,7 @@ bad.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,8 +106,11 @@ def _tilted(direction: np.ndarray, max_tilt: float) -> tuple[np.ndarray, float]:
 def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
                       rng: np.random.Generator, n: int | None = None,
                       settings: config.ActorGrasp | None = None,
-                      gripper: config.Gripper | None = None) -> list[GraspCandidate]:
-    """Up to ``n`` candidates on the completed points of one object (see module doc)."""
+                      gripper: config.Gripper | None = None,
+                      keep: Callable[[np.ndarray, float], bool] | None = None
+                      ) -> list[GraspCandidate]:
+    """Up to ``n`` candidates on the completed points of one object (see module doc);
+    ``keep(pose, width)``, if given, must accept each one (the hand's way in, say)."""
     cfg = settings or config.actors().grasp
     grip = gripper or config.cell().gripper
     n = n or cfg.candidates
@@ -147,6 +151,8 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
         # Fingertips must stay above the support: do not waste a candidate on it.
         tips = T[:3, 3] + T[:3, 2] * cfg.finger_below_target
         if tips[2] < est.bottom + cfg.support_clearance:
+            continue
+        if keep is not None and not keep(T, width):
             continue
         out.append(GraspCandidate(T, width, depth, tilt))
     return out

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,13 +30,16 @@ from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import grasping
 from actor_node import pointcloud as pc
-from actor_node.collision import Box, ConstraintScene
+from actor_node.collision import Box, ConstraintScene, swept_box_hits
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
 from rearrange_common.refusals import GOAL_OCCUPIED
+
+_BACK = np.array([0.0, 0.0, -1.0])
+"""The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
 
 PLACE_YAWS = (0.0, math.pi / 2, -math.pi / 2, math.pi)
 """Turns about the vertical tried at the place pose, in order, when IK or collisions refuse."""
@@ -151,7 +155,29 @@ class PickPlace:
                    ) -> tuple[list[grasping.GraspCandidate], np.ndarray]:
         """Sampled candidates and the completed points they were sampled on."""
         completed = pc.complete(est, self.cfg.completion)
-        return grasping.sample_candidates(est, completed, rng, settings=self.cfg), completed
+        return grasping.sample_candidates(est, completed, rng, settings=self.cfg,
+                                          keep=self._hand_passes(est)), completed
+
+    def opening(self, width: float) -> float:
+        """How far the fingers open for an object ``width`` across."""
+        return min(self.grip.usable_width, width + 2.0 * self.cfg.open_margin)
+
+    def _hand_passes(self, est: pc.ObjectEstimate) -> Callable[[np.ndarray, float], bool]:
+        """Whether the open hand comes in along the approach without touching the object
+        (the check ``pick_steps`` makes after IK, on the same points): sampling draws until
+        it has candidates that pass, instead of ranking ones the planner must refuse."""
+        points = self._obstacle_points(est)
+        collision = self.motion.collision
+        travel = self.cfg.approach_distance
+        grow = self.cfg.way_in_margin  # the joint path strays a little from the line
+
+        def passes(T: np.ndarray, width: float) -> bool:
+            local = (points - T[:3, 3]) @ T[:3, :3]
+            return not any(
+                swept_box_hits(local, Box(box.name, box.pose, box.half + grow), _BACK,
+                               travel).any()
+                for box in collision.hand_in_grasp_frame(self.opening(width)))
+        return passes
 
     def rank(self, cands: list[grasping.GraspCandidate], est: pc.ObjectEstimate,
              completed: np.ndarray, policy: str, rng: np.random.Generator
@@ -278,7 +304,7 @@ class PickPlace:
                    ) -> tuple[list[Step], np.ndarray, np.ndarray, float]:
         """Approach, grasp, verify, lift: (steps, q after lift, lift pose, opening)."""
         m, cfg = self.motion, self.cfg
-        opening = min(self.grip.usable_width, cand.width + 2.0 * cfg.open_margin)
+        opening = self.opening(cand.width)
         T_grasp = cand.pose
         T_pre = translate(T_grasp, -cand.approach * cfg.approach_distance)
         q_pre = m.ik(T_pre, q_now, rng, "pre-grasp")
@@ -322,10 +348,13 @@ class PickPlace:
         """The object to grasp as 1 mm cubes on its completed points, thinned to 4 mm
         (cached per object): only the robot's padding keeps the fingers off it."""
         if self._obstacle_cache[0] is not est:  # identity: the cache holds the estimate
-            completed = pc.clean(pc.complete(est, self.cfg.completion), 0.004)
-            completed = completed[completed[:, 2] > est.bottom + 0.003]  # not the support
+            completed = self._obstacle_points(est)
             self._obstacle_cache = (est, ConstraintScene.from_cubes(completed, 0.001))
         return self._obstacle_cache[1]
+
+    def _obstacle_points(self, est: pc.ObjectEstimate) -> np.ndarray:
+        completed = pc.clean(pc.complete(est, self.cfg.completion), 0.004)
+        return completed[completed[:, 2] > est.bottom + 0.003]  # not the support
 
     def _reach(self, q_now: np.ndarray, q_pre: np.ndarray, T_pre: np.ndarray,
                scene: ConstraintScene, rng: np.random.Generator, width: float

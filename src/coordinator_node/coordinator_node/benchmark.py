@@ -291,9 +291,10 @@ def main(argv: list[str] | None = None) -> dict:
         for s in args.scenes.split(","):
             if s not in SCENES:
                 parser.error(f"unknown scene {s!r} (known: {', '.join(SCENES)})")
-        # the same tasks for every method: trial i of a scene uses seed S + i
-        items = [(s, i, args.seed + i, None) for s in args.scenes.split(",")
-                 for i in range(args.trials or PAPER_TRIALS)]
+        # the same tasks for every method: trial i of a scene uses seed S + i. Trial-major,
+        # so a run stopped part-way (it resumes) has as many trials of every scene.
+        items = [(s, i, args.seed + i, None) for i in range(args.trials or PAPER_TRIALS)
+                 for s in args.scenes.split(",")]
     scenes = _scene_order(s for s, _, _, _ in items)
     log = args.json.with_suffix(".episodes.jsonl")
     args.json.parent.mkdir(parents=True, exist_ok=True)

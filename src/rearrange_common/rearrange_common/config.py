@@ -496,6 +496,7 @@ class ActorGrasp:
     min_held_width: float = bounded(0.0, 0.08)
     grasp_epsilon: float = bounded(0.0, 0.08)
     open_margin: float = bounded(0.0, 0.08)
+    way_in_margin: float = bounded(0.0, 0.02)
     completion: str = bounded(choices=("mirror", "extrude", "none"))
     rank_tilt_penalty: float = bounded(0.0, 1.0)
     rank_centre_penalty: float = bounded(0.0, 1.0)
