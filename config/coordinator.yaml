@@ -29,6 +29,16 @@ nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);
                               # the starting value: train_coordinator fits it to the training data
+free_space:
+  # The episode loop moves an object aside when its goal is taken and it is itself known (from
+  # an earlier refusal) to stand on another object's goal: a swap or a longer cycle, which
+  # moves to the goals alone never undo (the first benchmark's tabletop-6/7 episodes stalled
+  # on them). Like the paper's Model baseline, it goes to free space: the nearest spot on
+  # these rings around it that keeps clearance_m from every other object and every goal
+  # (centroids), inside cell.yaml's workspace and the pusher's reach.
+  radii_m: [0.10, 0.14, 0.18, 0.22, 0.26, 0.30]
+  directions: 16
+  clearance_m: 0.12
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

@@ -209,3 +209,34 @@ def test_the_occupant_is_read_from_the_refusal():
     assert refusals.occupant("refused: path blocked by another object: swept footprint hits "
                              "object_4") is None
     assert refusals.occupant("refused: goal occupied by another object") is None
+
+
+def test_a_swap_is_undone_by_moving_an_occupant_aside():
+    # o0 and o1 stand on each other's goals (a swap, as the sampler makes); o2 is elsewhere.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, -0.10, 0.02]), np.eye(10)[1]),
+                  SceneObject("o2", np.zeros(12), np.array([0.65, 0.25, 0.02]), np.eye(10)[2])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.10, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1]),
+             SceneObject("o2", np.zeros(12), np.array([0.65, 0.25, 0.02]), np.eye(10)[2])]
+
+    def occupied(d, done):
+        here = {o.id: o.z for o in cell.objects.values()}
+        for other, z in here.items():
+            if other != d.object_id and np.linalg.norm(z[:2] - d.target[:2]) < 0.05:
+                return ("refused: goal occupied by another object: the footprint at the goal "
+                        f"hits {other}")
+        return None
+
+    cell = RefusingCell(start, occupied)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    # o0 is refused (o1 on its goal); o1 is refused (o0 on its goal) and, standing on o0's
+    # goal itself, goes aside in the same step; then o0 and o1 go to their goals
+    assert moves[0] == (0, "o0", "push") and moves[1][:2] == (1, "o1")
+    aside = result.decisions[2]
+    assert aside.step == 1 and aside.object_id == "o1"
+    others = [np.array([0.45, 0.10]), np.array([0.45, -0.10]), np.array([0.65, 0.25])]
+    assert min(np.linalg.norm(aside.target[:2] - z) for z in others) >= 0.12
+    assert result.steps == 4 and result.refused == 2

@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from coordinator_node.free_space import aside_spot
 from rearrange_common import config, refusals
 
 PUSH, PICK_PLACE = "push", "pick_place"
@@ -157,6 +158,29 @@ def infeasible_moves(scene: Scene, goal: Scene, corr: np.ndarray, max_grasp_widt
     return reasons
 
 
+def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
+         log: tuple[list, list, Callable | None], costs) -> tuple[ActResult, float]:
+    """Execute one choice: the actor sees what the policy cannot (a push path blocked by
+    another object or a wall), so a refused push is followed by a pick-place of the same
+    object, in the same step; an occupied goal is not tried with the other action. Returns
+    the last answer and the cost of what the arm did."""
+    decisions, outcomes, on_decision = log
+    cost = 0.0
+    for action in (PUSH, PICK_PLACE) if chosen.action == PUSH else (PICK_PLACE,):
+        decision = replace(chosen, action=action)
+        decisions.append(decision)
+        if on_decision is not None:
+            on_decision(decision)
+        result = cell.execute(decision, scene, target)
+        outcomes.append(result)
+        acted = result.success or not refusals.is_refusal(result.message)
+        if acted:  # the arm moved: the action counts, whatever came of it
+            cost += costs.push if action == PUSH else costs.pick_place
+        if acted or refusals.goal_occupied(result.message):
+            break
+    return result, cost
+
+
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision: Callable[[StepDecision], None] | None = None,
                 should_stop: Callable[[], bool] | None = None,
@@ -226,34 +250,35 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         aim = np.asarray(target.z, dtype=float)
         target_for = getattr(policy, "target_for", None)
         if target_for is not None:  # e.g. a baseline clearing an occupied goal to free space
-            chosen = target_for(scene, goal, corr, index)
-            if chosen is not None:
-                aim = np.asarray(chosen, dtype=float)
-        # The actor sees what the policy cannot: a push path blocked by another object or a
-        # wall. A refused push is followed by a pick-place of the same object (same step).
-        for action in (PUSH, PICK_PLACE) if push else (PICK_PLACE,):
-            decision = StepDecision(steps - 1, obj.id, action, p_o, p_a, aim)
-            decisions.append(decision)
-            if on_decision is not None:
-                on_decision(decision)
-            result = cell.execute(decision, scene, target)
-            outcomes.append(result)
-            acted = result.success or not refusals.is_refusal(result.message)
-            if acted:  # the arm moved: the action counts, whatever came of it
-                cost += costs.push if action == PUSH else costs.pick_place
-            if acted or refusals.goal_occupied(result.message):
-                break
+            spot = target_for(scene, goal, corr, index)
+            if spot is not None:
+                aim = np.asarray(spot, dtype=float)
+        log = (decisions, outcomes, on_decision)
+        chosen = StepDecision(steps - 1, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
+        result, spent = _act(cell, chosen, scene, target, log, costs)
+        cost += spent
+        me = int(corr[index])
+        occupant = None
+        if not result.success and refusals.goal_occupied(result.message):
+            named = refusals.occupant(result.message)
+            k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
+            occupant = int(corr[k]) if k is not None and corr[k] >= 0 else None
+            # Its goal is taken and it stands on another's (a refusal named it): a cycle
+            # that moves to the goals never undo. It moves aside, in the same step.
+            spot = aside_spot(scene, goal, index) if me in waiting.values() else None
+            if spot is not None:
+                result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
+                                     costs)
+                cost += spent
         if not result.success and result.message.startswith("fatal:"):
             return finish(False, result.message, scene, corr)
         if result.success:
             failed_goals.clear()
-            waiting = {g: o for g, o in waiting.items() if o != int(corr[index])}
+            waiting = {g: o for g, o in waiting.items() if o != me}
         else:
-            failed_goals.add(int(corr[index]))
-            named = refusals.occupant(result.message)
-            k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
-            if k is not None and corr[k] >= 0:
-                waiting[int(corr[index])] = int(corr[k])
+            failed_goals.add(me)
+        if occupant is not None:
+            waiting[me] = occupant
     budget = f"{limit} steps = 2N" if max_steps <= 0 else f"{limit} steps, as asked"
     return finish(False, f"step limit reached ({budget}) with objects still away from their "
                   "goals", scene, corr)

@@ -834,6 +834,13 @@ class CoordinatorNode:
 
 
 @dataclass(frozen=True)
+class CoordinatorFreeSpace:
+    radii_m: tuple[float, ...] = bounded(0.01, 1.0)
+    directions: int = bounded(1, 360)
+    clearance_m: float = bounded(0.0, 0.5)
+
+
+@dataclass(frozen=True)
 class CoordinatorConfig:
     graph: GraphDims
     model: CoordinatorModel
@@ -842,6 +849,7 @@ class CoordinatorConfig:
     decision: CoordinatorDecision
     nerp: NerpBaseline
     node: CoordinatorNode
+    free_space: CoordinatorFreeSpace
 
 
 SCHEMAS["coordinator.yaml"] = CoordinatorConfig

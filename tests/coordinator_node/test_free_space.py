@@ -1,0 +1,28 @@
+"""free_spot: a spot aside that keeps clear of every object and goal, within the cell."""
+
+import numpy as np
+
+from coordinator_node.free_space import free_spot
+from rearrange_common import config
+
+SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12)
+X, Y, REACH = (0.25, 0.80), (-0.40, 0.40), 0.65
+
+
+def test_the_spot_keeps_clear_and_keeps_the_height():
+    me = np.array([0.5, 0.0, 0.07])
+    others = [np.array([0.6, 0.0, 0.02]), np.array([0.5, 0.1, 0.02]), me]  # its own goal too
+    spot = free_spot(me, others, SETTINGS, X, Y, REACH)
+    assert spot is not None and spot[2] == me[2]
+    assert min(np.linalg.norm(spot[:2] - o[:2]) for o in others) >= 0.12
+    # its goal is where it stands, so the 10 cm ring is too close to it: the 20 cm ring
+    assert np.isclose(np.linalg.norm(spot[:2] - me[:2]), 0.20)
+
+
+def test_no_spot_outside_the_workspace_or_reach_or_in_a_crowd():
+    me = np.array([0.5, 0.0, 0.02])
+    ring = [me + r * np.array([np.cos(a), np.sin(a), 0.0])
+            for r in (0.1, 0.2) for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)]
+    assert free_spot(me, ring, SETTINGS, X, Y, REACH) is None
+    corner = np.array([0.78, 0.38, 0.02])  # every spot around it is out of reach or bounds
+    assert free_spot(corner, [], SETTINGS, X, Y, REACH) is None
