@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 72623787707
+    nanoseconds: 201651097899
   files:
   - duration:
-      nanoseconds: 72623787707
-    message_count: 146
+      nanoseconds: 201651097899
+    message_count: 380
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797445217900209588
-  message_count: 146
+      nanoseconds_since_epoch: 1797473574929762649
+  message_count: 380
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797445217900209588
+    nanoseconds_since_epoch: 1797473574929762649
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 120
+  - message_count: 354
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
