@@ -66,3 +66,20 @@ def test_main_reads_the_episodes_of_an_unfinished_run(tmp_path):
     assert "Episodes' wall time: 4.0 min in all, about 2 min with 2 workers" in text
     assert "| tabletop-5 | hetgnn | 2 | 100.0 | 9.00 |" in text
     assert "highest 1.12 x (tabletop-5)" in text
+
+
+def test_refusals_are_counted_by_reason():
+    records = [{"actions": [
+        {"action": "push", "success": False,
+         "message": "refused: path blocked by another object: swept footprint hits object_2"},
+        {"action": "pick_place", "success": True, "message": "placed"},
+        {"action": "push", "success": False,
+         "message": "refused: path blocked by another object; no detour"},
+        {"action": "pick_place", "success": False,
+         "message": "refused: no reachable collision-free grasp among the 96 best (3 x lift)"},
+        {"action": "push", "success": False, "message": "budget spent 12 mm from the goal"}]}]
+    assert results_doc.refusal_reasons(records) == [
+        ("push", "path blocked by another object", 2),
+        ("pick_place", "no reachable collision-free grasp among the N best", 1)]
+    page = results_doc.document({"results": _rows()}, "cmd", "abc", records=records)
+    assert "the arm made 2 actions and the actor refused 3 decisions" in page

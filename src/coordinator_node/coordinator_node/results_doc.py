@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+from collections import Counter
 from pathlib import Path
 
 from coordinator_node.benchmark import (
@@ -20,6 +22,7 @@ from coordinator_node.benchmark import (
     git_commit,
     summarise,
 )
+from rearrange_common import refusals
 
 # The paper's simulated results (Sec. V-A, Tables I-IV, 51 trials each): success rate (%)
 # and planning cost (# actions) per scene, in METHODS order. It has no simulated "novel".
@@ -107,8 +110,24 @@ def acceptance(rows: list[dict]) -> list[tuple[str, bool, str]]:
     return checks
 
 
+def refusal_reasons(records: list[dict], top: int = 12) -> list[tuple[str, str, int]]:
+    """(action, reason, count) of the actor's refusals over the episodes, most common first;
+    the reason is the refusal message up to its first detail (``:``, ``;`` or ``(``), with
+    numbers as N (how many candidates were tried, say)."""
+    counts: Counter = Counter()
+    for rec in records:
+        for act in rec.get("actions", []):
+            msg = act.get("message", "")
+            if act.get("success") or not refusals.is_refusal(msg):
+                continue
+            reason = msg[len(refusals.REFUSED):].strip()
+            reason = re.sub(r"\d+", "N", re.split(r"[:;(]", reason, maxsplit=1)[0].strip())
+            counts[(act["action"], reason)] += 1
+    return [(a, r, n) for (a, r), n in counts.most_common(top)]
+
+
 def document(report: dict, command: str, commit: str, notes: str = "",
-             source: str = "") -> str:
+             source: str = "", records: list[dict] | None = None) -> str:
     rows = report["results"]
     trials = sorted({r["trials"] for r in rows})
     episodes = sum(r["trials"] for r in rows)
@@ -149,6 +168,16 @@ def document(report: dict, command: str, commit: str, notes: str = "",
                      f"{'' if ok_cost is None else f'{ok_cost:.2f}'} | {r['steps']:.1f} | "
                      f"{r.get('refused', 0):.1f} | "
                      f"{r['decision_ms_median']:.1f} | {r['wall_s_mean']:.1f} |")
+    reasons = refusal_reasons(records or [])
+    if reasons:
+        actions = [a for rec in records for a in rec.get("actions", [])]
+        refused = sum(not a.get("success") and refusals.is_refusal(a.get("message", ""))
+                      for a in actions)
+        lines += ["", "### Why the actors refused", "",
+                  f"Over these episodes the arm made {len(actions) - refused} actions and the "
+                  f"actor refused {refused} decisions before moving. The most common reasons:",
+                  "", "| action | reason | refusals |", "|---|---|---|"]
+        lines += [f"| {a} | {r} | {n} |" for a, r, n in reasons]
     if notes:
         lines += ["", notes.strip()]
     return "\n".join(lines) + "\n"
@@ -172,8 +201,11 @@ def main(argv: list[str] | None = None) -> str:
     args = parser.parse_args(argv)
     if not args.json.is_file():
         parser.error(f"--json {str(args.json)!r} does not exist (run the benchmark first)")
+    episodes = args.json if args.json.suffix == ".jsonl" else \
+        args.json.with_suffix(".episodes.jsonl")
+    records = ([json.loads(line) for line in episodes.read_text().splitlines() if line]
+               if episodes.is_file() else [])
     if args.json.suffix == ".jsonl":
-        records = [json.loads(line) for line in args.json.read_text().splitlines() if line]
         report = {"results": summarise(records), "seed": args.seed, "workers": args.workers,
                   "episode_wall_s_total": sum(r["wall_s"] for r in records)}
     else:
@@ -183,7 +215,7 @@ def main(argv: list[str] | None = None) -> str:
     command = args.command or report.get("command") or "python -m coordinator_node.benchmark"
     commit = args.commit or report.get("commit") or git_commit()
     notes = args.notes.read_text() if args.notes else ""
-    text = document(report, command, commit, notes, str(args.json))
+    text = document(report, command, commit, notes, str(args.json), records)
     args.doc.parent.mkdir(parents=True, exist_ok=True)
     args.doc.write_text(text)
     print(text)
