@@ -38,7 +38,13 @@ def test_acceptance_met_and_missed():
         False, "lowest 95.0 % (tabletop-5)")
     assert not missed["ours costs at most 1.10 x the expert in every scene"][0]
     assert not missed["ours is cheaper than plan in every scene"][0]
-    assert missed["ours is cheaper than model in every scene"][0]
+    # cheaper than model, but a cost check is met only where ours also succeeds enough
+    cheaper = missed["ours is cheaper than model in every scene"]
+    assert not cheaper[0] and cheaper[1].startswith("cheaper everywhere; ours succeeds in "
+                                                    "under 96 %")
+    cheap_enough = {name: ok for name, ok, _ in
+                    results_doc.acceptance(_rows(ours_success=1.0, ours_cost=13.5))}
+    assert cheap_enough["ours is cheaper than model in every scene"]
 
 
 def test_main_writes_the_page(tmp_path):

@@ -90,19 +90,25 @@ def acceptance(rows: list[dict]) -> list[tuple[str, bool, str]]:
     ratios = [(s, cell[(s, OURS)]["planning_cost"] / cell[(s, EXPERT)]["planning_cost"])
               for s in scenes if (s, OURS) in cell and (s, EXPERT) in cell
               and cell[(s, EXPERT)]["planning_cost"] > 0]
+    # A low cost from an episode that did little is not efficiency: the cost checks are met
+    # only where ours also succeeds as often as issue 8 asks.
+    short = [r["scene"] for r in ours if r["success_rate"] < MIN_SUCCESS]
+    caveat = (f"; ours succeeds in under {100 * MIN_SUCCESS:.0f} % in {', '.join(short)}"
+              if short else "")
     if ratios:
         worst = max(ratios, key=lambda x: x[1])
         checks.append((f"ours costs at most {MAX_COST_RATIO:.2f} x the expert in every scene",
-                       all(r <= MAX_COST_RATIO for _, r in ratios),
-                       f"highest {worst[1]:.2f} x ({worst[0]})"))
+                       all(r <= MAX_COST_RATIO for _, r in ratios) and not short,
+                       f"highest {worst[1]:.2f} x ({worst[0]}){caveat}"))
     for base in BASELINES:
         pairs = [(s, cell[(s, OURS)], cell[(s, base)]) for s in scenes
                  if (s, OURS) in cell and (s, base) in cell]
         if not pairs:
             continue
         lost = [s for s, o, b in pairs if o["planning_cost"] >= b["planning_cost"]]
-        checks.append((f"ours is cheaper than {base} in every scene", not lost,
-                       "cheaper everywhere" if not lost else f"not in {', '.join(lost)}"))
+        checks.append((f"ours is cheaper than {base} in every scene", not lost and not short,
+                       ("cheaper everywhere" if not lost else f"not in {', '.join(lost)}")
+                       + caveat))
         mean_o = sum(o["success_rate"] for _, o, _ in pairs) / len(pairs)
         mean_b = sum(b["success_rate"] for _, _, b in pairs) / len(pairs)
         checks.append((f"ours beats {base} on mean success", mean_o > mean_b,
