@@ -135,18 +135,14 @@ def featurise(root: str | Path, workers: int = 2, limit_groups: int | None = Non
               progress: bool = True) -> int:
     """Fill the feature cache of every group in ``workers`` processes (one Perception each);
     ``load_graphs`` then only reads it. Returns the number of groups featurised."""
-    import multiprocessing as mp
-
+    from rearrange_common.parallel import imap_progress
     from sim_bridge.dataset import Dataset
 
     n = len(Dataset(root).paths)
     n = min(n, limit_groups) if limit_groups else n
     (Path(root) / "features" / features_digest()).mkdir(parents=True, exist_ok=True)
     jobs = [(str(root), i) for i in range(n)]
-    with mp.get_context("spawn").Pool(workers) as pool:
-        made = list(tqdm(pool.imap_unordered(_featurise_one, jobs), total=n,
-                         desc="features", disable=not progress))
-    return sum(made)
+    return sum(imap_progress(_featurise_one, jobs, workers, "features", disable=not progress))
 
 
 def load_graphs(root: str | Path, limit_groups: int | None = None,

@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import json
 import math
-import multiprocessing as mp
 import sys
 import time
 from collections import Counter
@@ -32,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
-from tqdm import tqdm
 
 from rearrange_common import config
+from rearrange_common.parallel import imap_progress
 from sim_bridge import dataset as ds
 from sim_bridge import expert_actions as ea
 from sim_bridge import objects as ob
@@ -475,24 +474,8 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr)
     t0 = time.perf_counter()
     jobs = [(g, args.out, args.seed, draw) for g in pending]
-    errors = []
-    bar = tqdm(total=len(jobs), desc="groups", file=sys.stderr, smoothing=0.05)
-    if args.workers == 1:
-        results = map(_run, jobs)
-        pool = None
-    else:
-        pool = mp.get_context("spawn").Pool(args.workers, initializer=_init_worker)
-        results = pool.imap_unordered(_run, jobs)
-    try:
-        for res in results:
-            if "error" in res:
-                errors.append(res)
-            bar.update()
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.close()
-            pool.join()
+    errors = [res for res in imap_progress(_run, jobs, args.workers, "groups", _init_worker)
+              if "error" in res]
     card = write_index_and_card(args.out, time.perf_counter() - t0, errors)
     print(json.dumps(card))
     return 0 if not errors else 1

@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from rearrange_common import config
+from rearrange_common.parallel import imap_progress
 from sim_bridge import dataset as ds
 from sim_bridge.generate_dataset import label_pairs, planner_settings, write_index_and_card
 from sim_bridge.objects import ObjectSpec
@@ -80,24 +79,13 @@ def main(argv: list[str] | None = None) -> int:
     if not paths:
         parser.error(f"no group files under {args.data / ds.GROUPS_DIR}")
     t0 = time.perf_counter()
-    bar = tqdm(total=len(paths), desc="groups", file=sys.stderr, smoothing=0.05)
-    pool = mp.get_context("spawn").Pool(args.workers) if args.workers > 1 else None
-    results = (pool.imap_unordered(relabel_group, paths) if pool
-               else map(relabel_group, paths))
     totals = {"relabelled_groups": 0, "pairs_before": 0, "pairs": 0, "cost_before": 0.0,
               "cost": 0.0}
-    try:
-        for res in results:
-            if not res.get("skipped"):
-                totals["relabelled_groups"] += 1
-                for key in ("pairs_before", "pairs", "cost_before", "cost"):
-                    totals[key] += res[key]
-            bar.update()
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.close()
-            pool.join()
+    for res in imap_progress(relabel_group, paths, args.workers, "groups"):
+        if not res.get("skipped"):
+            totals["relabelled_groups"] += 1
+            for key in ("pairs_before", "pairs", "cost_before", "cost"):
+                totals[key] += res[key]
     summary = {"relabelled_groups": totals["relabelled_groups"],
                "pairs_before": totals["pairs_before"], "pairs_after": totals["pairs"],
                "mean_cost_before": round(totals["cost_before"] / max(totals["pairs_before"], 1), 3),
