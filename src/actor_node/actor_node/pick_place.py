@@ -147,8 +147,9 @@ class PickPlace:
         self.observe_q = np.asarray(observe_q if observe_q is not None
                                     else config.sim().arm.park, dtype=float)
         self.max_plan_tries = self.cfg.candidates  # ranked candidates tried before refusing
-        self._obstacle_cache: tuple[pc.ObjectEstimate | None, ConstraintScene | None] = \
-            (None, None)
+        # the object's completed points and their 1 mm cubes, for one estimate at a time
+        self._obstacle_cache: tuple[pc.ObjectEstimate | None, np.ndarray | None,
+                                    ConstraintScene | None] = (None, None, None)
 
     # ---- ranking ----------------------------------------------------------------------------
     def candidates(self, est: pc.ObjectEstimate, rng: np.random.Generator
@@ -347,14 +348,20 @@ class PickPlace:
     def _obstacle(self, est: pc.ObjectEstimate) -> ConstraintScene:
         """The object to grasp as 1 mm cubes on its completed points, thinned to 4 mm
         (cached per object): only the robot's padding keeps the fingers off it."""
-        if self._obstacle_cache[0] is not est:  # identity: the cache holds the estimate
-            completed = self._obstacle_points(est)
-            self._obstacle_cache = (est, ConstraintScene.from_cubes(completed, 0.001))
-        return self._obstacle_cache[1]
+        if self._obstacle_cache[2] is None or self._obstacle_cache[0] is not est:
+            points = self._obstacle_points(est)
+            self._obstacle_cache = (est, points, ConstraintScene.from_cubes(points, 0.001))
+        return self._obstacle_cache[2]
 
     def _obstacle_points(self, est: pc.ObjectEstimate) -> np.ndarray:
+        """The completed points of ``_obstacle``, thinned to 4 mm, off the support (cached
+        with it: sampling's way-in test and the planner's check use the same points)."""
+        if self._obstacle_cache[0] is est:
+            return self._obstacle_cache[1]
         completed = pc.clean(pc.complete(est, self.cfg.completion), 0.004)
-        return completed[completed[:, 2] > est.bottom + 0.003]  # not the support
+        points = completed[completed[:, 2] > est.bottom + 0.003]  # not the support
+        self._obstacle_cache = (est, points, None)
+        return points
 
     def _reach(self, q_now: np.ndarray, q_pre: np.ndarray, T_pre: np.ndarray,
                scene: ConstraintScene, rng: np.random.Generator, width: float
