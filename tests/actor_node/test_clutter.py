@@ -132,3 +132,21 @@ def test_pick_place_lifts_from_beside_a_close_neighbour_and_refuses_an_occupied_
     with pytest.raises(PlanningError, match=occupied):
         pp.plan(box, np.array([0.465, 0.20, 0.0]), arm, q, np.random.default_rng(0),
                 "random", support, others)
+
+
+def test_a_goal_the_carried_box_cannot_reach_names_the_neighbour_and_is_aimed_beside():
+    """A goal whose bare outline misses a neighbour by 3 mm, less than the carried box's pad:
+    every candidate's descent would hit the neighbour, so the goal reads as occupied by it
+    (the loop then moves the neighbour first), and plan() sets the object down beside."""
+    box = _dense_box((0.40, 0.20), (0.05, 0.05, 0.10))
+    goal = np.array([0.45, -0.10, 0.0])
+    neighbour = _dense_box((goal[0] + 0.025 + 0.003 + 0.03, goal[1]), (0.06, 0.06, 0.20))
+    arm, support, others = _scenes({"bottle": neighbour})
+    pp = PickPlace(Motion())
+    est = pc.estimate(box)
+    why = pp.goal_problem(est, goal, 0.0, others)
+    assert why is not None and "hits bottle" in why
+    assert pp.goal_problem(est, goal - [0.015, 0.0, 0.0], 0.0, others) is None
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    plan = pp.plan(box, goal, arm, q, np.random.default_rng(0), "random", support, others)
+    assert plan.steps

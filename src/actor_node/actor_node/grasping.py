@@ -187,8 +187,25 @@ def gsp_input(candidate_pose: np.ndarray, observed: np.ndarray, completed: np.nd
                      pc.voxelize((completed - t) @ R, grid, extent)])
 
 
+CARRY_PAD = 0.005
+"""The carried object's box reaches this far past its footprint rectangle and top."""
+CARRY_BOTTOM_GAP = 0.012
+"""... and leaves out its lowest part, so that setting it down on its support is no collision."""
+
+
+def carried_rectangle(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
+                      pad: float = CARRY_PAD) -> np.ndarray:
+    """(4, 2) corners of the carried box's footprint with the object's centre at
+    ``centre_xy``, turned by ``yaw``: where ``object_box_in_grasp`` stands once placed."""
+    signs = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s], [s, c]])
+    local = (signs * (est.half + pad)) @ est.axes.T
+    return np.asarray(centre_xy, dtype=float)[:2] + local @ R.T
+
+
 def object_box_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,
-                        pad: float = 0.005, bottom_gap: float = 0.012):
+                        pad: float = CARRY_PAD, bottom_gap: float = CARRY_BOTTOM_GAP):
     """The object's footprint box (rectangle x height) in the grasp frame, for collision
     checks while it is carried. Its lowest ``bottom_gap`` is left out, so that setting the
     object down on its support (flat, checked before) is not a collision."""

@@ -270,18 +270,18 @@ class PickPlace:
 
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
                      others: ConstraintScene) -> str | None:
-        """Why the object cannot be set down at ``target``: its footprint there (the convex
-        outline of its points, in each of the ``PLACE_YAWS`` turns placing may take) meets
-        another object between the support and the object's height. None if one turn
-        fits."""
-        xy = est.points[:, :2] - est.xy
+        """Why the object cannot be set down at ``target``: in each of the ``PLACE_YAWS``
+        turns placing may take, the box it is carried as (``grasping.carried_rectangle``,
+        the geometry the place check tests) meets another object. None if one turn fits.
+        Testing less here (the bare outline) let goals pass that every candidate's descent
+        then hit, refused as "no reachable grasp" instead of naming the occupant to move."""
         hits = []
+        lo = place_support + max(grasping.CARRY_BOTTOM_GAP,
+                                 self.motion.cfg.collision.support_step)
+        hi = place_support + est.height + grasping.CARRY_PAD
         for yaw in PLACE_YAWS:
-            c, s = math.cos(yaw), math.sin(yaw)
-            outline = xy @ np.array([[c, s], [-s, c]]) + np.asarray(target, dtype=float)[:2]
-            hit = others.collide_prism("the footprint at the goal", outline,
-                                       place_support + self.motion.cfg.collision.support_step,
-                                       place_support + est.height)
+            box = grasping.carried_rectangle(est, target, yaw)
+            hit = others.collide_prism("the footprint at the goal", box, lo, hi)
             if hit is None:
                 return None
             hits.append(hit)
@@ -418,7 +418,7 @@ class PickPlace:
                 raise last
         finally:
             m.collision.attach(None)
-        q_above, descent, T_place = place
+        transfer, descent, T_place = place
         T_retreat = translate(T_place, -T_place[:3, 2] * cfg.retreat_distance)
         retreat = m.line(descent[-1], T_retreat, rng, "retreat")
         m.clear(scene, [descent[-1], *retreat], opening, "retreat")
@@ -430,7 +430,7 @@ class PickPlace:
             q_high = m.ik(T_high, retreat[-1], rng, "retreat high")
             m.clear(scene, [retreat[-1], q_high, q_obs], opening, "return to observe")
             home = [q_high, q_obs]
-        steps += [Step("move", "transfer", [*rise, q_above]),
+        steps += [Step("move", "transfer", [*rise, *transfer]),
                   Step("check_held", "transfer", width=cfg.min_held_width),
                   Step("move", "place", descent, speed=cfg.approach_speed, guarded=True),
                   Step("gripper_move", "release", width=opening),
@@ -441,8 +441,8 @@ class PickPlace:
     def _place_path(self, T_grasp: np.ndarray, obj_bottom: np.ndarray,
                     goal_bottom: np.ndarray, yaw: float, carry_z: float, q_top: np.ndarray,
                     scene: ConstraintScene, rng: np.random.Generator, width: float):
-        """(q_above, descent waypoints, place pose) for one turn ``yaw``, from ``q_top``
-        (the object held at the carry height over its start)."""
+        """(transfer waypoints to above the goal, descent waypoints, place pose) for one
+        turn ``yaw``, from ``q_top`` (the object held at the carry height over its start)."""
         m = self.motion
         c, s = math.cos(yaw), math.sin(yaw)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -451,9 +451,16 @@ class PickPlace:
         T_place[:3, 3] = goal_bottom + Rz @ (T_grasp[:3, 3] - obj_bottom)
         T_above = translate(T_place, [0.0, 0.0, carry_z - T_place[2, 3]])
         q_above = m.ik(T_above, q_top, rng, "above the goal")
+        transfer = [q_above]
+        if m.collision.path_collision(scene, [q_top, q_above], width):
+            # One joint-space swing sags and sweeps wide over a long carry (across a shelf
+            # full of objects, near the base): carry level instead, on the straight line.
+            transfer = m.line(q_top, T_above, rng, "transfer")
+            m.clear(scene, [q_top, *transfer], width, "transfer")
+            q_above = transfer[-1]
         descent = m.line(q_above, T_place, rng, "place")
-        m.clear(scene, [q_top, q_above, *descent], width, "transfer and place")
-        return q_above, descent, T_place
+        m.clear(scene, [q_above, *descent], width, "place")
+        return transfer, descent, T_place
 
     # ---- execution --------------------------------------------------------------------------
     def run(self, robot: Robot, points: np.ndarray, target: np.ndarray,
