@@ -150,3 +150,50 @@ def test_a_goal_the_carried_box_cannot_reach_names_the_neighbour_and_is_aimed_be
     q = np.asarray(config.sim().arm.park, dtype=float)
     plan = pp.plan(box, goal, arm, q, np.random.default_rng(0), "random", support, others)
     assert plan.steps
+
+
+def test_sampling_keeps_candidates_whose_hand_misses_the_neighbours_too():
+    """With the scene given, the pre-filter (each hand box swept from the pre-grasp, as the
+    hull of its corners, against the scene's columns) agrees with the FCL check the planner
+    makes after IK: beside a tall neighbour 2.5 cm away (the hand is 20 cm along its closing
+    axis: most candidates put it into the neighbour) it lets few through that the check
+    refuses (the links above the hand are not swept) and loses few that it accepts."""
+    from actor_node import grasping
+    from actor_node.motion import translate
+
+    box = _dense_box((0.45, 0.05), (0.05, 0.05, 0.08))
+    neighbour = _dense_box((0.45, 0.05 + 0.025 + 0.025 + 0.03), (0.06, 0.06, 0.20))
+    arm, _, _ = _scenes({"bottle": neighbour})
+    pick = PickPlace(Motion())
+    est = pc.estimate(box, bottom=0.0)
+    completed = pc.complete(est, pick.cfg.completion)
+    rng = np.random.default_rng(0)
+    unfiltered = grasping.sample_candidates(est, completed, rng, n=60, settings=pick.cfg,
+                                            keep=pick._hand_passes(est))
+    passes, m = pick._hand_passes(est, arm), pick.motion
+    checked, rejected, let_through, lost = 0, 0, 0, 0
+    for cand in unfiltered:
+        try:
+            q = m.ik(cand.pose, pick.observe_q, rng, "grasp")
+            way_in = [m.ik(translate(cand.pose, -s * cand.approach), q, rng, "approach")
+                      for s in np.linspace(pick.cfg.approach_distance, 0.0, 11)]
+        except PlanningError:
+            continue
+        hit = m.collision.path_collision(arm, way_in, pick.opening(cand.width))
+        ok = passes(cand.pose, cand.width)
+        checked += 1
+        rejected += hit is not None
+        let_through += ok and hit is not None
+        lost += not ok and hit is None
+    assert checked >= 30 and rejected >= 5, (checked, rejected)  # the case is real
+    assert let_through <= 0.1 * checked and lost <= 0.15 * checked, (let_through, lost, checked)
+
+
+def test_a_swept_hull_meets_a_column_only_where_it_reaches_it():
+    wall = _dense_box((0.50, 0.0), (0.02, 0.20, 0.15))
+    scene = ConstraintScene.from_points(np.concatenate([_table(), wall]))
+    cube = np.array([[x, y, z] for x in (0, 0.03) for y in (0, 0.03) for z in (0, 0.03)])
+    above = cube + [0.40, -0.015, 0.05]
+    assert scene.collide_hull("cube", np.concatenate([above, above + [0.05, 0, 0]])) is None
+    hit = scene.collide_hull("cube", np.concatenate([above, above + [0.09, 0, 0]]))
+    assert hit is not None and hit.startswith("cube hits column")

@@ -240,3 +240,36 @@ def test_a_swap_is_undone_by_moving_an_occupant_aside():
     others = [np.array([0.45, 0.10]), np.array([0.45, -0.10]), np.array([0.65, 0.25])]
     assert min(np.linalg.norm(aside.target[:2] - z) for z in others) >= 0.12
     assert result.steps == 4 and result.refused == 2
+
+
+def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
+    # o1 stands on o0's goal and, from where it stands, cannot reach its own goal (no pusher
+    # pose between it and a neighbour, no grasp that clears its goal's neighbours): the
+    # goal o0 waits for frees up only if o1 goes somewhere else first.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.60, -0.20, 0.02]), np.eye(10)[1])])
+    o1_start = np.array([0.45, 0.10, 0.02])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1])]
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+            return ("refused: no pusher pose fits (test double)" if d.action == "push"
+                    else "refused: no reachable collision-free grasp (test double)")
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    # o0 waits for o1; o1's pick-place to its goal is refused and it goes aside in the same
+    # step; then o0 and o1 reach their goals
+    assert moves == [(0, "o0", "push"), (1, "o1", "pick_place"), (1, "o1", "pick_place"),
+                     (2, "o0", "push"), (3, "o1", "pick_place")]
+    aside = result.decisions[2].target[:2]
+    assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
+    assert result.refused == 2 and result.planning_cost == 3 + 1 + 3

@@ -506,6 +506,29 @@ class ConstraintScene:
             return None
         return self._describe(data, {id(geom): name})
 
+    def collide_hull(self, name: str, vertices: np.ndarray) -> str | None:
+        """'<name> hits <constraint>' if the convex hull of ``vertices`` (N, 3) overlaps a
+        constraint, else None: a box swept along a straight line is the hull of its corners
+        at both ends."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        if not self.objects:
+            return None
+        verts = np.asarray(vertices, dtype=float)
+        try:
+            hull = ConvexHull(verts)
+        except (QhullError, ValueError):
+            return None  # a flat or degenerate set encloses nothing
+        faces = np.column_stack([np.full(len(hull.simplices), 3), _outward(verts, hull)])
+        geom = fcl.Convex(verts, len(faces), faces.ravel().astype(np.int32))
+        obj = fcl.CollisionObject(geom, fcl.Transform())
+        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
+                                                              enable_contact=True))
+        self.manager.collide(obj, data, fcl.defaultCollisionCallback)
+        if not data.result.is_collision:
+            return None
+        return self._describe(data, {id(geom): name})
+
     def _describe(self, data: fcl.CollisionData, names: dict[int, str]) -> str:
         if not data.result.contacts:
             return "collision"
@@ -548,6 +571,23 @@ def _convex_ccw(xy: np.ndarray) -> np.ndarray:
     except (QhullError, ValueError):
         lo, hi = xy.min(axis=0) - 5e-4, xy.max(axis=0) + 5e-4
         return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+def _outward(verts: np.ndarray, hull) -> np.ndarray:
+    """The hull's triangles, each ordered counter-clockwise seen from outside (FCL's
+    convention for a Convex's faces)."""
+    tri = hull.simplices.copy()
+    a, b, c = verts[tri[:, 0]], verts[tri[:, 1]], verts[tri[:, 2]]
+    normal = np.cross(b - a, c - a)
+    flip = np.einsum("ij,ij->i", normal, hull.equations[:, :3]) < 0.0
+    tri[flip] = tri[flip][:, ::-1]
+    return tri
+
+
+def box_corners(pose: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of a box (4x4 pose, half extents) in its pose's parent frame."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return (signs * np.asarray(half, dtype=float)) @ pose[:3, :3].T + pose[:3, 3]
 
 
 def swept_box_hits(points: np.ndarray, box: Box, direction: np.ndarray, length: float

@@ -30,7 +30,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from actor_node import grasping
 from actor_node import pointcloud as pc
-from actor_node.collision import Box, ConstraintScene, swept_box_hits
+from actor_node.collision import Box, ConstraintScene, box_corners, swept_box_hits
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.robot import Robot
@@ -152,21 +152,28 @@ class PickPlace:
                                     ConstraintScene | None] = (None, None, None)
 
     # ---- ranking ----------------------------------------------------------------------------
-    def candidates(self, est: pc.ObjectEstimate, rng: np.random.Generator
+    def candidates(self, est: pc.ObjectEstimate, rng: np.random.Generator,
+                   scene: ConstraintScene | None = None
                    ) -> tuple[list[grasping.GraspCandidate], np.ndarray]:
-        """Sampled candidates and the completed points they were sampled on."""
+        """Sampled candidates and the completed points they were sampled on; with ``scene``
+        (what the arm must miss), only candidates whose open hand also misses it on the way
+        in from the pre-grasp."""
         completed = pc.complete(est, self.cfg.completion)
         return grasping.sample_candidates(est, completed, rng, settings=self.cfg,
-                                          keep=self._hand_passes(est)), completed
+                                          keep=self._hand_passes(est, scene)), completed
 
     def opening(self, width: float) -> float:
         """How far the fingers open for an object ``width`` across."""
         return min(self.grip.usable_width, width + 2.0 * self.cfg.open_margin)
 
-    def _hand_passes(self, est: pc.ObjectEstimate) -> Callable[[np.ndarray, float], bool]:
+    def _hand_passes(self, est: pc.ObjectEstimate, scene: ConstraintScene | None = None
+                     ) -> Callable[[np.ndarray, float], bool]:
         """Whether the open hand comes in along the approach without touching the object
-        (the check ``pick_steps`` makes after IK, on the same points): sampling draws until
-        it has candidates that pass, instead of ranking ones the planner must refuse."""
+        (the check ``pick_steps`` makes after IK, on the same points) or, with ``scene``,
+        anything else (each hand box swept from the pre-grasp is the hull of its corners at
+        both ends): sampling draws until it has candidates that pass, instead of ranking ones
+        the planner must refuse. In a bin or beside tall neighbours most top-down candidates
+        put the palm into a wall or a neighbour; sampling on finds the ones that fit."""
         points = self._obstacle_points(est)
         collision = self.motion.collision
         travel = self.cfg.approach_distance
@@ -174,10 +181,18 @@ class PickPlace:
 
         def passes(T: np.ndarray, width: float) -> bool:
             local = (points - T[:3, 3]) @ T[:3, :3]
-            return not any(
-                swept_box_hits(local, Box(box.name, box.pose, box.half + grow), _BACK,
-                               travel).any()
-                for box in collision.hand_in_grasp_frame(self.opening(width)))
+            hand = [Box(b.name, b.pose, b.half + grow)
+                    for b in collision.hand_in_grasp_frame(self.opening(width))]
+            if any(swept_box_hits(local, box, _BACK, travel).any() for box in hand):
+                return False
+            if scene is None:
+                return True
+            back = T[:3, :3] @ _BACK * travel
+            for box in hand:
+                corners = box_corners(T @ box.pose, box.half)
+                if scene.collide_hull(box.name, np.concatenate([corners, corners + back])):
+                    return False
+            return True
         return passes
 
     def rank(self, cands: list[grasping.GraspCandidate], est: pc.ObjectEstimate,
@@ -236,8 +251,11 @@ class PickPlace:
                 if aim is None:
                     raise PlanningError(why)
                 target = aim
-        cands, completed = self.candidates(est, rng)
+        cands, completed = self.candidates(est, rng, scene)
         if not cands:
+            if self.candidates(est, rng)[0]:
+                raise PlanningError("no grasp candidate whose open hand clears the "
+                                    "constraints and the other objects on the way in")
             raise PlanningError("no grasp candidate fits the gripper (object too wide or "
                                 "too flat)")
         ranked = self.rank(cands, est, completed, policy, rng)

@@ -15,7 +15,9 @@ pick-place of the same object, within the same planning step (the coordinator ch
 the actor found the action that can move it) - unless the goal itself is occupied by another
 object, which no action on this object can change: such an object is then withheld until the
 object the actor named as the occupant has been moved (the policy would otherwise choose it
-again after any other success, for another refused step). Planning cost is the paper's "number of
+again after any other success, for another refused step). An occupant the actor refuses for
+its own goal, for whatever reason, is moved aside to a free spot in the same step
+(``free_space``), so that the goals it blocks free up. Planning cost is the paper's "number of
 actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing
 (``refused`` counts them). The 2N limit counts planning steps: the policy's choices.
 """
@@ -263,9 +265,13 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             named = refusals.occupant(result.message)
             k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
             occupant = int(corr[k]) if k is not None and corr[k] >= 0 else None
-            # Its goal is taken and it stands on another's (a refusal named it): a cycle
-            # that moves to the goals never undo. It moves aside, in the same step.
-            spot = aside_spot(scene, goal, index) if me in waiting.values() else None
+        if not result.success and refusals.is_refusal(result.message) \
+                and me in waiting.values():
+            # It stands on another's goal (a refusal named it) and cannot reach its own:
+            # taken (a cycle that moves to the goals never undo), or out of the actor's
+            # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
+            # Either way the goals it blocks free up only if it moves aside, in this step.
+            spot = aside_spot(scene, goal, index)
             if spot is not None:
                 result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
                                      costs)
