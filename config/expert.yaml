@@ -13,6 +13,12 @@ planner:
   path_obstacles: constraints_and_objects   # constraints | constraints_and_objects
   path_lift: 0.003              # the swept prism starts this far above its support surface
   block_clearance: 0.005        # an object closer than this to another's goal occupies it
+  # The goal an occupant blocks: the other object at its goal position as the actors leave it
+  # (as_moved: its start orientation, and each quarter turn of it if it can be picked; the
+  # actors refuse a goal only if every such footprint meets a neighbour) or in the task's goal
+  # pose (task). Success is a position within tau, so the goal yaw is never reached; with
+  # "task", the first benchmark's expert met goals it had planned as free refused as occupied.
+  goal_orientation: as_moved    # as_moved | task
   buffer_grid: 0.02             # candidate buffer spots: a grid of this pitch per surface
   buffer_clearance: 0.01        # a buffer closer than this to a placement overlaps it
   buffer_max_distance: 0.0      # buffers at most this far from the base (0: anywhere; the

@@ -141,18 +141,18 @@ def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
     assert [o.success for o in result.outcomes] == [False, True, True]
 
 
-def test_an_occupied_goal_is_not_tried_with_the_other_action():
+def test_a_push_refused_for_an_occupied_goal_is_followed_by_a_pick_place():
     rng = np.random.default_rng(6)
     goal = Scene(_objects(rng, 2, 0.0))
-    # o0's goal is occupied (by o1, as the actor would say) until o1 has moved
+    # o0's unturned footprint does not fit its goal beside o1; set down turned, it does
     cell = RefusingCell(_away(goal), lambda d, done: (
-        "refused: goal occupied by another object: o1 (test double)"
-        if d.object_id == "o0" and not any(e.object_id == "o1" for e in done) else None))
+        "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if d.object_id == "o0" and d.action == "push" else None))
     result = run_episode(goal, cell, FirstMovable())
     assert result.success
-    # o0's push is refused for its goal: no pick-place of o0 follows; o1 moves, then o0
-    assert [(d.object_id, d.action) for d in result.decisions] == [
-        ("o0", "push"), ("o1", "pick_place"), ("o0", "push")]
+    assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
+        (0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place")]
+    assert result.refused == 1 and result.planning_cost == 3 + 3
 
 
 def test_an_object_refused_for_an_occupied_goal_waits_for_its_occupant():
@@ -166,8 +166,9 @@ def test_an_object_refused_for_an_occupied_goal_waits_for_its_occupant():
     assert result.success
     # o1's success does not bring o0 back before o2 has moved
     assert [(d.object_id, d.action) for d in result.decisions] == [
-        ("o0", "push"), ("o1", "pick_place"), ("o2", "push"), ("o0", "push")]
-    assert result.refused == 1
+        ("o0", "push"), ("o0", "pick_place"), ("o1", "pick_place"), ("o2", "push"),
+        ("o0", "push")]
+    assert result.refused == 2
 
 
 class MergingCell(DirectMoveCell):
@@ -232,14 +233,15 @@ def test_a_swap_is_undone_by_moving_an_occupant_aside():
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
-    # o0 is refused (o1 on its goal); o1 is refused (o0 on its goal) and, standing on o0's
-    # goal itself, goes aside in the same step; then o0 and o1 go to their goals
-    assert moves[0] == (0, "o0", "push") and moves[1][:2] == (1, "o1")
-    aside = result.decisions[2]
+    # o0 is refused, pushed and picked (o1 on its goal); o1 is refused (o0 on its goal)
+    # and, standing on o0's goal itself, goes aside in the same step; then o0 and o1 go to
+    # their goals
+    assert moves[:3] == [(0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place")]
+    aside = result.decisions[3]
     assert aside.step == 1 and aside.object_id == "o1"
     others = [np.array([0.45, 0.10]), np.array([0.45, -0.10]), np.array([0.65, 0.25])]
     assert min(np.linalg.norm(aside.target[:2] - z) for z in others) >= 0.12
-    assert result.steps == 4 and result.refused == 2
+    assert result.steps == 4 and result.refused == 3
 
 
 def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
@@ -268,8 +270,8 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
     # o0 waits for o1; o1's pick-place to its goal is refused and it goes aside in the same
     # step; then o0 and o1 reach their goals
-    assert moves == [(0, "o0", "push"), (1, "o1", "pick_place"), (1, "o1", "pick_place"),
-                     (2, "o0", "push"), (3, "o1", "pick_place")]
-    aside = result.decisions[2].target[:2]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place"),
+                     (1, "o1", "pick_place"), (2, "o0", "push"), (3, "o1", "pick_place")]
+    aside = result.decisions[3].target[:2]
     assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
-    assert result.refused == 2 and result.planning_cost == 3 + 1 + 3
+    assert result.refused == 3 and result.planning_cost == 3 + 1 + 3

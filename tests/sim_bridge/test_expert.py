@@ -358,3 +358,30 @@ def test_generation_resumes_by_skipping_finished_groups(tmp_path, capsys):
     err = capsys.readouterr().err
     assert '"pending": 0' in err and ds.group_path(tmp_path, 0).stat().st_mtime_ns == first
     assert len(ds.Dataset(tmp_path)) == 1
+
+
+def test_a_goal_is_taken_only_where_the_object_cannot_stand_there_as_the_actors_leave_it():
+    """The actors keep an object's start orientation (a push) or turn it by quarter turns (a
+    pick-place), never to the task's goal yaw: the occupancy test places it so."""
+    from sim_bridge import objects as ob
+
+    spec = ob.ObjectSpec("long_box", "box", (0.20, 0.04, 0.05), color=(0.8, 0.4, 0.3, 1.0),
+                         mass=0.2)
+    cube = ob.ObjectSpec("cube", "box", (0.04, 0.04, 0.05), color=(0.3, 0.4, 0.8, 1.0),
+                         mass=0.1)
+    z = ob.bottom_offset(spec)
+    along_x = (0.0, 0.0, 0.0, 1.0)
+    along_y = tuple(Rotation.from_euler("z", math.pi / 2).as_quat())
+    start = ea.placement(spec, (0.30, -0.20, z, *along_x), "table")
+    goal = ea.placement(spec, (0.50, 0.0, z, *along_y), "table")
+    # a cube just past the goal's end, were the box to arrive lying along x as it starts
+    occupant = ea.placement(cube, (0.50 + 0.10 + 0.021, 0.0, z, *along_x), "table")
+    clr = 0.005
+    assert not ea.occupies(occupant, goal, clr)  # the task's goal pose is free ...
+    pushed = ea.arrivals(spec, start, goal, turned=False)
+    assert len(pushed) == 1 and np.allclose(pushed[0].xy, goal.xy)
+    assert abs(pushed[0].bottom - goal.bottom) < 1e-9
+    assert ea.occupies(occupant, pushed[0], clr)  # ... but a push brings it along x
+    picked = ea.arrivals(spec, start, goal, turned=True)
+    assert len(picked) == 4
+    assert not all(ea.occupies(occupant, a, clr) for a in picked)  # a quarter turn fits

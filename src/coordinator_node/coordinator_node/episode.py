@@ -12,9 +12,10 @@ deterministic: it would repeat the same decision); objects are known across fram
 matched goal, since perception's ids are per frame. A push the actor refuses (its path is
 blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
 pick-place of the same object, within the same planning step (the coordinator chose the object;
-the actor found the action that can move it) - unless the goal itself is occupied by another
-object, which no action on this object can change: such an object is then withheld until the
-object the actor named as the occupant has been moved (the policy would otherwise choose it
+the actor found the action that can move it), also where the push found the goal occupied by
+another object (a pick-place may set the object down turned, and fit). An object whose goal
+the actor finds occupied for the action it tried last is withheld until the object the actor
+named as the occupant has been moved (the policy would otherwise choose it
 again after any other success, for another refused step). An occupant the actor refuses for
 its own goal, for whatever reason, is moved aside to a free spot in the same step
 (``free_space``), so that the goals it blocks free up. Planning cost is the paper's "number of
@@ -163,9 +164,9 @@ def infeasible_moves(scene: Scene, goal: Scene, corr: np.ndarray, max_grasp_widt
 def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
          log: tuple[list, list, Callable | None], costs) -> tuple[ActResult, float]:
     """Execute one choice: the actor sees what the policy cannot (a push path blocked by
-    another object or a wall), so a refused push is followed by a pick-place of the same
-    object, in the same step; an occupied goal is not tried with the other action. Returns
-    the last answer and the cost of what the arm did."""
+    another object or a wall, a goal its footprint does not fit unturned), so a refused push
+    is followed by a pick-place of the same object, in the same step. Returns the last
+    answer and the cost of what the arm did."""
     decisions, outcomes, on_decision = log
     cost = 0.0
     for action in (PUSH, PICK_PLACE) if chosen.action == PUSH else (PICK_PLACE,):
@@ -178,7 +179,7 @@ def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
         acted = result.success or not refusals.is_refusal(result.message)
         if acted:  # the arm moved: the action counts, whatever came of it
             cost += costs.push if action == PUSH else costs.pick_place
-        if acted or refusals.goal_occupied(result.message):
+        if acted:
             break
     return result, cost
 

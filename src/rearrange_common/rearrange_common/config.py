@@ -726,6 +726,7 @@ class ExpertPlanner:
     buffer_max_distance: float = bounded(0.0, 2.0)
     path_lift: float = bounded(0.0, 0.05)
     block_clearance: float = bounded(0.0, 0.1)
+    goal_orientation: str = bounded(choices=("as_moved", "task"))
     buffer_grid: float = bounded(0.005, 0.2)
     buffer_clearance: float = bounded(0.0, 0.1)
     buffer_candidates: int = bounded(1, 100000)

@@ -274,10 +274,16 @@ def build_problem(task: Task, geometry: ea.SceneGeometry | None = None,
     grasp = [geometry.graspable(o.spec, s) for o, s in zip(objs, starts, strict=True)]
     initial = tuple(GOAL if np.linalg.norm(np.subtract(o.start[:3], o.goal[:3])) <= task.tau
                     else START for o in objs)
+    # A goal is taken where the object cannot stand there as the actors would leave it (in
+    # every orientation they may: the push actor's and the pick-place actor's goal tests).
+    arrive = [ea.arrivals(o.spec, starts[k], goals[k], grasp[k])
+              if cfg.goal_orientation == "as_moved" else [goals[k]]
+              for k, o in enumerate(objs)]
     occ: list[dict[int, int]] = [{} for _ in range(n)]
     for j in range(n):
         occ[j][START] = sum(1 << k for k in range(n) if k != j and initial[k] != GOAL
-                            and ea.occupies(starts[j], goals[k], cfg.block_clearance))
+                            and all(ea.occupies(starts[j], a, cfg.block_clearance)
+                                    for a in arrive[k]))
     buffers: list[list[ea.Buffer]] = [[] for _ in range(n)]
     for j in range(n):
         if occ[j][START] and initial[j] == START:

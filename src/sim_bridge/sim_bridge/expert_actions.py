@@ -276,6 +276,22 @@ def graspable(spec: ob.ObjectSpec, pl: Placement, geometry: SceneGeometry) -> bo
     return ob.is_graspable(spec, pl.quat) and geometry.reachable(pl)
 
 
+def arrivals(spec: ob.ObjectSpec, start: Placement, goal: Placement, turned: bool
+             ) -> list[Placement]:
+    """Where an object stands once the actors have taken it to ``goal``: at the goal's x, y
+    on the goal's support with its start orientation (a push keeps it), and also turned by
+    each quarter turn about the vertical where ``turned`` (a pick-place sets it down so).
+    The task's goal orientation is not one of them: success is a position within tau, and
+    neither actor turns an object to a given yaw."""
+    q0 = Rotation.from_quat(start.quat)
+    z = goal.bottom + (start.z - start.bottom)
+    out = []
+    for k in range(4 if turned else 1):
+        q = (Rotation.from_euler("z", k * np.pi / 2.0) * q0).as_quat()
+        out.append(placement(spec, [goal.xy[0], goal.xy[1], z, *q], goal.surface))
+    return out
+
+
 def occupies(occupant: Placement, goal: Placement, clearance: float) -> bool:
     """Whether ``occupant`` stands on (or too close to) the ``goal`` placement (FCL)."""
     if np.linalg.norm(occupant.xy - goal.xy) > occupant.radius + goal.radius + clearance:
