@@ -25,6 +25,9 @@ train:
                               # constraints alike): the labels depend on relative heights only
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
+  stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as
+                              # perceived: perception's centroid of a bowl or a mug moves by up to
+                              # ~5 mm with the view, and episodes ended 3.4 cm off in truth, 2.x as seen
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);

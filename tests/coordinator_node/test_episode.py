@@ -275,3 +275,15 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     aside = result.decisions[3].target[:2]
     assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
     assert result.refused == 3 and result.planning_cost == 3 + 1 + 3
+
+
+def test_an_object_seen_just_inside_tau_is_still_placed():
+    # o0 is seen 2.8 cm from its goal: inside tau, but not by the loop's margin for
+    # perception's error; it is moved once more, o1 (on its goal) is left alone
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, -0.10, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, 0.128, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, -0.10, 0.02]), np.eye(10)[1])]
+    result = run_episode(goal, DirectMoveCell(start), FirstMovable())
+    assert result.success and result.steps == 1
+    assert [d.object_id for d in result.decisions] == ["o0"]

@@ -1,11 +1,12 @@
 """The closed loop of the paper's Algorithm 1, one implementation for the node and the benchmark.
 
 Segment the goal once; then, until every matched object is within tau of its goal (as
-perceived) or 2N steps have passed: observe, match current to goal objects, build the graph,
+perceived, with ``decision.stop_margin_m`` to spare for perception's error) or 2N steps
+have passed: observe, match current to goal objects, build the graph,
 decide (object = argmax p_o, push if p_a > 0.5), send the decision to the actor, re-observe.
 Where the observations come from and where decisions go is a ``Cell``: the in-process
 simulator for the benchmark, the ROS graph (perception topics, actor action) for the node.
-Objects already within tau are not offered to the policy: they never block another goal
+Objects already within that tolerance are not offered to the policy: they never block another goal
 (goals do not overlap), so moving them can only cost. An object whose action the actor
 refused or failed is not offered again until another action succeeds (the policy is
 deterministic: it would repeat the same decision); objects are known across frames by their
@@ -192,6 +193,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     """Rearrange until the perceived scene matches ``goal`` or the step budget runs out."""
     task_cfg = task_cfg or config.task()
     tau, costs = task_cfg.success.tau_m, task_cfg.costs
+    placed = tau - config.coordinator().decision.stop_margin_m  # as perceived
     start = time.monotonic()
     n = len(goal.objects)
     if n == 0:
@@ -228,14 +230,14 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         if len(scene.objects) != n and steps == 0:
             return finish(False, disagree, scene, corr)
         errors = perceived_errors(scene, goal, corr)
-        if len(scene.objects) == n and (errors < tau).all():
+        if len(scene.objects) == n and (errors < placed).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
                           f"{steps} steps", scene, corr)
         if steps >= limit:
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
-        movable = (errors >= tau) & (corr >= 0)
+        movable = (errors >= placed) & (corr >= 0)
         if not movable.any():
             return finish(False, disagree, scene, corr)
         free = movable & ~np.isin(corr, list(waiting))

@@ -818,6 +818,7 @@ class CoordinatorTrain:
 @dataclass(frozen=True)
 class CoordinatorDecision:
     push_threshold: float = bounded(0.0, 1.0)
+    stop_margin_m: float = bounded(0.0, 0.02)
 
 
 @dataclass(frozen=True)
