@@ -391,3 +391,22 @@ def test_benchmark_reads_task_files_one_trial_per_task(tmp_path):
     assert Task.from_dict(items[1][3]).objects[0].goal == tasks[1].objects[0].goal
     args.trials = 1
     assert len(benchmark._task_items(args, parser)) == 1
+
+
+def test_a_resumed_benchmark_names_the_commits_its_episodes_ran_at(tmp_path):
+    import json
+
+    from coordinator_node import benchmark
+
+    # an episode log from an earlier, stopped run: nothing left to run, the report is made
+    # from it and names the commit the episode ran at, not today's checkout
+    rec = {"scene": "tabletop-5", "method": "expert", "trial": 0, "seed": 0, "success": True,
+           "perceived_success": True, "message": "", "steps": 6, "planning_cost": 14.0,
+           "errors": {}, "decisions": [], "actions": [], "decision_ms_median": 1.0,
+           "wall_s": 50.0, "sim_s": 20.0, "refused": 0, "commit": "abc1234"}
+    out = tmp_path / "r.json"
+    out.with_suffix(".episodes.jsonl").write_text(json.dumps(rec) + "\n")
+    report = benchmark.main(["--scenes", "tabletop-5", "--methods", "expert", "--trials", "1",
+                             "--workers", "1", "--json", str(out)])
+    assert report["commit"] == "abc1234"
+    assert report["results"][0]["trials"] == 1

@@ -303,21 +303,26 @@ def main(argv: list[str] | None = None) -> dict:
     jobs = [(s, m, i, seed, task) for s, i, seed, task in items for m in methods
             if (s, m, i, seed) not in have]
     t0 = time.monotonic()
+    commit = git_commit()  # the code the workers load now (a commit made mid-run is not it)
     if jobs:
         with log.open("a") as sink, mp.get_context("spawn").Pool(
                 args.workers, initializer=_setup_worker, initargs=(args.renderer,)) as pool:
             for rec in tqdm(pool.imap_unordered(_episode, jobs), total=len(jobs),
                             desc="episodes"):
+                rec["commit"] = commit
                 sink.write(json.dumps(rec) + "\n")
                 sink.flush()
                 done.append(rec)
     wanted = {(s, i, seed) for s, i, seed, _ in items}
-    rows = summarise([r for r in done if (r["scene"], r["trial"], r["seed"]) in wanted
-                      and r["method"] in methods])
+    used = [r for r in done if (r["scene"], r["trial"], r["seed"]) in wanted
+            and r["method"] in methods]
+    rows = summarise(used)
+    # a resumed run's episodes may come from several commits: all of them are named
+    commits = sorted({r.get("commit", "unknown") for r in used}) or [commit]
     trials = args.trials if args.trials is not None or args.tasks else PAPER_TRIALS
     report = {"scenes": scenes, "methods": methods, "trials": trials,
               "tasks": None if args.tasks is None else str(args.tasks), "seed": args.seed,
-              "workers": args.workers, "commit": git_commit(),
+              "workers": args.workers, "commit": ",".join(commits),
               "command": "python -m coordinator_node.benchmark " + " ".join(
                   sys.argv[1:] if argv is None else argv),
               "wall_s_this_run": round(time.monotonic() - t0, 1), "results": rows}
