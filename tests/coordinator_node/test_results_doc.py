@@ -89,3 +89,13 @@ def test_refusals_are_counted_by_reason():
         ("pick_place", "no reachable collision-free grasp among the N best", 1)]
     page = results_doc.document({"results": _rows()}, "cmd", "abc", records=records)
     assert "the arm made 2 actions and the actor refused 3 decisions" in page
+
+
+def test_objects_placed_counts_every_episodes_objects_within_tau():
+    records = [{"scene": "shelf", "method": "hetgnn", "errors": {"a": 0.01, "b": 0.2}},
+               {"scene": "shelf", "method": "hetgnn", "errors": {"a": 0.029, "b": 0.031}},
+               {"scene": "tabletop-5", "method": "expert", "errors": {"a": 0.0}},
+               {"scene": "shelf", "method": "expert", "message": "error: crashed"}]
+    scenes, methods, placed = results_doc.objects_placed(records)
+    assert scenes == ["tabletop-5", "shelf"] and methods == ["hetgnn", "expert"]
+    assert placed == {("shelf", "hetgnn"): (2, 4), ("tabletop-5", "expert"): (1, 1)}

@@ -22,7 +22,7 @@ from coordinator_node.benchmark import (
     git_commit,
     summarise,
 )
-from rearrange_common import refusals
+from rearrange_common import config, refusals
 
 # The paper's simulated results (Sec. V-A, Tables I-IV, 51 trials each): success rate (%)
 # and planning cost (# actions) per scene, in METHODS order. It has no simulated "novel".
@@ -132,6 +132,24 @@ def refusal_reasons(records: list[dict], top: int = 12) -> list[tuple[str, str, 
     return [(a, r, n) for (a, r), n in counts.most_common(top)]
 
 
+def objects_placed(records: list[dict]) -> tuple[list[str], list[str], dict]:
+    """(scenes, methods, {(scene, method): (objects within tau at the end, objects)}) summed
+    over the episodes (ground truth): how far failed episodes got, which a success rate of
+    few trials does not show."""
+    tau = config.task().success.tau_m
+    placed: dict[tuple[str, str], list[int]] = {}
+    for rec in records:
+        errors = rec.get("errors") or {}
+        if not errors:
+            continue
+        cell = placed.setdefault((rec["scene"], rec["method"]), [0, 0])
+        cell[0] += sum(e < tau for e in errors.values())
+        cell[1] += len(errors)
+    scenes = _scene_order(s for s, _ in placed)
+    methods = _method_order(m for _, m in placed)
+    return scenes, methods, {k: (v[0], v[1]) for k, v in placed.items()}
+
+
 def document(report: dict, command: str, commit: str, notes: str = "",
              source: str = "", records: list[dict] | None = None) -> str:
     rows = report["results"]
@@ -174,6 +192,16 @@ def document(report: dict, command: str, commit: str, notes: str = "",
                      f"{'' if ok_cost is None else f'{ok_cost:.2f}'} | {r['steps']:.1f} | "
                      f"{r.get('refused', 0):.1f} | "
                      f"{r['decision_ms_median']:.1f} | {r['wall_s_mean']:.1f} |")
+    scenes, methods, placed = objects_placed(records or [])
+    if placed:
+        lines += ["", "### Objects within tau at the end", "",
+                  "Objects within 3 cm of their goals when the episodes ended (ground truth), "
+                  "of all objects, failed episodes included:", "",
+                  "| | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
+        for sc in scenes:
+            cells = [f"{placed[(sc, m)][0]}/{placed[(sc, m)][1]}" if (sc, m) in placed else ""
+                     for m in methods]
+            lines.append(f"| {sc} | " + " | ".join(cells) + " |")
     reasons = refusal_reasons(records or [])
     if reasons:
         actions = [a for rec in records for a in rec.get("actions", [])]
