@@ -15,6 +15,7 @@ from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
+from tests.actor_node.filter_agreement import agreement
 
 
 def _dense_box(centre, size, yaw=0.0, step=0.004) -> np.ndarray:
@@ -159,7 +160,6 @@ def test_sampling_keeps_candidates_whose_hand_misses_the_neighbours_too():
     axis: most candidates put it into the neighbour) it lets few through that the check
     refuses (the links above the hand are not swept) and loses few that it accepts."""
     from actor_node import grasping
-    from actor_node.motion import translate
 
     box = _dense_box((0.45, 0.05), (0.05, 0.05, 0.08))
     neighbour = _dense_box((0.45, 0.05 + 0.025 + 0.025 + 0.03), (0.06, 0.06, 0.20))
@@ -170,21 +170,8 @@ def test_sampling_keeps_candidates_whose_hand_misses_the_neighbours_too():
     rng = np.random.default_rng(0)
     unfiltered = grasping.sample_candidates(est, completed, rng, n=60, settings=pick.cfg,
                                             keep=pick._hand_passes(est))
-    passes, m = pick._hand_passes(est, arm), pick.motion
-    checked, rejected, let_through, lost = 0, 0, 0, 0
-    for cand in unfiltered:
-        try:
-            q = m.ik(cand.pose, pick.observe_q, rng, "grasp")
-            way_in = [m.ik(translate(cand.pose, -s * cand.approach), q, rng, "approach")
-                      for s in np.linspace(pick.cfg.approach_distance, 0.0, 11)]
-        except PlanningError:
-            continue
-        hit = m.collision.path_collision(arm, way_in, pick.opening(cand.width))
-        ok = passes(cand.pose, cand.width)
-        checked += 1
-        rejected += hit is not None
-        let_through += ok and hit is not None
-        lost += not ok and hit is None
+    checked, rejected, let_through, lost = agreement(pick, unfiltered,
+                                                     pick._hand_passes(est, arm), arm, rng)
     assert checked >= 30 and rejected >= 5, (checked, rejected)  # the case is real
     assert let_through <= 0.1 * checked and lost <= 0.15 * checked, (let_through, lost, checked)
 

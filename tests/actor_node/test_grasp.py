@@ -13,15 +13,14 @@ from actor_node import grasping
 from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor, model_path
-from actor_node.motion import translate
 from actor_node.pick_place import PickPlace
 from actor_node.robot import Robot, SimRobot
 from actor_node.sim_observe import SimObserver
-from actor_node.trajectories import PlanningError
 from rearrange_common import config
 from sim_bridge import objects as ob
 from sim_bridge import scenes
 from sim_bridge.world import SimWorld
+from tests.actor_node.filter_agreement import agreement
 
 
 @pytest.fixture(scope="module")
@@ -128,21 +127,9 @@ def test_sampling_keeps_only_candidates_whose_hand_misses_the_object(world, gsp)
         completed = pc.complete(est, pick.cfg.completion)
         rng = np.random.default_rng(0)
         unfiltered = grasping.sample_candidates(est, completed, rng, n=60, settings=pick.cfg)
-        passes, obstacle, m = pick._hand_passes(est), pick._obstacle(est), pick.motion
-        checked, rejected, let_through, lost = 0, 0, 0, 0
-        for cand in unfiltered:
-            try:
-                q = m.ik(cand.pose, pick.observe_q, rng, "grasp")
-                way_in = [m.ik(translate(cand.pose, -s * cand.approach), q, rng, "approach")
-                          for s in np.linspace(pick.cfg.approach_distance, 0.0, 11)]
-            except PlanningError:
-                continue  # out of reach: the filter has nothing to agree with
-            fcl_hit = m.collision.path_collision(obstacle, way_in, pick.opening(cand.width))
-            ok = passes(cand.pose, cand.width)
-            checked += 1
-            rejected += fcl_hit is not None
-            let_through += ok and fcl_hit is not None
-            lost += not ok and fcl_hit is None
+        passes = pick._hand_passes(est)
+        checked, rejected, let_through, lost = agreement(pick, unfiltered, passes,
+                                                         pick._obstacle(est), rng)
         assert checked >= 30 and rejected >= 5, (checked, rejected)  # the case is real
         assert let_through == 0 and lost <= 0.15 * checked, (let_through, lost, checked)
         kept = grasping.sample_candidates(est, completed, np.random.default_rng(1), n=30,

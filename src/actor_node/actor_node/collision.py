@@ -497,14 +497,8 @@ class ConstraintScene:
         faces = [n, *range(n - 1, -1, -1), n, *range(n, 2 * n)]
         for k in range(n):
             faces += [4, k, (k + 1) % n, n + (k + 1) % n, n + k]
-        geom = fcl.Convex(verts, n + 2, np.asarray(faces, dtype=np.int32))
-        obj = fcl.CollisionObject(geom, fcl.Transform())
-        data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
-                                                              enable_contact=True))
-        self.manager.collide(obj, data, fcl.defaultCollisionCallback)
-        if not data.result.is_collision:
-            return None
-        return self._describe(data, {id(geom): name})
+        return self._collide_convex(name, fcl.Convex(verts, n + 2,
+                                                     np.asarray(faces, dtype=np.int32)))
 
     def collide_hull(self, name: str, vertices: np.ndarray) -> str | None:
         """'<name> hits <constraint>' if the convex hull of ``vertices`` (N, 3) overlaps a
@@ -520,7 +514,11 @@ class ConstraintScene:
         except (QhullError, ValueError):
             return None  # a flat or degenerate set encloses nothing
         faces = np.column_stack([np.full(len(hull.simplices), 3), _outward(verts, hull)])
-        geom = fcl.Convex(verts, len(faces), faces.ravel().astype(np.int32))
+        return self._collide_convex(name, fcl.Convex(verts, len(faces),
+                                                     faces.ravel().astype(np.int32)))
+
+    def _collide_convex(self, name: str, geom: fcl.Convex) -> str | None:
+        """'<name> hits <constraint>' if ``geom`` (in the base frame) overlaps a constraint."""
         obj = fcl.CollisionObject(geom, fcl.Transform())
         data = fcl.CollisionData(request=fcl.CollisionRequest(num_max_contacts=1,
                                                               enable_contact=True))
