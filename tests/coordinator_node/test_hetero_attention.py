@@ -8,6 +8,7 @@ import torch
 from torch_geometric.loader import DataLoader
 
 from coordinator_node.graph import GraphInputs, build_graph
+from coordinator_node.hetgnn_inference import numpy_forward
 from coordinator_node.models import HetGNN, make_model
 
 
@@ -69,3 +70,43 @@ def test_other_convolutions_use_heteroconv(conv):
     cfg = config.coordinator()
     cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, conv=conv))
     assert not make_model("hetgnn", cfg).fused
+
+
+def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights():
+    torch.manual_seed(2)
+    model = make_model("hetgnn").eval()
+    graphs = _graphs(np.random.default_rng(2))
+    with torch.no_grad():
+        for conv in model.convs:
+            for c in conv.convs.values():
+                c.att.normal_(0, 1.0)
+        model.norm.obj_mean.normal_(0, 1.0)  # the standardisation folded into the embedding
+        model.norm.obj_std.uniform_(0.5, 2.0)
+        model.norm.con_mean.normal_(0, 1.0)
+        for step in range(2):
+            if step:  # a weight update (or a load) must reach the cached numpy copy
+                model.object_head[3].bias.add_(1.0)
+                model.convs[1].convs[("current", "near", "current")].att.mul_(-1.0)
+            for data in graphs:
+                model.fused = False
+                po_r, pa_r = model(data)
+                model.fused = True
+                po_n, pa_n = numpy_forward(model, data)
+                assert np.allclose(po_n, po_r.numpy(), atol=1e-4)
+                assert np.allclose(pa_n, pa_r.numpy(), atol=1e-4)
+
+
+def test_dead_weights_are_zeroed_without_changing_the_decision():
+    from coordinator_node.models import zero_dead_weights
+
+    torch.manual_seed(3)
+    model = make_model("hetgnn").eval()
+    data = _graphs(np.random.default_rng(3))[0]
+    with torch.no_grad():
+        lin = model.convs[0].convs[("current", "near", "current")].lin_l
+        lin.weight[:, ::2] = 1e-35  # what weight decay leaves of weights no gradient reaches
+        before = numpy_forward(model, data)
+        assert zero_dead_weights(model) == lin.weight[:, ::2].numel()
+        assert (lin.weight[:, ::2] == 0).all() and (lin.weight[:, 1::2] != 0).all()
+        after = numpy_forward(model, data)
+    assert all(np.allclose(a, b, atol=1e-6) for a, b in zip(before, after, strict=True))

@@ -9,8 +9,15 @@ parameters with a handful of tensor operations over all edge types at once:
     e_ij = att^r . LeakyReLU(x_l + x_r),  alpha = softmax over the edges into i of type r
     out_d[i] = sum over r into d of ( sum_j alpha_ij x_l[j] + bias^r )
 
-with the self loops GATv2Conv adds where source and destination types match. The HeteroConv
-module stays the owner of the weights (the saved state dict is PyG's), and
+with the self loops GATv2Conv adds where source and destination types match. Every
+projection of every node type lands in one table (one matmul per node type); each edge reads
+its source's W_l row and its destination's W_r row of that table, and the W_r row, unique
+to a relation and a destination node, is also the softmax group. The per-relation biases
+of a destination type are summed once. The index arithmetic depends only on the graph, so it
+is done once per graph in numpy (``plan_relations``), which is an order of magnitude cheaper
+than the same work in small torch operations.
+
+The HeteroConv module stays the owner of the weights (the saved state dict is PyG's), and
 ``tests/coordinator_node`` checks this pass against HeteroConv's own forward.
 """
 
@@ -18,11 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 from torch.nn import functional
 from torch_geometric.nn import GATv2Conv, HeteroConv
-from torch_geometric.utils import scatter, softmax
 
 EdgeType = tuple[str, str, str]
 
@@ -34,29 +41,50 @@ def supports_fusion(conv: HeteroConv) -> bool:
                for c in conv.convs.values())
 
 
-def _stacked_weights(conv: HeteroConv, mods: list, wanted: dict[str, list[tuple[int, str]]]
-                     ) -> dict[str, tuple[Tensor, Tensor]]:
-    """Per node type, its projections' weights and biases stacked for one matmul. Stacking
-    costs as much as the matmul on a small graph, so in inference (no gradients, eval mode)
-    the stack is kept, keyed by the weights' versions (an update or a load rebuilds it; the
-    weight tensors themselves are listed once, as reaching them through the modules costs
-    more than the stack)."""
-    def build() -> dict[str, tuple[Tensor, Tensor]]:
-        out = {}
-        for node_type, uses in wanted.items():
+def projection_layout(edge_types: list[EdgeType]) -> dict[str, list[tuple[int, str]]]:
+    """Per node type (in first-use order), the projections it takes part in: (relation, "l")
+    as a source (W_l), (relation, "r") as a destination (W_r)."""
+    wanted: dict[str, list[tuple[int, str]]] = {}
+    for r, (src, _, dst) in enumerate(edge_types):
+        wanted.setdefault(src, []).append((r, "l"))
+        wanted.setdefault(dst, []).append((r, "r"))
+    return wanted
+
+
+@dataclass(frozen=True)
+class FusedWeights:
+    """The layer's parameters arranged for the fused pass."""
+
+    stacked: dict[str, tuple[Tensor, Tensor]]  # per node type: its projections' W and b
+    att: Tensor  # (R, H, C) attention vectors
+    bias: dict[str, Tensor]  # per destination type: the sum of its relations' output biases
+
+
+def _fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
+    """The arranged parameters. Arranging costs as much as the matmuls on a small graph, so
+    in inference (no gradients, eval mode) it is kept, keyed by the weights' versions (an
+    update or a load rebuilds it; the parameter tensors themselves are listed once, as
+    reaching them through the modules costs more than the arrangement)."""
+    mods = [conv.convs[et] for et in edge_types]
+
+    def build() -> FusedWeights:
+        stacked = {}
+        for node_type, uses in projection_layout(edge_types).items():
             lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
-            out[node_type] = (torch.cat([lin.weight for lin in lins]),
-                              torch.cat([lin.bias for lin in lins]))
-        return out
+            stacked[node_type] = (torch.cat([lin.weight for lin in lins]),
+                                  torch.cat([lin.bias for lin in lins]))
+        bias: dict[str, Tensor] = {}
+        for m, (_, _, dst) in zip(mods, edge_types, strict=True):
+            bias[dst] = bias[dst] + m.bias if dst in bias else m.bias
+        return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias)
 
     if conv.training or torch.is_grad_enabled():
         return build()
     cache = conv.__dict__.setdefault("_fused_weights", {})
-    layout = tuple((t, tuple(u)) for t, u in wanted.items())
+    layout = tuple(edge_types)
     params = cache.get(("params", layout))
     if params is None:
-        params = [p for m in mods for p in (m.lin_l.weight, m.lin_l.bias, m.lin_r.weight,
-                                            m.lin_r.bias)]
+        params = [p for m in mods for p in m.parameters()]
         cache[("params", layout)] = params
     key = (layout, tuple(p._version for p in params))
     if key not in cache:
@@ -68,47 +96,84 @@ def _stacked_weights(conv: HeteroConv, mods: list, wanted: dict[str, list[tuple[
 
 @dataclass(frozen=True)
 class RelationPlan:
-    """Where each edge and each projected row of the stacked relations goes: the part of a
-    layer that depends only on the graph (the edges and the node counts), so the layers that
-    share their edge types share it (``plan_relations``)."""
+    """Where each edge reads and writes in the fused pass: the part of a layer that depends
+    only on the graph (the edges and the node counts), so the layers that share their edge
+    types share it (``plan_relations``). Rows index the projection table, the node types'
+    projections stacked in ``projection_layout`` order, each node's projections adjacent."""
 
-    j: Tensor  # per edge (self loops included): its row in the stacked source projections
-    i: Tensor  # ... its row in the stacked destination projections
+    src_row: Tensor  # per edge (self loops included): its source's W_l row
+    dst_row: Tensor  # ... its destination's W_r row (also its softmax group)
     rel: Tensor  # ... its relation
-    row_rel: Tensor  # per destination row: its relation
-    row_node: Tensor  # ... its node among all destination types' nodes
+    dst_node: Tensor  # ... its destination among all destination types' nodes
+    rows: int  # rows of the projection table
     node_offset: dict[str, int]  # first node of each destination type
     total: int  # destination nodes over all destination types
-    rows_r: int  # rows of the stacked destination projections
+
+
+@dataclass(frozen=True)
+class RelationArrays:
+    """``RelationPlan``'s index arrays in numpy, before they become tensors."""
+
+    src_row: np.ndarray
+    dst_row: np.ndarray
+    rel: np.ndarray
+    dst_node: np.ndarray
+    rows: int
+    node_offset: dict[str, int]
+    total: int
+
+
+def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: dict[str, int],
+                    edge_index: dict[EdgeType, np.ndarray]) -> RelationArrays:
+    """Each edge's rows in the projection table and its destination node, for ``edge_types``
+    on a graph with ``sizes`` nodes per type; ``self_loops[r]``: relation r gets GATv2Conv's
+    self loops (existing ones dropped, one per node added)."""
+    layout = projection_layout(edge_types)
+    base, slot, rows = {}, {}, 0
+    for node_type, uses in layout.items():
+        base[node_type] = rows
+        rows += sizes[node_type] * len(uses)
+        for k, use in enumerate(uses):
+            slot[use] = (node_type, k, len(uses))
+    dst_types = list(dict.fromkeys(et[2] for et in edge_types))
+    node_offset, total = {}, 0
+    for t in dst_types:
+        node_offset[t], total = total, total + sizes[t]
+
+    src_rows, dst_rows, rels, dst_nodes = [], [], [], []
+    for r, et in enumerate(edge_types):
+        src, _, dst = et
+        ei = edge_index[et]
+        if self_loops[r]:
+            loops = np.arange(min(sizes[src], sizes[dst]))
+            ei = np.concatenate([ei[:, ei[0] != ei[1]], np.stack([loops, loops])], axis=1)
+        for (node_type, k, width), nodes, out in ((slot[(r, "l")], ei[0], src_rows),
+                                                  (slot[(r, "r")], ei[1], dst_rows)):
+            out.append(nodes * width + (base[node_type] + k))
+        rels.append(np.full(ei.shape[1], r))
+        dst_nodes.append(ei[1] + node_offset[dst])
+
+    def cat(parts: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(parts).astype(np.int64)
+
+    return RelationArrays(cat(src_rows), cat(dst_rows), cat(rels), cat(dst_nodes), rows,
+                          node_offset, total)
+
+
+def self_loop_flags(conv: HeteroConv, edge_types: list[EdgeType]) -> list[bool]:
+    """Which relations GATv2Conv gives self loops: source and destination types match."""
+    return [et[0] == et[2] and conv.convs[et].add_self_loops for et in edge_types]
 
 
 def plan_relations(conv: HeteroConv, edge_types: list[EdgeType], sizes: dict[str, int],
                    edge_index: dict[EdgeType, Tensor]) -> RelationPlan:
     """The RelationPlan of ``edge_types`` on a graph with ``sizes`` nodes per type, with the
     self loops GATv2Conv adds where source and destination types match."""
-    src_idx, dst_idx, rel_idx, row_node, row_rel = [], [], [], [], []
-    dst_types = list(dict.fromkeys(et[2] for et in edge_types))
-    node_offset, total = {}, 0
-    for t in dst_types:
-        node_offset[t], total = total, total + sizes[t]
-    off_l = off_r = 0
-    for r, et in enumerate(edge_types):
-        src, _, dst = et
-        n_src, n_dst = sizes[src], sizes[dst]
-        ei = edge_index[et]
-        if src == dst and conv.convs[et].add_self_loops:
-            loops = torch.arange(min(n_src, n_dst), device=ei.device)
-            keep = ei[0] != ei[1]
-            ei = torch.cat([ei[:, keep], torch.stack([loops, loops])], dim=1)
-        src_idx.append(ei[0] + off_l)
-        dst_idx.append(ei[1] + off_r)
-        rel_idx.append(torch.full((ei.size(1),), r, dtype=torch.long, device=ei.device))
-        row_node.append(torch.arange(n_dst, device=ei.device) + node_offset[dst])
-        row_rel.append(torch.full((n_dst,), r, dtype=torch.long, device=ei.device))
-        off_l += n_src
-        off_r += n_dst
-    return RelationPlan(torch.cat(src_idx), torch.cat(dst_idx), torch.cat(rel_idx),
-                        torch.cat(row_rel), torch.cat(row_node), node_offset, total, off_r)
+    a = relation_arrays(edge_types, self_loop_flags(conv, edge_types), sizes,
+                        {et: edge_index[et].numpy() for et in edge_types})
+    return RelationPlan(torch.from_numpy(a.src_row), torch.from_numpy(a.dst_row),
+                        torch.from_numpy(a.rel), torch.from_numpy(a.dst_node), a.rows,
+                        a.node_offset, a.total)
 
 
 def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
@@ -116,39 +181,27 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
                        ) -> dict[str, Tensor]:
     """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs.
     ``plan``: ``plan_relations`` of this graph and these edge types, if already made."""
-    mods = [conv.convs[et] for et in edge_types]
     if plan is None:
         plan = plan_relations(conv, edge_types, {t: v.size(0) for t, v in x.items()},
                               edge_index)
-    heads, chans = mods[0].heads, mods[0].out_channels
-    width = heads * chans
-    # One matmul per node type for every projection it takes part in (as source: W_l,
-    # as destination: W_r), then each relation's slice of it.
-    wanted: dict[str, list[tuple[int, str]]] = {}
-    for r, (src, _, dst) in enumerate(edge_types):
-        wanted.setdefault(src, []).append((r, "l"))
-        wanted.setdefault(dst, []).append((r, "r"))
-    proj: dict[tuple[int, str], Tensor] = {}
-    stacked = _stacked_weights(conv, mods, wanted)
-    for node_type, uses in wanted.items():
-        weight, bias = stacked[node_type]
-        y = functional.linear(x[node_type], weight, bias)
-        for k, key in enumerate(uses):
-            proj[key] = y[:, k * width:(k + 1) * width]
-    # Stack the relations: rows of XL are (relation, source node), rows of XR are
-    # (relation, destination node), so one softmax over XR rows is per relation and node.
-    XL = torch.cat([proj[(r, "l")] for r in range(len(edge_types))]).view(-1, heads, chans)
-    XR = torch.cat([proj[(r, "r")] for r in range(len(edge_types))]).view(-1, heads, chans)
-    j, i, rel = plan.j, plan.i, plan.rel
-    att = torch.cat([m.att for m in mods])  # (R, H, C)
-    slope = mods[0].negative_slope
-    e = (functional.leaky_relu(XL[j] + XR[i], slope) * att[rel]).sum(dim=-1)
-    alpha = softmax(e, i, num_nodes=XR.size(0))
-    if conv.training and mods[0].dropout > 0.0:
-        alpha = functional.dropout(alpha, p=mods[0].dropout, training=True)
-    rows = scatter(XL[j] * alpha.unsqueeze(-1), i, dim=0, dim_size=XR.size(0), reduce="sum")
-    bias = torch.stack([m.bias for m in mods])  # (R, H*C)
-    rows = rows.reshape(-1, width) + bias[plan.row_rel]
-    nodes = scatter(rows, plan.row_node, dim=0, dim_size=plan.total, reduce="sum")
+    first = conv.convs[edge_types[0]]
+    heads, chans = first.heads, first.out_channels
+    weights = _fused_weights(conv, edge_types)
+    table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
+                       for t, (w, b) in weights.stacked.items()])
+    x_src = table[plan.src_row]
+    e = (functional.leaky_relu(x_src + table[plan.dst_row], first.negative_slope)
+         * weights.att[plan.rel]).sum(dim=-1)
+    # softmax over the edges of each (relation, destination node) group
+    group = plan.dst_row.unsqueeze(-1).expand_as(e)
+    peak = e.new_full((plan.rows, heads), -torch.inf).scatter_reduce(
+        0, group, e, reduce="amax", include_self=True)
+    w = (e - peak[plan.dst_row]).exp()
+    alpha = w / (e.new_zeros((plan.rows, heads)).index_add(0, plan.dst_row, w)
+                 [plan.dst_row] + 1e-16)
+    if conv.training and first.dropout > 0.0:
+        alpha = functional.dropout(alpha, p=first.dropout, training=True)
+    nodes = table.new_zeros((plan.total, heads, chans)).index_add(
+        0, plan.dst_node, x_src * alpha.unsqueeze(-1)).view(plan.total, heads * chans)
     off = plan.node_offset
-    return {t: nodes[off[t]:off[t] + x[t].size(0)] for t in off}
+    return {t: nodes[off[t]:off[t] + x[t].size(0)] + weights.bias[t] for t in off}

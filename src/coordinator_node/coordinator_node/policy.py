@@ -10,7 +10,7 @@ import torch
 
 from coordinator_node.episode import Scene
 from coordinator_node.graph import CURRENT, GraphInputs, build_graph
-from coordinator_node.models import decide, make_model
+from coordinator_node.models import decide, make_model, zero_dead_weights
 from rearrange_common import config
 
 PACKAGE = "coordinator_node"
@@ -66,6 +66,7 @@ class LearnedPolicy:
                                     f"`train_coordinator --arch {arch}`")
         state = torch.load(path, map_location="cpu", weights_only=True)
         self.model.load_state_dict(state["model"] if "model" in state else state)
+        zero_dead_weights(self.model)
         self.model.eval()
         card = path.with_suffix(".json")
         self.card = json.loads(card.read_text()) if card.is_file() else {}

@@ -24,7 +24,7 @@ from coordinator_node.graph_data import (
     load_graphs,
     split_by_group,
 )
-from coordinator_node.models import ARCHS, make_model
+from coordinator_node.models import ARCHS, make_model, zero_dead_weights
 from coordinator_node.policy import SOURCE_MODELS, models_dir
 from coordinator_node.training import evaluate, train
 from rearrange_common import config
@@ -72,6 +72,7 @@ def main(argv: list[str] | None = None) -> dict:
         model = make_model(arch, cfg)
         t0 = time.monotonic()
         result = train(model, arch, train_g, val_g, cfg)
+        zero_dead_weights(model)
         val = evaluate(model, arch, val_g, cfg)
         torch.save({"model": model.state_dict(), "arch": arch}, out)
         card = {

@@ -1,0 +1,181 @@
+"""The HetGNN's forward pass in numpy, for decisions: the same function, a third of the cost.
+
+A decision runs the network on one graph of a few dozen nodes. There, every torch operation
+costs 8-20 us of dispatch on this CPU whatever its size, and the ~150 operations of a forward
+pass (even fused, ``hetero_attention``) took 4-6 ms against the issue's 5 ms budget. The
+same arithmetic in numpy costs 1-3 us an operation. This module reads the trained torch
+model's parameters once (re-read when they change) and evaluates exactly its function:
+
+- the input standardisation folded into each node type's embedding (W / std, b - W mean / std);
+- per layer, the fused GATv2 pass of ``hetero_attention`` (one projection table, per-edge
+  attention, a softmax per relation and destination node), with the edges sorted by
+  destination so that the softmax and the sums are segment reductions (``np.*.reduceat``);
+- the two heads side by side as one two-output MLP.
+
+Training, batched evaluation and the equivalence tests use torch; ``decide`` uses this, and
+``tests/coordinator_node/test_hetero_attention.py`` checks it against PyG's HeteroConv.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, NODE_TYPES
+from coordinator_node.hetero_attention import (
+    EdgeType,
+    projection_layout,
+    relation_arrays,
+    self_loop_flags,
+)
+
+if TYPE_CHECKING:
+    from torch_geometric.data import HeteroData
+
+    from coordinator_node.models import HetGNN
+
+
+def _np(t) -> np.ndarray:
+    return t.detach().cpu().numpy().astype(np.float32)
+
+
+def _elu(v: np.ndarray) -> np.ndarray:
+    return np.where(v > 0, v, np.expm1(np.minimum(v, 0.0)))
+
+
+@dataclass(frozen=True)
+class _Layer:
+    edge_types: list[EdgeType]
+    self_loops: list[bool]
+    stacked: dict[str, tuple[np.ndarray, np.ndarray]]  # per node type: (in, k*H*C) W^T, b
+    att: np.ndarray  # (R, H, C)
+    bias: dict[str, np.ndarray]  # per destination type: its relations' output biases summed
+    heads: int
+    chans: int
+    slope: float
+
+
+@dataclass(frozen=True)
+class _SortedPlan:
+    """``relation_arrays`` with the edges sorted by destination node, then softmax group."""
+
+    src_row: np.ndarray
+    dst_row: np.ndarray
+    rel: np.ndarray
+    group_starts: np.ndarray
+    group_sizes: np.ndarray
+    node_starts: np.ndarray
+    nodes_with_edges: np.ndarray
+    rows: int
+    node_offset: dict[str, int]
+    total: int
+
+
+def _starts(sorted_keys: np.ndarray) -> np.ndarray:
+    """Where each run of equal values begins in a sorted array."""
+    change = np.empty(len(sorted_keys), dtype=bool)
+    change[:1] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=change[1:])
+    return np.flatnonzero(change)
+
+
+def _sorted_plan(layer: _Layer, sizes: dict[str, int],
+                 edges: dict[EdgeType, np.ndarray]) -> _SortedPlan:
+    a = relation_arrays(layer.edge_types, layer.self_loops, sizes, edges)
+    order = np.lexsort((a.dst_row, a.dst_node))
+    dst_row, dst_node = a.dst_row[order], a.dst_node[order]
+    group_starts, node_starts = _starts(dst_row), _starts(dst_node)
+    group_sizes = np.diff(group_starts, append=len(order))
+    return _SortedPlan(a.src_row[order], dst_row, a.rel[order], group_starts, group_sizes,
+                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total)
+
+
+class NumpyHetGNN:
+    """A trained HetGNN's parameters as numpy arrays, and its forward pass on them."""
+
+    def __init__(self, model: HetGNN) -> None:
+        norm = model.norm
+        self.embed = {}
+        for t in NODE_TYPES:
+            mean, std = ((norm.con_mean, norm.con_std) if t == CONSTRAINT
+                         else (norm.obj_mean, norm.obj_std))
+            w = _np(model.embed[t].weight) / _np(std)  # (h, in)
+            self.embed[t] = (np.ascontiguousarray(w.T),
+                             _np(model.embed[t].bias) - w @ _np(mean))
+        self.layers = []
+        for conv, types in zip(model.convs, model.layer_edges, strict=True):
+            mods = [conv.convs[et] for et in types]
+            stacked = {}
+            for node_type, uses in projection_layout(types).items():
+                lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
+                stacked[node_type] = (
+                    np.ascontiguousarray(np.concatenate([_np(lin.weight) for lin in lins]).T),
+                    np.concatenate([_np(lin.bias) for lin in lins]))
+            bias: dict[str, np.ndarray] = {}
+            for m, (_, _, dst) in zip(mods, types, strict=True):
+                bias[dst] = bias.get(dst, 0.0) + _np(m.bias)
+            self.layers.append(_Layer(list(types), self_loop_flags(conv, types), stacked,
+                                      np.concatenate([_np(m.att) for m in mods]), bias,
+                                      mods[0].heads, mods[0].out_channels,
+                                      float(mods[0].negative_slope)))
+        heads = (model.object_head, model.action_head)
+        hidden = [h[0].out_features for h in heads]
+        w2 = np.zeros((sum(hidden), 2), dtype=np.float32)
+        w2[:hidden[0], 0] = _np(heads[0][3].weight)[0]
+        w2[hidden[0]:, 1] = _np(heads[1][3].weight)[0]
+        self.head = (np.ascontiguousarray(np.concatenate([_np(h[0].weight) for h in heads]).T),
+                     np.concatenate([_np(h[0].bias) for h in heads]), w2,
+                     np.concatenate([_np(h[3].bias) for h in heads]))
+
+    def __call__(self, x: dict[str, np.ndarray], edges: dict[EdgeType, np.ndarray]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(p_o, push logit) of each current node, from raw features and edge indices."""
+        h = {t: _elu(x[t] @ w + b) for t, (w, b) in self.embed.items()}
+        sizes = {t: len(v) for t, v in h.items()}
+        plans: dict[tuple, _SortedPlan] = {}
+        for layer in self.layers:
+            key = tuple(layer.edge_types)
+            if key not in plans:
+                plans[key] = _sorted_plan(layer, sizes, edges)
+            out = self._attention(layer, plans[key], h)
+            h = {t: h[t] + _elu(out[t]) if t in out else h[t] for t in NODE_TYPES}
+        w1, b1, w2, b2 = self.head
+        scores = _elu(h[CURRENT] @ w1 + b1) @ w2 + b2
+        return scores[:, 0], scores[:, 1]
+
+    @staticmethod
+    def _attention(layer: _Layer, plan: _SortedPlan, h: dict[str, np.ndarray]
+                   ) -> dict[str, np.ndarray]:
+        heads, chans = layer.heads, layer.chans
+        table = np.concatenate([(h[t] @ w + b).reshape(-1, heads, chans)
+                                for t, (w, b) in layer.stacked.items()])
+        x_src = table[plan.src_row]
+        s = x_src + table[plan.dst_row]
+        e = (np.maximum(s, layer.slope * s) * layer.att[plan.rel]).sum(-1)  # (E, H)
+        nodes = np.zeros((plan.total, heads * chans), dtype=np.float32)
+        if len(e):
+            peak = np.maximum.reduceat(e, plan.group_starts, axis=0)
+            w = np.exp(e - np.repeat(peak, plan.group_sizes, axis=0))
+            total = np.add.reduceat(w, plan.group_starts, axis=0)
+            alpha = w / (np.repeat(total, plan.group_sizes, axis=0) + 1e-16)
+            messages = (x_src * alpha[..., None]).reshape(len(e), heads * chans)
+            nodes[plan.nodes_with_edges] = np.add.reduceat(messages, plan.node_starts, axis=0)
+        off = plan.node_offset
+        return {t: nodes[o:o + len(h[t])] + layer.bias[t] for t, o in off.items()}
+
+
+def numpy_forward(model: HetGNN, data: HeteroData) -> tuple[np.ndarray, np.ndarray]:
+    """``model(data)`` in numpy, with the parameters read once per version of the weights."""
+    params = model.__dict__.get("_numpy_params")
+    if params is None:
+        params = model.__dict__["_numpy_params"] = list(model.parameters()) + list(
+            model.buffers())
+    key = tuple(p._version for p in params)
+    cached = model.__dict__.get("_numpy_engine")
+    if cached is None or cached[0] != key:
+        cached = model.__dict__["_numpy_engine"] = (key, NumpyHetGNN(model))
+    x = {t: data[t].x.numpy() for t in NODE_TYPES}
+    edges = {et: data[et].edge_index.numpy() for et in EDGE_TYPES}
+    return cached[1](x, edges)
