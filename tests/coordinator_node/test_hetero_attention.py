@@ -97,7 +97,7 @@ def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights():
 
 
 def test_dead_weights_are_zeroed_without_changing_the_decision():
-    from coordinator_node.models import zero_dead_weights
+    from rearrange_common.dead_weights import zero_dead_weights
 
     torch.manual_seed(3)
     model = make_model("hetgnn").eval()

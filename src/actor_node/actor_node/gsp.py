@@ -18,6 +18,7 @@ import torch
 from torch import nn
 
 from rearrange_common import config
+from rearrange_common.dead_weights import zero_dead_weights
 
 MODEL_NAME = "gsp.pt"
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -80,6 +81,7 @@ class GraspStabilityPredictor:
         cfg = config.ActorGsp(**blob["gsp"]) if "gsp" in blob else config.actors().gsp
         net = GSPNet(cfg.grid, tuple(cfg.channels), cfg.hidden)
         net.load_state_dict(blob["state_dict"])
+        zero_dead_weights(net)
         torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
         return cls(net, cfg, blob.get("meta"))
 

@@ -10,8 +10,9 @@ import torch
 
 from coordinator_node.episode import Scene
 from coordinator_node.graph import CURRENT, GraphInputs, build_graph
-from coordinator_node.models import decide, make_model, zero_dead_weights
+from coordinator_node.models import decide, make_model
 from rearrange_common import config
+from rearrange_common.dead_weights import zero_dead_weights
 
 PACKAGE = "coordinator_node"
 

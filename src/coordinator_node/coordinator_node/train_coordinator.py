@@ -24,10 +24,11 @@ from coordinator_node.graph_data import (
     load_graphs,
     split_by_group,
 )
-from coordinator_node.models import ARCHS, make_model, zero_dead_weights
+from coordinator_node.models import ARCHS, make_model
 from coordinator_node.policy import SOURCE_MODELS, models_dir
 from coordinator_node.training import evaluate, train
 from rearrange_common import config
+from rearrange_common.dead_weights import zero_dead_weights
 
 
 def write_card(path: Path, card: dict) -> None:
