@@ -26,6 +26,28 @@ train:                         # random blocks and cylinders
   saturation: {low: 0.75, high: 1.0}       # vivid toy colours; the test set is muted
   value: {low: 0.55, high: 0.95}
 
+coordinator_train:             # the coordinator dataset's blocks and cylinders (object set
+  # "train_full", generate_dataset's default). Same families and colours as train, which the
+  # perception and GSP data still use, but sizes that span everyday objects (standing cereal
+  # boxes to flat slabs) and reach the graspability boundary from both sides (the opening less
+  # the margin, 6.8 cm in cell.yaml; grasp.min_height). Trained on train's sizes, with their
+  # gap around the boundary (narrow <= 6.5 cm, wide >= 8.5 cm, heights 3-12 cm), the
+  # coordinator guessed at standing boxes, flat cans and trays: held-out action accuracy 0.39
+  # on a standing cracker box, 0.62 on the tuna can, 0.59 on the tray.
+  cylinder_fraction: 0.4
+  wide_fraction: 0.3
+  narrow_side: {low: 0.025, high: 0.068}
+  any_side: {low: 0.025, high: 0.200}
+  wide_side: {low: 0.070, high: 0.200}
+  box_height: {low: 0.010, high: 0.200}
+  narrow_radius: {low: 0.015, high: 0.034}
+  wide_radius: {low: 0.035, high: 0.075}
+  cylinder_height: {low: 0.010, high: 0.160}
+  density: 600.0
+  mass: {low: 0.03, high: 0.8}
+  saturation: {low: 0.75, high: 1.0}
+  value: {low: 0.55, high: 0.95}
+
 # The test set (YCB-like). dims by kind:
 #   box [x, y, z] | cylinder [radius, height] | bowl [rim radius, base radius, height, wall]
 #   plate [radius, thickness, rim height] | mug [radius, height, wall, handle reach]

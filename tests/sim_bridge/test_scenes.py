@@ -31,7 +31,7 @@ MM = 1e-3
 
 @functools.cache
 def _task(scene: str, object_set: str, seed: int):
-    return sample_task(scene, 6, object_set, seed, random_scene=object_set == "train")
+    return sample_task(scene, 6, object_set, seed, random_scene=object_set != "test")
 
 
 @pytest.fixture
@@ -176,6 +176,29 @@ def test_train_set_has_push_only_objects():
     assert not any(ob.is_graspable(s) for s in wide)
 
 
+def test_coordinator_training_objects_reach_the_graspability_boundary_and_everyday_sizes():
+    """The coordinator learns graspability from these: both sides of the opening-less-margin
+    limit and of the minimum height must be seen close up, and the test set's sizes
+    (a standing cracker box: 21 cm tall) must lie inside what it was shown."""
+    specs = ob.choose_objects("train_full", 400, np.random.default_rng(0))
+    gripper, grasp = config.cell().gripper, config.objects().grasp
+    limit = gripper.usable_width - gripper.grasp_margin
+    widths = np.array([ob.min_grasp_width(s) for s in specs])
+    heights = np.array([ob.height(s) for s in specs])
+    for near_limit in (widths[widths <= limit], widths[widths > limit]):
+        assert np.abs(near_limit - limit).min() < 0.003  # within 3 mm
+    assert heights.min() < grasp.min_height < heights.max()
+    test = ob.test_objects()
+    assert heights.max() >= 0.9 * max(ob.height(s) for s in test)
+    assert widths.max() >= 0.9 * max(ob.min_grasp_width(s) for s in test)
+    graspable = np.mean([ob.is_graspable(s) for s in specs[:200]])
+    assert 0.4 < graspable < 0.8
+    old = ob.choose_objects("train", 200, np.random.default_rng(0))
+    perception = config.objects().train  # the perception and GSP data keep their sizes
+    tallest = max(perception.box_height.high, perception.cylinder_height.high)
+    assert max(ob.height(s) for s in old) <= tallest + 1e-9
+
+
 def test_all_test_objects_rest_on_the_table(client):
     scenes.build_scene(client, "tabletop")
     bodies = []
@@ -190,7 +213,8 @@ def test_all_test_objects_rest_on_the_table(client):
 
 
 @pytest.mark.parametrize("scene,object_set", [*((s, "test") for s in scenes.SCENES),
-                                              *((s, "train") for s in scenes.TRAIN_SCENES)])
+                                              *((s, "train") for s in scenes.TRAIN_SCENES),
+                                              *((s, "train_full") for s in scenes.TRAIN_SCENES)])
 def test_sampled_scene_settles(scene, object_set, client):
     """A loaded task's objects are at rest: less than 1 mm of motion over 1 s."""
     task = _task(scene, object_set, 11)

@@ -423,6 +423,7 @@ class ObjectsConfig:
     physics: ObjectPhysics
     grasp: Graspability
     train: TrainObjects
+    coordinator_train: TrainObjects
     test: tuple[EverydayObject, ...]
 
     def check(self, where: str) -> None:

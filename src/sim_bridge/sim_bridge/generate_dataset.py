@@ -58,7 +58,7 @@ class Draw:
     random training objects); held-out data takes the test objects and other scenes."""
 
     scenes: tuple[str, ...]
-    object_set: str = "train"
+    object_set: str = "train_full"
 
 
 class GroupError(RuntimeError):
@@ -449,8 +449,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--scenes", help="comma-separated scenes to draw layouts from "
                         "(default: expert.yaml dataset.scenes; held-out: add pantry,novel)")
-    parser.add_argument("--object-set", choices=("train", "test"), default="train",
-                        help="random training objects, or the everyday test objects")
+    parser.add_argument("--object-set", choices=ob.OBJECT_SETS, default="train_full",
+                        help="random training objects (train_full: objects.yaml "
+                        "coordinator_train's sizes; train: the perception data's), or the "
+                        "everyday test objects")
     parser.add_argument("--images-per-group", type=int,
                         help="override expert.yaml dataset.images_per_group")
     args = parser.parse_args(argv)

@@ -281,9 +281,11 @@ def _uniform(rng: np.random.Generator, interval: config.Interval) -> float:
     return float(rng.uniform(interval.low, interval.high))
 
 
-def train_object(rng: np.random.Generator, index: int = 0) -> ObjectSpec:
-    """A random training block or cylinder; ``wide_fraction`` of them are push-only."""
-    cfg = config.objects().train
+def train_object(rng: np.random.Generator, index: int = 0,
+                 ranges: config.TrainObjects | None = None) -> ObjectSpec:
+    """A random training block or cylinder; ``wide_fraction`` of them are push-only.
+    ``ranges``: objects.yaml ``train`` unless given."""
+    cfg = ranges or config.objects().train
     wide = rng.random() < cfg.wide_fraction
     rgb = hsv_to_rgb([rng.random(), _uniform(rng, cfg.saturation), _uniform(rng, cfg.value)])
     color = (*(round(float(c), 4) for c in rgb), 1.0)
@@ -305,8 +307,12 @@ def train_object(rng: np.random.Generator, index: int = 0) -> ObjectSpec:
                       mass=round(mass, 4))
 
 
-def train_objects(rng: np.random.Generator, n: int) -> list[ObjectSpec]:
-    return [train_object(rng, i) for i in range(n)]
+def train_objects(rng: np.random.Generator, n: int,
+                  ranges: config.TrainObjects | None = None) -> list[ObjectSpec]:
+    return [train_object(rng, i, ranges) for i in range(n)]
+
+
+OBJECT_SETS = ("train", "train_full", "test")
 
 
 def test_objects() -> list[ObjectSpec]:
@@ -325,11 +331,14 @@ def test_objects() -> list[ObjectSpec]:
 
 def choose_objects(object_set: str, n: int, rng: np.random.Generator) -> list[ObjectSpec]:
     """n objects of a set: distinct test objects (repeats only past the set's size), or
-    fresh random training objects."""
+    fresh random training objects of ``train``'s sizes (perception, GSP) or of
+    ``coordinator_train``'s (``train_full``: the coordinator's dataset)."""
     if object_set == "train":
         return train_objects(rng, n)
+    if object_set == "train_full":
+        return train_objects(rng, n, config.objects().coordinator_train)
     if object_set != "test":
-        raise ValueError(f"object_set: {object_set!r} is not 'train' or 'test'")
+        raise ValueError(f"object_set: {object_set!r} is not one of {', '.join(OBJECT_SETS)}")
     pool = test_objects()
     picks = rng.choice(len(pool), size=n, replace=n > len(pool))
     return [dataclasses.replace(pool[int(i)]) for i in picks]
