@@ -129,6 +129,9 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     if hasattr(model, "fit_push_threshold"):
         model.fit_push_threshold(train_graphs)
     optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+    # Weight decay drives the weights no gradient reaches into denormal numbers, which this
+    # CPU multiplies ~60x slower (rearrange_common.dead_weights); flush them to zero instead.
+    torch.set_flush_denormal(True)
     # Collating thousands of small graphs costs more than the network; batch them once (a
     # seeded shuffle) and shuffle the order of the batches every epoch.
     batches = list(DataLoader(list(train_graphs), batch_size=t.batch_size, shuffle=True,
