@@ -23,6 +23,8 @@ train:
   seed: 0
   height_shift_m: 0.0         # each training graph raised by U[0, this] (objects, goals and
                               # constraints alike): the labels depend on relative heights only
+  code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
+                              # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
   stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as

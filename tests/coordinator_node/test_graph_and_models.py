@@ -18,7 +18,7 @@ from coordinator_node.graph import (
     build_graph,
 )
 from coordinator_node.models import ARCHS, decide, make_model
-from coordinator_node.training import evaluate, train
+from coordinator_node.training import evaluate, jitter_codes, train
 from rearrange_common import config
 
 torch.set_num_threads(1)  # graphs of a few nodes: one thread is fastest and leaves a core
@@ -76,7 +76,8 @@ def test_overfits_tiny_dataset(arch):
     cfg = config.coordinator()
     before = evaluate(model, arch, graphs, cfg)["loss"]
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(
-        cfg.train, epochs=200, patience=200, batch_size=16, lr=3e-3, weight_decay=0.0))
+        cfg.train, epochs=200, patience=200, batch_size=16, lr=3e-3, weight_decay=0.0,
+        code_noise=0.0))
     train(model, arch, graphs, graphs, cfg, progress=False)
     after = evaluate(model, arch, graphs, cfg)
     assert after["loss"] < 0.1 * before, (before, after)
@@ -104,3 +105,22 @@ def test_decision_invariant_to_object_order(arch):
     d1 = decide(model, shuffled)
     assert perm[d1.index] == d0.index
     assert d1.push == d0.push and d1.p_o == pytest.approx(d0.p_o, abs=1e-5)
+
+
+def test_code_jitter_moves_only_the_object_codes_by_the_asked_scale():
+    rng = np.random.default_rng(4)
+    graphs = [_toy(rng, 6) for _ in range(64)]
+    from torch_geometric.loader import DataLoader
+
+    batch = next(iter(DataLoader(graphs, batch_size=64)))
+    std = torch.linspace(0.5, 2.0, 12)
+    before = batch[CURRENT].x.clone()
+    out = jitter_codes(batch, 0.3, std, torch.Generator().manual_seed(0))
+    for store in (CURRENT, GOAL):
+        delta = out[store].x - batch[store].x
+        assert torch.equal(delta[:, 12:], torch.zeros_like(delta[:, 12:]))  # locations kept
+        measured = delta[:, :12].std(0) / std
+        assert torch.allclose(measured, torch.full((12,), 0.3), atol=0.06), measured
+    assert torch.equal(out[CONSTRAINT].x, batch[CONSTRAINT].x)
+    assert not torch.equal(out[CURRENT].x, batch[CURRENT].x)
+    assert torch.equal(batch[CURRENT].x, before)  # the input batch is left as it was

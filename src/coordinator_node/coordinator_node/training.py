@@ -23,7 +23,7 @@ from torch_geometric.loader import DataLoader
 from torch_geometric.utils import scatter
 from tqdm import tqdm
 
-from coordinator_node.graph import CURRENT
+from coordinator_node.graph import CURRENT, GOAL
 from rearrange_common import config
 
 
@@ -58,6 +58,20 @@ def raise_batch(batch, max_shift: float, generator: torch.Generator):
         x = batch[store].x.clone()
         b = getattr(batch[store], "batch", None)
         x[:, -1] += shift[b] if b is not None else shift[0]
+        out[store].x = x
+    return out
+
+
+def jitter_codes(batch, sigma: float, code_std: torch.Tensor, generator: torch.Generator):
+    """A copy of ``batch`` whose object nodes' shape codes carry Gaussian noise of ``sigma``
+    training standard deviations (``code_std``, per code feature), drawn afresh per node:
+    a dataset of ~1,400 distinct objects lets the network learn each object's exact code
+    instead of the shape it stands for, which fails on novel objects."""
+    out = copy.copy(batch)
+    dims = len(code_std)
+    for store in (CURRENT, GOAL):
+        x = batch[store].x.clone()
+        x[:, :dims] += torch.randn(len(x), dims, generator=generator) * (sigma * code_std)
         out[store].x = x
     return out
 
@@ -128,6 +142,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
         model.norm.fit(train_graphs)
     if hasattr(model, "fit_push_threshold"):
         model.fit_push_threshold(train_graphs)
+    code_std = (model.norm.obj_std[:cfg.graph.shape_code_dim].clone()
+                if hasattr(model, "norm") else None)
     optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
     # Weight decay drives the weights no gradient reaches into denormal numbers, which this
     # CPU multiplies ~60x slower (rearrange_common.dead_weights); flush them to zero instead.
@@ -150,6 +166,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             batch = batches[i]
             if t.height_shift_m > 0:
                 batch = raise_batch(batch, t.height_shift_m, shift_rng)
+            if t.code_noise > 0 and code_std is not None:
+                batch = jitter_codes(batch, t.code_noise, code_std, shift_rng)
             optimiser.zero_grad()
             p_o, p_a = model(batch)
             loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)

@@ -814,6 +814,7 @@ class CoordinatorTrain:
     val_fraction: float = bounded(0.0, 0.9, lo_open=True)
     seed: int = bounded(0, 2**31)
     height_shift_m: float = bounded(0.0, 0.5, default=0.0)
+    code_noise: float = bounded(0.0, 5.0, default=0.0)
 
 
 @dataclass(frozen=True)
