@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 61578158261
+    nanoseconds: 64401225047
   files:
   - duration:
-      nanoseconds: 61578158261
-    message_count: 136
+      nanoseconds: 64401225047
+    message_count: 138
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797485782765819251
-  message_count: 136
+      nanoseconds_since_epoch: 1797496831473409893
+  message_count: 138
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797485782765819251
+    nanoseconds_since_epoch: 1797496831473409893
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 109
+  - message_count: 112
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -75,7 +75,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 3
+  - message_count: 2
     topic_metadata:
       name: /coordinator/decision
       offered_qos_profiles: ''
