@@ -60,7 +60,7 @@ class FusedWeights:
     bias: dict[str, Tensor]  # per destination type: the sum of its relations' output biases
 
 
-def _fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
+def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
     """The arranged parameters. Arranging costs as much as the matmuls on a small graph, so
     in inference (no gradients, eval mode) it is kept, keyed by the weights' versions (an
     update or a load rebuilds it; the parameter tensors themselves are listed once, as
@@ -186,7 +186,7 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
                               edge_index)
     first = conv.convs[edge_types[0]]
     heads, chans = first.heads, first.out_channels
-    weights = _fused_weights(conv, edge_types)
+    weights = fused_weights(conv, edge_types)
     table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
                        for t, (w, b) in weights.stacked.items()])
     x_src = table[plan.src_row]

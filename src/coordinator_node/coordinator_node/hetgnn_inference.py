@@ -22,11 +22,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, NODE_TYPES
 from coordinator_node.hetero_attention import (
     EdgeType,
-    projection_layout,
+    fused_weights,
     relation_arrays,
     self_loop_flags,
 )
@@ -107,17 +108,12 @@ class NumpyHetGNN:
         self.layers = []
         for conv, types in zip(model.convs, model.layer_edges, strict=True):
             mods = [conv.convs[et] for et in types]
-            stacked = {}
-            for node_type, uses in projection_layout(types).items():
-                lins = [mods[r].lin_l if side == "l" else mods[r].lin_r for r, side in uses]
-                stacked[node_type] = (
-                    np.ascontiguousarray(np.concatenate([_np(lin.weight) for lin in lins]).T),
-                    np.concatenate([_np(lin.bias) for lin in lins]))
-            bias: dict[str, np.ndarray] = {}
-            for m, (_, _, dst) in zip(mods, types, strict=True):
-                bias[dst] = bias.get(dst, 0.0) + _np(m.bias)
+            with torch.no_grad():  # the fused pass's own arrangement of the parameters
+                fused = fused_weights(conv, list(types))
+            stacked = {t: (np.ascontiguousarray(_np(w).T), _np(b))
+                       for t, (w, b) in fused.stacked.items()}
             self.layers.append(_Layer(list(types), self_loop_flags(conv, types), stacked,
-                                      np.concatenate([_np(m.att) for m in mods]), bias,
+                                      _np(fused.att), {t: _np(b) for t, b in fused.bias.items()},
                                       mods[0].heads, mods[0].out_channels,
                                       float(mods[0].negative_slope)))
         heads = (model.object_head, model.action_head)
