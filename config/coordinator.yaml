@@ -23,6 +23,8 @@ train:
   seed: 0
   height_shift_m: 0.0         # each training graph raised by U[0, this] (objects, goals and
                               # constraints alike): the labels depend on relative heights only
+  lr_decay: 1.0               # < 1: multiply the learning rate by this when the validation loss
+  lr_decay_patience: 2        # has not improved for this many epochs (1.0: constant rate)
   code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
                               # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921
 decision:

@@ -124,3 +124,29 @@ def test_code_jitter_moves_only_the_object_codes_by_the_asked_scale():
     assert torch.equal(out[CONSTRAINT].x, batch[CONSTRAINT].x)
     assert not torch.equal(out[CURRENT].x, batch[CURRENT].x)
     assert torch.equal(batch[CURRENT].x, before)  # the input batch is left as it was
+
+
+def test_learning_rate_decays_only_after_the_validation_loss_stalls():
+    rng = np.random.default_rng(5)
+    train_graphs = [_toy(rng) for _ in range(16)]
+    # validation labels the rule contradicts: its loss soon stops falling
+    val_graphs = [_toy(rng) for _ in range(8)]
+    for g in val_graphs:
+        g[CURRENT].y_object = 1.0 - g[CURRENT].y_object
+    cfg = config.coordinator()
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, epochs=12, patience=100, batch_size=16, lr=1e-2, weight_decay=0.0,
+        code_noise=0.0, lr_decay=0.5, lr_decay_patience=2))
+    torch.manual_seed(0)
+    history = train(make_model("hetgnn"), "hetgnn", train_graphs, val_graphs, cfg,
+                    progress=False).history
+    best, stale, lr = float("inf"), 0, 1e-2
+    for row in history:  # the schedule replayed from the validation losses
+        if row["val_loss"] < best - 1e-6:
+            best, stale = row["val_loss"], 0
+        else:
+            stale += 1
+            if stale >= 2:
+                lr, stale = lr * 0.5, 0
+        assert row["lr"] == pytest.approx(lr)  # the rate set after this epoch
+    assert history[-1]["lr"] < 1e-2, "the validation loss never stalled in 12 epochs"

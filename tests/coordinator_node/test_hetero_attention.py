@@ -28,9 +28,10 @@ def _both(model: HetGNN, data):
     return fused, reference
 
 
-def test_fused_pass_equals_heteroconv():
+@pytest.mark.parametrize("heads", [1, 4])
+def test_fused_pass_equals_heteroconv(heads):
     torch.manual_seed(0)
-    model = make_model("hetgnn").eval()
+    model = make_model("hetgnn", _with_heads(heads)).eval()
     assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
     graphs = _graphs(np.random.default_rng(0))
     batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
@@ -72,9 +73,19 @@ def test_other_convolutions_use_heteroconv(conv):
     assert not make_model("hetgnn", cfg).fused
 
 
-def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights():
+def _with_heads(heads: int):
+    import dataclasses
+
+    from rearrange_common import config
+
+    cfg = config.coordinator()
+    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, heads=heads))
+
+
+@pytest.mark.parametrize("heads", [1, 4])
+def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads):
     torch.manual_seed(2)
-    model = make_model("hetgnn").eval()
+    model = make_model("hetgnn", _with_heads(heads)).eval()
     graphs = _graphs(np.random.default_rng(2))
     with torch.no_grad():
         for conv in model.convs:

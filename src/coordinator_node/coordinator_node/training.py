@@ -145,6 +145,11 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     code_std = (model.norm.obj_std[:cfg.graph.shape_code_dim].clone()
                 if hasattr(model, "norm") else None)
     optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+    # lr_decay 1.0 keeps the rate constant; below 1, the rate shrinks by that factor whenever
+    # the validation loss has not improved for lr_decay_patience epochs.
+    scheduler = (torch.optim.lr_scheduler.ReduceLROnPlateau(
+        optimiser, factor=t.lr_decay, patience=t.lr_decay_patience - 1, threshold=1e-6,
+        threshold_mode="abs") if t.lr_decay < 1.0 else None)
     # Weight decay drives the weights no gradient reaches into denormal numbers, which this
     # CPU multiplies ~60x slower (rearrange_common.dead_weights); flush them to zero instead.
     torch.set_flush_denormal(True)
@@ -176,7 +181,10 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             total += float(loss.detach()) * batch.num_graphs
             seen += batch.num_graphs
         val = evaluate(model, arch, val_batches, cfg, batched=True)
-        row = {"epoch": epoch, "train_loss": total / max(1, seen), **{
+        if scheduler is not None:
+            scheduler.step(val["loss"])
+        row = {"epoch": epoch, "lr": optimiser.param_groups[0]["lr"],
+               "train_loss": total / max(1, seen), **{
             f"val_{k}": v for k, v in val.items() if k != "graphs"}}
         result.history.append(row)
         bar.set_postfix(loss=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}",

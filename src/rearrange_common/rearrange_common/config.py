@@ -815,6 +815,8 @@ class CoordinatorTrain:
     seed: int = bounded(0, 2**31)
     height_shift_m: float = bounded(0.0, 0.5, default=0.0)
     code_noise: float = bounded(0.0, 5.0, default=0.0)
+    lr_decay: float = bounded(0.0, 1.0, lo_open=True, default=1.0)
+    lr_decay_patience: int = bounded(1, 1000, default=2)
 
 
 @dataclass(frozen=True)
