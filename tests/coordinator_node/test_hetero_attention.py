@@ -19,6 +19,21 @@ def _graphs(rng: np.random.Generator):
             for n, c in sizes]
 
 
+def _variant(heads: int, edge_scale: float = 0.0):
+    """The shipped configuration with ``heads`` attention heads and edge offsets in units of
+    ``edge_scale`` metres (0: none)."""
+    import dataclasses
+
+    from rearrange_common import config
+
+    cfg = config.coordinator()
+    return dataclasses.replace(cfg, model=dataclasses.replace(
+        cfg.model, heads=heads, edge_offset_scale_m=edge_scale))
+
+
+VARIANTS = [(1, 0.0), (4, 0.0), (1, 0.1), (4, 0.1)]
+
+
 def _both(model: HetGNN, data):
     model.fused = True
     fused = model(data)
@@ -28,10 +43,10 @@ def _both(model: HetGNN, data):
     return fused, reference
 
 
-@pytest.mark.parametrize("heads", [1, 4])
-def test_fused_pass_equals_heteroconv(heads):
+@pytest.mark.parametrize(("heads", "edge_scale"), VARIANTS)
+def test_fused_pass_equals_heteroconv(heads, edge_scale):
     torch.manual_seed(0)
-    model = make_model("hetgnn", _with_heads(heads)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale)).eval()
     assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
     graphs = _graphs(np.random.default_rng(0))
     batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
@@ -46,9 +61,10 @@ def test_fused_pass_equals_heteroconv(heads):
             assert torch.allclose(pa_f, pa_r, atol=1e-5)
 
 
-def test_fused_pass_gradients_equal_heteroconv():
+@pytest.mark.parametrize("edge_scale", [0.0, 0.1])
+def test_fused_pass_gradients_equal_heteroconv(edge_scale):
     torch.manual_seed(1)
-    model = make_model("hetgnn").train()
+    model = make_model("hetgnn", _variant(1, edge_scale)).train()
     data = next(iter(DataLoader(_graphs(np.random.default_rng(1)), batch_size=4)))
     grads = []
     for fused in (True, False):
@@ -73,19 +89,10 @@ def test_other_convolutions_use_heteroconv(conv):
     assert not make_model("hetgnn", cfg).fused
 
 
-def _with_heads(heads: int):
-    import dataclasses
-
-    from rearrange_common import config
-
-    cfg = config.coordinator()
-    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, heads=heads))
-
-
-@pytest.mark.parametrize("heads", [1, 4])
-def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads):
+@pytest.mark.parametrize(("heads", "edge_scale"), VARIANTS)
+def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, edge_scale):
     torch.manual_seed(2)
-    model = make_model("hetgnn", _with_heads(heads)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale)).eval()
     graphs = _graphs(np.random.default_rng(2))
     with torch.no_grad():
         for conv in model.convs:
@@ -121,3 +128,24 @@ def test_dead_weights_are_zeroed_without_changing_the_decision():
         assert (lin.weight[:, ::2] == 0).all() and (lin.weight[:, 1::2] != 0).all()
         after = numpy_forward(model, data)
     assert all(np.allclose(a, b, atol=1e-6) for a, b in zip(before, after, strict=True))
+
+
+def test_edge_offsets_reach_every_path():
+    """With edge offsets, the PyG reference, the fused pass and the numpy pass all read them:
+    the same graph with the edge weights zeroed decides differently in each."""
+    torch.manual_seed(4)
+    model = make_model("hetgnn", _variant(1, 0.1)).eval()
+    data = _graphs(np.random.default_rng(4))[0]
+    with torch.no_grad():
+        outputs = []
+        for zeroed in (False, True):
+            if zeroed:
+                for conv in model.convs:
+                    for c in conv.convs.values():
+                        c.lin_edge.weight.zero_()
+            model.fused = False
+            reference = model(data)[0].numpy()
+            model.fused = True
+            outputs.append((reference, model(data)[0].numpy(), numpy_forward(model, data)[0]))
+    for with_edges, without in zip(*outputs, strict=True):
+        assert not np.allclose(with_edges, without, atol=1e-4)

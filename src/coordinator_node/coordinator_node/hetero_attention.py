@@ -9,7 +9,9 @@ parameters with a handful of tensor operations over all edge types at once:
     e_ij = att^r . LeakyReLU(x_l + x_r),  alpha = softmax over the edges into i of type r
     out_d[i] = sum over r into d of ( sum_j alpha_ij x_l[j] + bias^r )
 
-with the self loops GATv2Conv adds where source and destination types match. Every
+with the self loops GATv2Conv adds where source and destination types match. With edge
+attributes (``model.edge_offset_scale_m``), each edge's attention also reads W_e^r a_ij, a_ij
+the offset of the source's location from the destination's (zero on the self loops). Every
 projection of every node type lands in one table (one matmul per node type); each edge reads
 its source's W_l row and its destination's W_r row of that table, and the W_r row, unique
 to a relation and a destination node, is also the softmax group. The per-relation biases
@@ -37,7 +39,8 @@ EdgeType = tuple[str, str, str]
 def supports_fusion(conv: HeteroConv) -> bool:
     """True when every message function is a plain GATv2Conv this pass reproduces."""
     return all(isinstance(c, GATv2Conv) and c.concat and not c.share_weights
-               and c.lin_edge is None and c.res is None and c.bias is not None
+               and (c.lin_edge is None or c.fill_value == 0.0)
+               and c.res is None and c.bias is not None
                for c in conv.convs.values())
 
 
@@ -58,6 +61,7 @@ class FusedWeights:
     stacked: dict[str, tuple[Tensor, Tensor]]  # per node type: its projections' W and b
     att: Tensor  # (R, H, C) attention vectors
     bias: dict[str, Tensor]  # per destination type: the sum of its relations' output biases
+    edge: Tensor | None  # (R, H*C, edge_dim) the relations' W_e, None without edge attributes
 
 
 def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
@@ -76,7 +80,9 @@ def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
         bias: dict[str, Tensor] = {}
         for m, (_, _, dst) in zip(mods, edge_types, strict=True):
             bias[dst] = bias[dst] + m.bias if dst in bias else m.bias
-        return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias)
+        edge = (torch.stack([m.lin_edge.weight for m in mods])
+                if mods[0].lin_edge is not None else None)
+        return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias, edge)
 
     if conv.training or torch.is_grad_enabled():
         return build()
@@ -108,6 +114,8 @@ class RelationPlan:
     rows: int  # rows of the projection table
     node_offset: dict[str, int]  # first node of each destination type
     total: int  # destination nodes over all destination types
+    src_pos: Tensor  # ... its source among all nodes, node types stacked in ``sizes`` order
+    dst_pos: Tensor  # ... its destination, likewise (where the edge offsets are read)
 
 
 @dataclass(frozen=True)
@@ -121,6 +129,8 @@ class RelationArrays:
     rows: int
     node_offset: dict[str, int]
     total: int
+    src_pos: np.ndarray
+    dst_pos: np.ndarray
 
 
 def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: dict[str, int],
@@ -140,7 +150,10 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
     for t in dst_types:
         node_offset[t], total = total, total + sizes[t]
 
-    src_rows, dst_rows, rels, dst_nodes = [], [], [], []
+    first_node, count = {}, 0
+    for t, n in sizes.items():
+        first_node[t], count = count, count + n
+    src_rows, dst_rows, rels, dst_nodes, src_pos, dst_pos = [], [], [], [], [], []
     for r, et in enumerate(edge_types):
         src, _, dst = et
         ei = edge_index[et]
@@ -152,12 +165,14 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
             out.append(nodes * width + (base[node_type] + k))
         rels.append(np.full(ei.shape[1], r))
         dst_nodes.append(ei[1] + node_offset[dst])
+        src_pos.append(ei[0] + first_node[src])
+        dst_pos.append(ei[1] + first_node[dst])
 
     def cat(parts: list[np.ndarray]) -> np.ndarray:
         return np.concatenate(parts).astype(np.int64)
 
     return RelationArrays(cat(src_rows), cat(dst_rows), cat(rels), cat(dst_nodes), rows,
-                          node_offset, total)
+                          node_offset, total, cat(src_pos), cat(dst_pos))
 
 
 def self_loop_flags(conv: HeteroConv, edge_types: list[EdgeType]) -> list[bool]:
@@ -173,14 +188,17 @@ def plan_relations(conv: HeteroConv, edge_types: list[EdgeType], sizes: dict[str
                         {et: edge_index[et].numpy() for et in edge_types})
     return RelationPlan(torch.from_numpy(a.src_row), torch.from_numpy(a.dst_row),
                         torch.from_numpy(a.rel), torch.from_numpy(a.dst_node), a.rows,
-                        a.node_offset, a.total)
+                        a.node_offset, a.total, torch.from_numpy(a.src_pos),
+                        torch.from_numpy(a.dst_pos))
 
 
 def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
-                       edge_index: dict[EdgeType, Tensor], plan: RelationPlan | None = None
-                       ) -> dict[str, Tensor]:
+                       edge_index: dict[EdgeType, Tensor], plan: RelationPlan | None = None,
+                       positions: Tensor | None = None) -> dict[str, Tensor]:
     """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs.
-    ``plan``: ``plan_relations`` of this graph and these edge types, if already made."""
+    ``plan``: ``plan_relations`` of this graph and these edge types, if already made;
+    ``positions``: every node's scaled location, node types stacked in ``x``'s order, where
+    the convolutions take edge attributes (the source's offset from the destination)."""
     if plan is None:
         plan = plan_relations(conv, edge_types, {t: v.size(0) for t, v in x.items()},
                               edge_index)
@@ -190,8 +208,13 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
     table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
                        for t, (w, b) in weights.stacked.items()])
     x_src = table[plan.src_row]
-    e = (functional.leaky_relu(x_src + table[plan.dst_row], first.negative_slope)
-         * weights.att[plan.rel]).sum(dim=-1)
+    s = x_src + table[plan.dst_row]
+    if weights.edge is not None:
+        if positions is None:
+            raise ValueError("these convolutions take edge attributes: pass the positions")
+        offset = positions[plan.src_pos] - positions[plan.dst_pos]
+        s = s + torch.einsum("ek,ejk->ej", offset, weights.edge[plan.rel]).view_as(s)
+    e = (functional.leaky_relu(s, first.negative_slope) * weights.att[plan.rel]).sum(dim=-1)
     # softmax over the edges of each (relation, destination node) group
     group = plan.dst_row.unsqueeze(-1).expand_as(e)
     peak = e.new_full((plan.rows, heads), -torch.inf).scatter_reduce(

@@ -56,6 +56,7 @@ class _Layer:
     heads: int
     chans: int
     slope: float
+    edge: np.ndarray | None  # (R, k, H*C) W_e^T of each relation, None without edge attributes
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,8 @@ class _SortedPlan:
     rows: int
     node_offset: dict[str, int]
     total: int
+    src_pos: np.ndarray
+    dst_pos: np.ndarray
 
 
 def _starts(sorted_keys: np.ndarray) -> np.ndarray:
@@ -90,7 +93,8 @@ def _sorted_plan(layer: _Layer, sizes: dict[str, int],
     group_starts, node_starts = _starts(dst_row), _starts(dst_node)
     group_sizes = np.diff(group_starts, append=len(order))
     return _SortedPlan(a.src_row[order], dst_row, a.rel[order], group_starts, group_sizes,
-                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total)
+                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total,
+                       a.src_pos[order], a.dst_pos[order])
 
 
 class NumpyHetGNN:
@@ -98,6 +102,7 @@ class NumpyHetGNN:
 
     def __init__(self, model: HetGNN) -> None:
         norm = model.norm
+        self.edge_scale, self.location_dim = model.edge_scale, model.location_dim
         self.embed = {}
         for t in NODE_TYPES:
             mean, std = ((norm.con_mean, norm.con_std) if t == CONSTRAINT
@@ -115,7 +120,9 @@ class NumpyHetGNN:
             self.layers.append(_Layer(list(types), self_loop_flags(conv, types), stacked,
                                       _np(fused.att), {t: _np(b) for t, b in fused.bias.items()},
                                       mods[0].heads, mods[0].out_channels,
-                                      float(mods[0].negative_slope)))
+                                      float(mods[0].negative_slope),
+                                      None if fused.edge is None else np.ascontiguousarray(
+                                          _np(fused.edge).transpose(0, 2, 1))))
         heads = (model.object_head, model.action_head)
         hidden = [h[0].out_features for h in heads]
         w2 = np.zeros((sum(hidden), 2), dtype=np.float32)
@@ -130,25 +137,30 @@ class NumpyHetGNN:
         """(p_o, push logit) of each current node, from raw features and edge indices."""
         h = {t: _elu(x[t] @ w + b) for t, (w, b) in self.embed.items()}
         sizes = {t: len(v) for t, v in h.items()}
+        pos = (np.concatenate([x[t][:, -self.location_dim:] for t in h]) / self.edge_scale
+               if self.edge_scale > 0 else None)
         plans: dict[tuple, _SortedPlan] = {}
         for layer in self.layers:
             key = tuple(layer.edge_types)
             if key not in plans:
                 plans[key] = _sorted_plan(layer, sizes, edges)
-            out = self._attention(layer, plans[key], h)
+            out = self._attention(layer, plans[key], h, pos)
             h = {t: h[t] + _elu(out[t]) if t in out else h[t] for t in NODE_TYPES}
         w1, b1, w2, b2 = self.head
         scores = _elu(h[CURRENT] @ w1 + b1) @ w2 + b2
         return scores[:, 0], scores[:, 1]
 
     @staticmethod
-    def _attention(layer: _Layer, plan: _SortedPlan, h: dict[str, np.ndarray]
-                   ) -> dict[str, np.ndarray]:
+    def _attention(layer: _Layer, plan: _SortedPlan, h: dict[str, np.ndarray],
+                   pos: np.ndarray | None) -> dict[str, np.ndarray]:
         heads, chans = layer.heads, layer.chans
         table = np.concatenate([(h[t] @ w + b).reshape(-1, heads, chans)
                                 for t, (w, b) in layer.stacked.items()])
         x_src = table[plan.src_row]
         s = x_src + table[plan.dst_row]
+        if layer.edge is not None:
+            offset = (pos[plan.src_pos] - pos[plan.dst_pos]).astype(np.float32)
+            s = s + np.einsum("ek,ekj->ej", offset, layer.edge[plan.rel]).reshape(s.shape)
         e = (np.maximum(s, layer.slope * s) * layer.att[plan.rel]).sum(-1)  # (E, H)
         nodes = np.zeros((plan.total, heads * chans), dtype=np.float32)
         if len(e):

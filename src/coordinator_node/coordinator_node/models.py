@@ -70,6 +70,16 @@ class InputNorm(nn.Module):
         return (x - self.obj_mean) / self.obj_std
 
 
+def edge_options(cfg: config.CoordinatorModel, location_dim: int) -> dict:
+    """The attention layers' edge-attribute arguments: with ``edge_offset_scale_m`` > 0,
+    each edge carries its source's location minus its destination's, in units of that scale
+    (zero on the self loops). Messages stay the source's projection; the offsets enter the
+    attention, so a node can weigh a neighbour by where it stands relative to itself."""
+    if cfg.edge_offset_scale_m <= 0:
+        return {}
+    return {"edge_dim": location_dim, "fill_value": 0.0}
+
+
 def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(nn.Linear(inp, hidden), nn.ELU(), nn.Dropout(dropout),
                          nn.Linear(hidden, 1))
@@ -78,14 +88,18 @@ def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
 class HetGNN(nn.Module):
     """Heterogeneous graph attention network with object and action heads on current nodes."""
 
-    def __init__(self, in_dim: int, cfg: config.CoordinatorModel) -> None:
+    def __init__(self, in_dim: int, cfg: config.CoordinatorModel,
+                 location_dim: int = 3) -> None:
         super().__init__()
         h = cfg.hidden
+        self.location_dim = location_dim
         if h % cfg.heads:
             raise ValueError(f"hidden {h} must be divisible by heads {cfg.heads}")
         conv = CONVS[cfg.conv]
         self.norm = InputNorm(in_dim)
         self.embed = nn.ModuleDict({t: nn.Linear(in_dim, h) for t in NODE_TYPES})
+        self.edge_scale = cfg.edge_offset_scale_m
+        edge = edge_options(cfg, location_dim)
         # Only the current nodes' final embeddings reach the heads, so the last layer keeps
         # just the message functions into current nodes (same outputs, fewer calls).
         self.layer_edges = [[et for et in EDGE_TYPES
@@ -96,7 +110,7 @@ class HetGNN(nn.Module):
             self.convs = nn.ModuleList(
                 HeteroConv({
                     et: conv(h if et[0] == et[2] else (h, h), h // cfg.heads, heads=cfg.heads,
-                             add_self_loops=et[0] == et[2], dropout=cfg.dropout)
+                             add_self_loops=et[0] == et[2], dropout=cfg.dropout, **edge)
                     for et in types}, aggr="sum")
                 for types in self.layer_edges)
         self.fused = all(supports_fusion(c) for c in self.convs)
@@ -107,6 +121,8 @@ class HetGNN(nn.Module):
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
         all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
         sizes = {t: v.size(0) for t, v in x.items()}
+        pos = ({t: data[t].x[:, -self.location_dim:] / self.edge_scale for t in NODE_TYPES}
+               if self.edge_scale > 0 else None)
         plans: dict[tuple, RelationPlan] = {}  # layers with the same edge types share one
         for conv, types in zip(self.convs, self.layer_edges, strict=True):
             edges = {et: all_edges[et] for et in types}
@@ -114,7 +130,11 @@ class HetGNN(nn.Module):
                 plan = plans.get(tuple(types))
                 if plan is None:
                     plan = plans[tuple(types)] = plan_relations(conv, types, sizes, edges)
-                out = fused_hetero_gatv2(conv, types, x, edges, plan)
+                out = fused_hetero_gatv2(conv, types, x, edges, plan, positions=None if pos
+                                         is None else torch.cat([pos[t] for t in x]))
+            elif pos is not None:
+                out = conv(x, edges, edge_attr_dict={
+                    et: pos[et[0]][ei[0]] - pos[et[2]][ei[1]] for et, ei in edges.items()})
             else:
                 out = conv(x, edges)
             x = {t: x[t] + nn.functional.elu(out[t]) if t in out else x[t] for t in NODE_TYPES}
@@ -125,13 +145,17 @@ class HetGNN(nn.Module):
 class HomogeneousGNN(nn.Module):
     """The GNN baseline: the same nodes and edges, one GAT for all, no node or edge types."""
 
-    def __init__(self, in_dim: int, cfg: config.CoordinatorModel) -> None:
+    def __init__(self, in_dim: int, cfg: config.CoordinatorModel,
+                 location_dim: int = 3) -> None:
         super().__init__()
         h = cfg.hidden
         self.norm = InputNorm(in_dim)
         self.embed = nn.Linear(in_dim, h)
+        self.edge_scale = cfg.edge_offset_scale_m
+        self.location_dim = location_dim
         self.convs = nn.ModuleList(CONVS[cfg.conv](h, h // cfg.heads, heads=cfg.heads,
-                                                   dropout=cfg.dropout)
+                                                   dropout=cfg.dropout,
+                                                   **edge_options(cfg, location_dim))
                                    for _ in range(cfg.layers))
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
@@ -141,13 +165,18 @@ class HomogeneousGNN(nn.Module):
         normed = HeteroData()
         for t in NODE_TYPES:
             normed[t].x = self.norm(data[t].x, t)
+            normed[t].pos = data[t].x[:, -self.location_dim:]
         for et in EDGE_TYPES:
             normed[et].edge_index = data[et].edge_index
-        homo = normed.to_homogeneous(node_attrs=["x"], add_node_type=True,
+        homo = normed.to_homogeneous(node_attrs=["x", "pos"], add_node_type=True,
                                      add_edge_type=False)
+        edge_attr = None
+        if self.edge_scale > 0:
+            src, dst = homo.edge_index
+            edge_attr = (homo.pos[src] - homo.pos[dst]) / self.edge_scale
         x = nn.functional.elu(self.embed(homo.x))
         for conv in self.convs:
-            x = x + nn.functional.elu(conv(x, homo.edge_index))
+            x = x + nn.functional.elu(conv(x, homo.edge_index, edge_attr=edge_attr))
         cur = x[homo.node_type == NODE_TYPES.index(CURRENT)]
         return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
 
@@ -239,9 +268,9 @@ def make_model(arch: str, cfg: config.CoordinatorConfig | None = None) -> nn.Mod
     cfg = cfg or config.coordinator()
     in_dim = cfg.graph.shape_code_dim + cfg.graph.location_dim
     if arch == "hetgnn":
-        return HetGNN(in_dim, cfg.model)
+        return HetGNN(in_dim, cfg.model, cfg.graph.location_dim)
     if arch == "gnn":
-        return HomogeneousGNN(in_dim, cfg.model)
+        return HomogeneousGNN(in_dim, cfg.model, cfg.graph.location_dim)
     if arch == "nerp":
         return NerpPush(cfg.model, cfg.nerp, in_dim, cfg.graph.location_dim)
     raise ValueError(f"unknown arch {arch!r} (known: {', '.join(ARCHS)})")

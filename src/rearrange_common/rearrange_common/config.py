@@ -792,6 +792,7 @@ class CoordinatorModel:
     head_hidden: int = bounded(1, 4096)
     dropout: float = bounded(0.0, 0.9)
     conv: str = "gatv2"
+    edge_offset_scale_m: float = bounded(0.0, 10.0, default=0.0)
 
     def check(self, where: str) -> None:
         if self.conv not in ("gat", "gatv2"):
