@@ -10,6 +10,8 @@ model:
   layers: 3                   # three graph-attention layers (paper)
   head_hidden: 64             # the two MLP heads on the current nodes
   dropout: 0.0
+  edge_offset_scale_m: 0.0    # > 0: every edge's attention also reads the source's location
+                              # minus the destination's, in units of this (0: node features only)
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)

@@ -10,8 +10,11 @@ parameters with a handful of tensor operations over all edge types at once:
     out_d[i] = sum over r into d of ( sum_j alpha_ij x_l[j] + bias^r )
 
 with the self loops GATv2Conv adds where source and destination types match. With edge
-attributes (``model.edge_offset_scale_m``), each edge's attention also reads W_e^r a_ij, a_ij
-the offset of the source's location from the destination's (zero on the self loops). Every
+attributes (``model.edge_offset_scale_m``), each edge's attention also reads W_e^r (p_j - p_i),
+the offset of the source's location from the destination's (zero on the self loops). That
+term is linear, so it is folded into the nodes: W_e^r p_j joins the source's W_l row and
+-W_e^r p_i the destination's W_r row of a second table that only the attention reads (the
+messages stay W_l x_j), instead of a product per edge. Every
 projection of every node type lands in one table (one matmul per node type); each edge reads
 its source's W_l row and its destination's W_r row of that table, and the W_r row, unique
 to a relation and a destination node, is also the softmax group. The per-relation biases
@@ -61,7 +64,8 @@ class FusedWeights:
     stacked: dict[str, tuple[Tensor, Tensor]]  # per node type: its projections' W and b
     att: Tensor  # (R, H, C) attention vectors
     bias: dict[str, Tensor]  # per destination type: the sum of its relations' output biases
-    edge: Tensor | None  # (R, H*C, edge_dim) the relations' W_e, None without edge attributes
+    edge: dict[str, Tensor] | None  # per node type: its projections' +W_e (as a source) and
+    # -W_e (as a destination), stacked like ``stacked``; None without edge attributes
 
 
 def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
@@ -80,8 +84,11 @@ def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
         bias: dict[str, Tensor] = {}
         for m, (_, _, dst) in zip(mods, edge_types, strict=True):
             bias[dst] = bias[dst] + m.bias if dst in bias else m.bias
-        edge = (torch.stack([m.lin_edge.weight for m in mods])
-                if mods[0].lin_edge is not None else None)
+        edge = None
+        if mods[0].lin_edge is not None:
+            edge = {node_type: torch.cat([mods[r].lin_edge.weight * (1.0 if side == "l" else -1.0)
+                                          for r, side in uses])
+                    for node_type, uses in projection_layout(edge_types).items()}
         return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias, edge)
 
     if conv.training or torch.is_grad_enabled():
@@ -114,8 +121,6 @@ class RelationPlan:
     rows: int  # rows of the projection table
     node_offset: dict[str, int]  # first node of each destination type
     total: int  # destination nodes over all destination types
-    src_pos: Tensor  # ... its source among all nodes, node types stacked in ``sizes`` order
-    dst_pos: Tensor  # ... its destination, likewise (where the edge offsets are read)
 
 
 @dataclass(frozen=True)
@@ -129,8 +134,6 @@ class RelationArrays:
     rows: int
     node_offset: dict[str, int]
     total: int
-    src_pos: np.ndarray
-    dst_pos: np.ndarray
 
 
 def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: dict[str, int],
@@ -150,10 +153,7 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
     for t in dst_types:
         node_offset[t], total = total, total + sizes[t]
 
-    first_node, count = {}, 0
-    for t, n in sizes.items():
-        first_node[t], count = count, count + n
-    src_rows, dst_rows, rels, dst_nodes, src_pos, dst_pos = [], [], [], [], [], []
+    src_rows, dst_rows, rels, dst_nodes = [], [], [], []
     for r, et in enumerate(edge_types):
         src, _, dst = et
         ei = edge_index[et]
@@ -165,14 +165,12 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
             out.append(nodes * width + (base[node_type] + k))
         rels.append(np.full(ei.shape[1], r))
         dst_nodes.append(ei[1] + node_offset[dst])
-        src_pos.append(ei[0] + first_node[src])
-        dst_pos.append(ei[1] + first_node[dst])
 
     def cat(parts: list[np.ndarray]) -> np.ndarray:
         return np.concatenate(parts).astype(np.int64)
 
     return RelationArrays(cat(src_rows), cat(dst_rows), cat(rels), cat(dst_nodes), rows,
-                          node_offset, total, cat(src_pos), cat(dst_pos))
+                          node_offset, total)
 
 
 def self_loop_flags(conv: HeteroConv, edge_types: list[EdgeType]) -> list[bool]:
@@ -188,17 +186,16 @@ def plan_relations(conv: HeteroConv, edge_types: list[EdgeType], sizes: dict[str
                         {et: edge_index[et].numpy() for et in edge_types})
     return RelationPlan(torch.from_numpy(a.src_row), torch.from_numpy(a.dst_row),
                         torch.from_numpy(a.rel), torch.from_numpy(a.dst_node), a.rows,
-                        a.node_offset, a.total, torch.from_numpy(a.src_pos),
-                        torch.from_numpy(a.dst_pos))
+                        a.node_offset, a.total)
 
 
 def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
                        edge_index: dict[EdgeType, Tensor], plan: RelationPlan | None = None,
-                       positions: Tensor | None = None) -> dict[str, Tensor]:
+                       positions: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
     """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs.
     ``plan``: ``plan_relations`` of this graph and these edge types, if already made;
-    ``positions``: every node's scaled location, node types stacked in ``x``'s order, where
-    the convolutions take edge attributes (the source's offset from the destination)."""
+    ``positions``: each node type's scaled locations, where the convolutions take edge
+    attributes (the source's offset from the destination)."""
     if plan is None:
         plan = plan_relations(conv, edge_types, {t: v.size(0) for t, v in x.items()},
                               edge_index)
@@ -208,12 +205,13 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
     table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
                        for t, (w, b) in weights.stacked.items()])
     x_src = table[plan.src_row]
-    s = x_src + table[plan.dst_row]
+    scored = table
     if weights.edge is not None:
         if positions is None:
             raise ValueError("these convolutions take edge attributes: pass the positions")
-        offset = positions[plan.src_pos] - positions[plan.dst_pos]
-        s = s + torch.einsum("ek,ejk->ej", offset, weights.edge[plan.rel]).view_as(s)
+        scored = table + torch.cat([functional.linear(positions[t], w).view(-1, heads, chans)
+                                    for t, w in weights.edge.items()])
+    s = scored[plan.src_row] + scored[plan.dst_row]
     e = (functional.leaky_relu(s, first.negative_slope) * weights.att[plan.rel]).sum(dim=-1)
     # softmax over the edges of each (relation, destination node) group
     group = plan.dst_row.unsqueeze(-1).expand_as(e)

@@ -56,7 +56,8 @@ class _Layer:
     heads: int
     chans: int
     slope: float
-    edge: np.ndarray | None  # (R, k, H*C) W_e^T of each relation, None without edge attributes
+    edge: dict[str, np.ndarray] | None  # per node type: (dim, k*H*C) its +-W_e^T (the fused
+    # pass's attention-only table), None without edge attributes
 
 
 @dataclass(frozen=True)
@@ -73,8 +74,6 @@ class _SortedPlan:
     rows: int
     node_offset: dict[str, int]
     total: int
-    src_pos: np.ndarray
-    dst_pos: np.ndarray
 
 
 def _starts(sorted_keys: np.ndarray) -> np.ndarray:
@@ -93,8 +92,7 @@ def _sorted_plan(layer: _Layer, sizes: dict[str, int],
     group_starts, node_starts = _starts(dst_row), _starts(dst_node)
     group_sizes = np.diff(group_starts, append=len(order))
     return _SortedPlan(a.src_row[order], dst_row, a.rel[order], group_starts, group_sizes,
-                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total,
-                       a.src_pos[order], a.dst_pos[order])
+                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total)
 
 
 class NumpyHetGNN:
@@ -121,8 +119,9 @@ class NumpyHetGNN:
                                       _np(fused.att), {t: _np(b) for t, b in fused.bias.items()},
                                       mods[0].heads, mods[0].out_channels,
                                       float(mods[0].negative_slope),
-                                      None if fused.edge is None else np.ascontiguousarray(
-                                          _np(fused.edge).transpose(0, 2, 1))))
+                                      None if fused.edge is None else {
+                                          t: np.ascontiguousarray(_np(w).T)
+                                          for t, w in fused.edge.items()}))
         heads = (model.object_head, model.action_head)
         hidden = [h[0].out_features for h in heads]
         w2 = np.zeros((sum(hidden), 2), dtype=np.float32)
@@ -137,7 +136,7 @@ class NumpyHetGNN:
         """(p_o, push logit) of each current node, from raw features and edge indices."""
         h = {t: _elu(x[t] @ w + b) for t, (w, b) in self.embed.items()}
         sizes = {t: len(v) for t, v in h.items()}
-        pos = (np.concatenate([x[t][:, -self.location_dim:] for t in h]) / self.edge_scale
+        pos = ({t: x[t][:, -self.location_dim:] / np.float32(self.edge_scale) for t in h}
                if self.edge_scale > 0 else None)
         plans: dict[tuple, _SortedPlan] = {}
         for layer in self.layers:
@@ -152,15 +151,16 @@ class NumpyHetGNN:
 
     @staticmethod
     def _attention(layer: _Layer, plan: _SortedPlan, h: dict[str, np.ndarray],
-                   pos: np.ndarray | None) -> dict[str, np.ndarray]:
+                   pos: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
         heads, chans = layer.heads, layer.chans
         table = np.concatenate([(h[t] @ w + b).reshape(-1, heads, chans)
                                 for t, (w, b) in layer.stacked.items()])
         x_src = table[plan.src_row]
-        s = x_src + table[plan.dst_row]
+        scored = table
         if layer.edge is not None:
-            offset = (pos[plan.src_pos] - pos[plan.dst_pos]).astype(np.float32)
-            s = s + np.einsum("ek,ekj->ej", offset, layer.edge[plan.rel]).reshape(s.shape)
+            scored = table + np.concatenate([(pos[t] @ w).reshape(-1, heads, chans)
+                                             for t, w in layer.edge.items()])
+        s = scored[plan.src_row] + scored[plan.dst_row]
         e = (np.maximum(s, layer.slope * s) * layer.att[plan.rel]).sum(-1)  # (E, H)
         nodes = np.zeros((plan.total, heads * chans), dtype=np.float32)
         if len(e):

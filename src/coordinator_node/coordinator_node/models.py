@@ -130,8 +130,7 @@ class HetGNN(nn.Module):
                 plan = plans.get(tuple(types))
                 if plan is None:
                     plan = plans[tuple(types)] = plan_relations(conv, types, sizes, edges)
-                out = fused_hetero_gatv2(conv, types, x, edges, plan, positions=None if pos
-                                         is None else torch.cat([pos[t] for t in x]))
+                out = fused_hetero_gatv2(conv, types, x, edges, plan, positions=pos)
             elif pos is not None:
                 out = conv(x, edges, edge_attr_dict={
                     et: pos[et[0]][ei[0]] - pos[et[2]][ei[1]] for et, ei in edges.items()})
