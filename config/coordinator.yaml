@@ -10,7 +10,7 @@ model:
   layers: 3                   # three graph-attention layers (paper)
   head_hidden: 64             # the two MLP heads on the current nodes
   dropout: 0.0
-  edge_offset_scale_m: 0.0    # > 0: every edge's attention also reads the source's location
+  edge_offset_scale_m: 0.1    # > 0: every edge's attention also reads the source's location
                               # minus the destination's, in units of this (0: node features only)
 loss:
   huber_delta: 1.15           # object-selection head
@@ -25,7 +25,7 @@ train:
   seed: 0
   height_shift_m: 0.0         # each training graph raised by U[0, this] (objects, goals and
                               # constraints alike): the labels depend on relative heights only
-  lr_decay: 1.0               # < 1: multiply the learning rate by this when the validation loss
+  lr_decay: 0.3               # < 1: multiply the learning rate by this when the validation loss
   lr_decay_patience: 2        # has not improved for this many epochs (1.0: constant rate)
   code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
                               # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921

@@ -7,7 +7,7 @@ probability, BCE). GNN: the same graph with its types erased (one homogeneous GA
 a k-GNN (GraphConv, Morris et al.) over object centres only, pick-place always except that
 objects whose mask is larger than a threshold are pushed.
 
-Two measured choices beyond the paper's text (docs/coordinator.md):
+Three measured choices beyond the paper's text (docs/coordinator.md):
 - Inputs are standardised (``InputNorm``, statistics of the training graphs kept in the
   weights): the shape codes span tens of units while locations span decimetres, and
   unscaled, the location signal (what the choice of object depends on) is lost.
@@ -16,6 +16,9 @@ Two measured choices beyond the paper's text (docs/coordinator.md):
   current object cannot attend to *the* object standing on its goal; validation
   object-selection accuracy on 60 groups was 0.90 with GAT and 0.98 with GATv2. Both
   graph baselines use the same convolution, so the comparison stays fair.
+- Each edge's attention also reads the source's location minus the destination's
+  (``model.edge_offset_scale_m``, ``edge_options``): validation loss 0.230 -> 0.198 with the
+  learning-rate decay; both graph networks read them.
 """
 
 from __future__ import annotations
