@@ -149,3 +149,19 @@ def test_edge_offsets_reach_every_path():
             outputs.append((reference, model(data)[0].numpy(), numpy_forward(model, data)[0]))
     for with_edges, without in zip(*outputs, strict=True):
         assert not np.allclose(with_edges, without, atol=1e-4)
+
+
+def test_numpy_pass_reuses_plans_only_for_the_same_graph_shape():
+    """Two graphs of the same sizes but another correspondence must not share a plan."""
+    torch.manual_seed(5)
+    model = make_model("hetgnn", _variant(1, 0.1)).eval()
+    rng = np.random.default_rng(5)
+    cur, goal, cons = rng.normal(size=(5, 15)), rng.normal(size=(5, 15)), rng.normal(size=(2, 15))
+    with torch.no_grad():
+        for c in model.convs[0].convs.values():
+            c.att.normal_(0, 1.0)
+        for corr in ([0, 1, 2, 3, 4], [1, 0, 2, 4, 3], [0, 1, 2, 3, 4], [-1, 0, 2, 4, 3]):
+            data = build_graph(GraphInputs(cur, goal, cons, corr))
+            model.fused = False
+            reference = model(data)[0].numpy()
+            assert np.allclose(numpy_forward(model, data)[0], reference, atol=1e-4), corr

@@ -38,6 +38,9 @@ if TYPE_CHECKING:
     from coordinator_node.models import HetGNN
 
 
+PLAN_CACHE_SIZE = 32  # relation plans kept (two per graph shape: all layers but the last share one)
+
+
 def _np(t) -> np.ndarray:
     return t.detach().cpu().numpy().astype(np.float32)
 
@@ -99,6 +102,7 @@ class NumpyHetGNN:
     """A trained HetGNN's parameters as numpy arrays, and its forward pass on them."""
 
     def __init__(self, model: HetGNN) -> None:
+        self._plans: dict[tuple, _SortedPlan] = {}
         norm = model.norm
         self.edge_scale, self.location_dim = model.edge_scale, model.location_dim
         self.embed = {}
@@ -138,12 +142,20 @@ class NumpyHetGNN:
         sizes = {t: len(v) for t, v in h.items()}
         pos = ({t: x[t][:, -self.location_dim:] / np.float32(self.edge_scale) for t in h}
                if self.edge_scale > 0 else None)
-        plans: dict[tuple, _SortedPlan] = {}
+        # The plan depends only on the graph's shape: in the episode loop the same objects
+        # and correspondence come back step after step, so recent plans are kept.
+        shape = (tuple(sizes.values()),
+                 b"".join(np.ascontiguousarray(edges[et], dtype=np.int64).tobytes()
+                          + bytes(str(edges[et].shape), "ascii") for et in EDGE_TYPES))
         for layer in self.layers:
-            key = tuple(layer.edge_types)
-            if key not in plans:
-                plans[key] = _sorted_plan(layer, sizes, edges)
-            out = self._attention(layer, plans[key], h, pos)
+            key = (tuple(layer.edge_types), shape)
+            plan = self._plans.pop(key, None)
+            if plan is None:
+                plan = _sorted_plan(layer, sizes, edges)
+            self._plans[key] = plan  # most recently used last
+            while len(self._plans) > PLAN_CACHE_SIZE:
+                self._plans.pop(next(iter(self._plans)))
+            out = self._attention(layer, plan, h, pos)
             h = {t: h[t] + _elu(out[t]) if t in out else h[t] for t in NODE_TYPES}
         w1, b1, w2, b2 = self.head
         scores = _elu(h[CURRENT] @ w1 + b1) @ w2 + b2
@@ -172,6 +184,14 @@ class NumpyHetGNN:
             nodes[plan.nodes_with_edges] = np.add.reduceat(messages, plan.node_starts, axis=0)
         off = plan.node_offset
         return {t: nodes[o:o + len(h[t])] + layer.bias[t] for t, o in off.items()}
+
+
+def clear_plan_cache(model) -> None:
+    """Forget the relation plans kept for ``model`` (a no-op for other networks): the next
+    decision pays for its plan, as an episode's first one does."""
+    cached = model.__dict__.get("_numpy_engine")
+    if cached is not None:
+        cached[1]._plans.clear()
 
 
 def numpy_forward(model: HetGNN, data: HeteroData) -> tuple[np.ndarray, np.ndarray]:
