@@ -83,6 +83,15 @@ def edge_options(cfg: config.CoordinatorModel, location_dim: int) -> dict:
     return {"edge_dim": location_dim, "fill_value": 0.0}
 
 
+def scaled_locations(data: HeteroData, location_dim: int, scale: float
+                     ) -> dict[str, torch.Tensor] | None:
+    """Each node type's locations in units of ``scale`` (the edge offsets' inputs), or None
+    when the networks take no edge offsets (``scale`` 0)."""
+    if scale <= 0:
+        return None
+    return {t: data[t].x[:, -location_dim:] / scale for t in NODE_TYPES}
+
+
 def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(nn.Linear(inp, hidden), nn.ELU(), nn.Dropout(dropout),
                          nn.Linear(hidden, 1))
@@ -124,8 +133,7 @@ class HetGNN(nn.Module):
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
         all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
         sizes = {t: v.size(0) for t, v in x.items()}
-        pos = ({t: data[t].x[:, -self.location_dim:] / self.edge_scale for t in NODE_TYPES}
-               if self.edge_scale > 0 else None)
+        pos = scaled_locations(data, self.location_dim, self.edge_scale)
         plans: dict[tuple, RelationPlan] = {}  # layers with the same edge types share one
         for conv, types in zip(self.convs, self.layer_edges, strict=True):
             edges = {et: all_edges[et] for et in types}
@@ -165,17 +173,19 @@ class HomogeneousGNN(nn.Module):
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
         # Types are erased, but each node is scaled by its own kind's statistics first.
         normed = HeteroData()
+        pos = scaled_locations(data, self.location_dim, self.edge_scale)
         for t in NODE_TYPES:
             normed[t].x = self.norm(data[t].x, t)
-            normed[t].pos = data[t].x[:, -self.location_dim:]
+            if pos is not None:
+                normed[t].pos = pos[t]
         for et in EDGE_TYPES:
             normed[et].edge_index = data[et].edge_index
-        homo = normed.to_homogeneous(node_attrs=["x", "pos"], add_node_type=True,
-                                     add_edge_type=False)
+        homo = normed.to_homogeneous(node_attrs=["x"] if pos is None else ["x", "pos"],
+                                     add_node_type=True, add_edge_type=False)
         edge_attr = None
-        if self.edge_scale > 0:
+        if pos is not None:
             src, dst = homo.edge_index
-            edge_attr = (homo.pos[src] - homo.pos[dst]) / self.edge_scale
+            edge_attr = homo.pos[src] - homo.pos[dst]
         x = nn.functional.elu(self.embed(homo.x))
         for conv in self.convs:
             x = x + nn.functional.elu(conv(x, homo.edge_index, edge_attr=edge_attr))
