@@ -12,6 +12,9 @@ model:
   dropout: 0.0
   edge_offset_scale_m: 0.1    # > 0: every edge's attention also reads the source's location
                               # minus the destination's, in units of this (0: node features only)
+  edge_path_features: false   # true: the object relations' attention also reads six push-path
+                              # distances (edge_geometry); validation 0.927 / 0.923 but held out
+                              # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17): off
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)

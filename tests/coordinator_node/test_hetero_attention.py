@@ -19,19 +19,21 @@ def _graphs(rng: np.random.Generator):
             for n, c in sizes]
 
 
-def _variant(heads: int, edge_scale: float = 0.0):
-    """The shipped configuration with ``heads`` attention heads and edge offsets in units of
-    ``edge_scale`` metres (0: none)."""
+def _variant(heads: int, edge_scale: float = 0.0, path: bool = False):
+    """The shipped configuration with ``heads`` attention heads, edge offsets in units of
+    ``edge_scale`` metres (0: none) and, with ``path``, the object relations' path features
+    (the test graphs' locations are N(0, 1): at a 1 m scale few of them are clipped)."""
     import dataclasses
 
     from rearrange_common import config
 
     cfg = config.coordinator()
     return dataclasses.replace(cfg, model=dataclasses.replace(
-        cfg.model, heads=heads, edge_offset_scale_m=edge_scale))
+        cfg.model, heads=heads, edge_offset_scale_m=edge_scale, edge_path_features=path))
 
 
-VARIANTS = [(1, 0.0), (4, 0.0), (1, 0.1), (4, 0.1)]
+VARIANTS = [(1, 0.0, False), (4, 0.0, False), (1, 0.1, False), (4, 0.1, False),
+            (1, 1.0, True), (4, 1.0, True)]
 
 
 def _both(model: HetGNN, data):
@@ -43,10 +45,10 @@ def _both(model: HetGNN, data):
     return fused, reference
 
 
-@pytest.mark.parametrize(("heads", "edge_scale"), VARIANTS)
-def test_fused_pass_equals_heteroconv(heads, edge_scale):
+@pytest.mark.parametrize(("heads", "edge_scale", "path"), VARIANTS)
+def test_fused_pass_equals_heteroconv(heads, edge_scale, path):
     torch.manual_seed(0)
-    model = make_model("hetgnn", _variant(heads, edge_scale)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale, path)).eval()
     assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
     graphs = _graphs(np.random.default_rng(0))
     batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
@@ -61,10 +63,10 @@ def test_fused_pass_equals_heteroconv(heads, edge_scale):
             assert torch.allclose(pa_f, pa_r, atol=1e-5)
 
 
-@pytest.mark.parametrize("edge_scale", [0.0, 0.1])
-def test_fused_pass_gradients_equal_heteroconv(edge_scale):
+@pytest.mark.parametrize(("edge_scale", "path"), [(0.0, False), (0.1, False), (1.0, True)])
+def test_fused_pass_gradients_equal_heteroconv(edge_scale, path):
     torch.manual_seed(1)
-    model = make_model("hetgnn", _variant(1, edge_scale)).train()
+    model = make_model("hetgnn", _variant(1, edge_scale, path)).train()
     data = next(iter(DataLoader(_graphs(np.random.default_rng(1)), batch_size=4)))
     grads = []
     for fused in (True, False):
@@ -89,10 +91,10 @@ def test_other_convolutions_use_heteroconv(conv):
     assert not make_model("hetgnn", cfg).fused
 
 
-@pytest.mark.parametrize(("heads", "edge_scale"), VARIANTS)
-def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, edge_scale):
+@pytest.mark.parametrize(("heads", "edge_scale", "path"), VARIANTS)
+def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, edge_scale, path):
     torch.manual_seed(2)
-    model = make_model("hetgnn", _variant(heads, edge_scale)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale, path)).eval()
     graphs = _graphs(np.random.default_rng(2))
     with torch.no_grad():
         for conv in model.convs:
@@ -130,11 +132,13 @@ def test_dead_weights_are_zeroed_without_changing_the_decision():
     assert all(np.allclose(a, b, atol=1e-6) for a, b in zip(before, after, strict=True))
 
 
-def test_edge_offsets_reach_every_path():
-    """With edge offsets, the PyG reference, the fused pass and the numpy pass all read them:
-    the same graph with the edge weights zeroed decides differently in each."""
+@pytest.mark.parametrize(("edge_scale", "path", "columns"),
+                         [(0.1, False, slice(None)), (1.0, True, slice(3, None))])
+def test_edge_attributes_reach_every_path(edge_scale, path, columns):
+    """With edge offsets (and path features), the PyG reference, the fused pass and the numpy
+    pass all read them: the same graph with those edge weights zeroed decides differently."""
     torch.manual_seed(4)
-    model = make_model("hetgnn", _variant(1, 0.1)).eval()
+    model = make_model("hetgnn", _variant(1, edge_scale, path)).eval()
     data = _graphs(np.random.default_rng(4))[0]
     with torch.no_grad():
         outputs = []
@@ -142,7 +146,7 @@ def test_edge_offsets_reach_every_path():
             if zeroed:
                 for conv in model.convs:
                     for c in conv.convs.values():
-                        c.lin_edge.weight.zero_()
+                        c.lin_edge.weight[:, columns] = 0.0
             model.fused = False
             reference = model(data)[0].numpy()
             model.fused = True

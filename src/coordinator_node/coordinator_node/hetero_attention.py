@@ -14,7 +14,9 @@ attributes (``model.edge_offset_scale_m``), each edge's attention also reads W_e
 the offset of the source's location from the destination's (zero on the self loops). That
 term is linear, so it is folded into the nodes: W_e^r p_j joins the source's W_l row and
 -W_e^r p_i the destination's W_r row of a second table that only the attention reads (the
-messages stay W_l x_j), instead of a product per edge. Every
+messages stay W_l x_j), instead of a product per edge. Attributes that are not linear in
+the locations (``edge_geometry``'s path distances, on the object relations) follow the
+offset in each edge's attribute vector; their part of W_e is applied per edge. Every
 projection of every node type lands in one table (one matmul per node type); each edge reads
 its source's W_l row and its destination's W_r row of that table, and the W_r row, unique
 to a relation and a destination node, is also the softmax group. The per-relation biases
@@ -66,13 +68,16 @@ class FusedWeights:
     bias: dict[str, Tensor]  # per destination type: the sum of its relations' output biases
     edge: dict[str, Tensor] | None  # per node type: its projections' +W_e (as a source) and
     # -W_e (as a destination), stacked like ``stacked``; None without edge attributes
+    extra: list[Tensor | None]  # per relation: W_e's columns after the offset's, if any
 
 
-def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
+def fused_weights(conv: HeteroConv, edge_types: list[EdgeType],
+                  offset_dim: int = 3) -> FusedWeights:
     """The arranged parameters. Arranging costs as much as the matmuls on a small graph, so
     in inference (no gradients, eval mode) it is kept, keyed by the weights' versions (an
     update or a load rebuilds it; the parameter tensors themselves are listed once, as
-    reaching them through the modules costs more than the arrangement)."""
+    reaching them through the modules costs more than the arrangement). ``offset_dim``: the
+    leading edge-attribute columns that are the location offset."""
     mods = [conv.convs[et] for et in edge_types]
 
     def build() -> FusedWeights:
@@ -85,16 +90,20 @@ def fused_weights(conv: HeteroConv, edge_types: list[EdgeType]) -> FusedWeights:
         for m, (_, _, dst) in zip(mods, edge_types, strict=True):
             bias[dst] = bias[dst] + m.bias if dst in bias else m.bias
         edge = None
+        extra: list[Tensor | None] = [None] * len(mods)
         if mods[0].lin_edge is not None:
-            edge = {node_type: torch.cat([mods[r].lin_edge.weight * (1.0 if side == "l" else -1.0)
+            edge = {node_type: torch.cat([mods[r].lin_edge.weight[:, :offset_dim]
+                                          * (1.0 if side == "l" else -1.0)
                                           for r, side in uses])
                     for node_type, uses in projection_layout(edge_types).items()}
-        return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias, edge)
+            extra = [m.lin_edge.weight[:, offset_dim:] if m.lin_edge.weight.size(1) > offset_dim
+                     else None for m in mods]
+        return FusedWeights(stacked, torch.cat([m.att for m in mods]), bias, edge, extra)
 
     if conv.training or torch.is_grad_enabled():
         return build()
     cache = conv.__dict__.setdefault("_fused_weights", {})
-    layout = tuple(edge_types)
+    layout = (tuple(edge_types), offset_dim)
     params = cache.get(("params", layout))
     if params is None:
         params = [p for m in mods for p in m.parameters()]
@@ -121,6 +130,8 @@ class RelationPlan:
     rows: int  # rows of the projection table
     node_offset: dict[str, int]  # first node of each destination type
     total: int  # destination nodes over all destination types
+    attr_row: Tensor  # ... its row among the attributed relations' edges (their attribute
+    # arrays stacked in relation order), or the zero row after them (self loops, others)
 
 
 @dataclass(frozen=True)
@@ -134,13 +145,19 @@ class RelationArrays:
     rows: int
     node_offset: dict[str, int]
     total: int
+    attr_row: np.ndarray
 
 
 def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: dict[str, int],
-                    edge_index: dict[EdgeType, np.ndarray]) -> RelationArrays:
+                    edge_index: dict[EdgeType, np.ndarray],
+                    attributed: list[bool] | None = None) -> RelationArrays:
     """Each edge's rows in the projection table and its destination node, for ``edge_types``
     on a graph with ``sizes`` nodes per type; ``self_loops[r]``: relation r gets GATv2Conv's
-    self loops (existing ones dropped, one per node added)."""
+    self loops (existing ones dropped, one per node added); ``attributed[r]``: relation r's
+    edges carry per-edge attributes (rows of ``attr_row``)."""
+    attributed = attributed or [False] * len(edge_types)
+    n_attr = sum(edge_index[et].shape[1] for et, a in zip(edge_types, attributed, strict=True)
+                 if a)
     layout = projection_layout(edge_types)
     base, slot, rows = {}, {}, 0
     for node_type, uses in layout.items():
@@ -153,13 +170,20 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
     for t in dst_types:
         node_offset[t], total = total, total + sizes[t]
 
-    src_rows, dst_rows, rels, dst_nodes = [], [], [], []
+    src_rows, dst_rows, rels, dst_nodes, attr_rows = [], [], [], [], []
+    attr_base = 0
     for r, et in enumerate(edge_types):
         src, _, dst = et
         ei = edge_index[et]
+        attr = (attr_base + np.arange(ei.shape[1]) if attributed[r]
+                else np.full(ei.shape[1], n_attr))
+        attr_base += ei.shape[1] if attributed[r] else 0
         if self_loops[r]:
             loops = np.arange(min(sizes[src], sizes[dst]))
-            ei = np.concatenate([ei[:, ei[0] != ei[1]], np.stack([loops, loops])], axis=1)
+            keep = ei[0] != ei[1]
+            ei = np.concatenate([ei[:, keep], np.stack([loops, loops])], axis=1)
+            attr = np.concatenate([attr[keep], np.full(len(loops), n_attr)])
+        attr_rows.append(attr)
         for (node_type, k, width), nodes, out in ((slot[(r, "l")], ei[0], src_rows),
                                                   (slot[(r, "r")], ei[1], dst_rows)):
             out.append(nodes * width + (base[node_type] + k))
@@ -170,7 +194,7 @@ def relation_arrays(edge_types: list[EdgeType], self_loops: list[bool], sizes: d
         return np.concatenate(parts).astype(np.int64)
 
     return RelationArrays(cat(src_rows), cat(dst_rows), cat(rels), cat(dst_nodes), rows,
-                          node_offset, total)
+                          node_offset, total, cat(attr_rows))
 
 
 def self_loop_flags(conv: HeteroConv, edge_types: list[EdgeType]) -> list[bool]:
@@ -179,29 +203,36 @@ def self_loop_flags(conv: HeteroConv, edge_types: list[EdgeType]) -> list[bool]:
 
 
 def plan_relations(conv: HeteroConv, edge_types: list[EdgeType], sizes: dict[str, int],
-                   edge_index: dict[EdgeType, Tensor]) -> RelationPlan:
+                   edge_index: dict[EdgeType, Tensor], attributed: dict | None = None
+                   ) -> RelationPlan:
     """The RelationPlan of ``edge_types`` on a graph with ``sizes`` nodes per type, with the
-    self loops GATv2Conv adds where source and destination types match."""
+    self loops GATv2Conv adds where source and destination types match; ``attributed``:
+    the per-edge attributes by relation (only which relations have them matters here)."""
     a = relation_arrays(edge_types, self_loop_flags(conv, edge_types), sizes,
-                        {et: edge_index[et].numpy() for et in edge_types})
+                        {et: edge_index[et].numpy() for et in edge_types},
+                        [et in (attributed or {}) for et in edge_types])
     return RelationPlan(torch.from_numpy(a.src_row), torch.from_numpy(a.dst_row),
                         torch.from_numpy(a.rel), torch.from_numpy(a.dst_node), a.rows,
-                        a.node_offset, a.total)
+                        a.node_offset, a.total, torch.from_numpy(a.attr_row))
 
 
 def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str, Tensor],
                        edge_index: dict[EdgeType, Tensor], plan: RelationPlan | None = None,
-                       positions: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
+                       positions: dict[str, Tensor] | None = None,
+                       extra: dict[EdgeType, Tensor] | None = None) -> dict[str, Tensor]:
     """HeteroConv(aggr="sum") of GATv2Convs on ``x``; returns the destination types' outputs.
     ``plan``: ``plan_relations`` of this graph and these edge types, if already made;
     ``positions``: each node type's scaled locations, where the convolutions take edge
-    attributes (the source's offset from the destination)."""
+    attributes (the source's offset from the destination); ``extra``: the attributes after
+    the offset, per relation that has them (by edge, in edge_index order)."""
+    extra = {et: v for et, v in (extra or {}).items() if et in edge_types}
     if plan is None:
         plan = plan_relations(conv, edge_types, {t: v.size(0) for t, v in x.items()},
-                              edge_index)
+                              edge_index, extra)
     first = conv.convs[edge_types[0]]
     heads, chans = first.heads, first.out_channels
-    weights = fused_weights(conv, edge_types)
+    offset_dim = next(iter(positions.values())).size(1) if positions else 3
+    weights = fused_weights(conv, edge_types, offset_dim)
     table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
                        for t, (w, b) in weights.stacked.items()])
     x_src = table[plan.src_row]
@@ -212,6 +243,13 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
         scored = table + torch.cat([functional.linear(positions[t], w).view(-1, heads, chans)
                                     for t, w in weights.edge.items()])
     s = scored[plan.src_row] + scored[plan.dst_row]
+    if any(w is not None for w in weights.extra):
+        if not extra:
+            raise ValueError("these convolutions take path features: pass them (extra)")
+        per_edge = [functional.linear(extra[et], w)
+                    for et, w in zip(edge_types, weights.extra, strict=True) if et in extra]
+        per_edge.append(s.new_zeros(1, heads * chans))
+        s = s + torch.cat(per_edge).view(-1, heads, chans)[plan.attr_row]
     e = (functional.leaky_relu(s, first.negative_slope) * weights.att[plan.rel]).sum(dim=-1)
     # softmax over the edges of each (relation, destination node) group
     group = plan.dst_row.unsqueeze(-1).expand_as(e)

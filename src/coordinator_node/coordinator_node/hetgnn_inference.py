@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, NODE_TYPES
+from coordinator_node.edge_geometry import PATH_RELATIONS, path_features
+from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
 from coordinator_node.hetero_attention import (
     EdgeType,
     fused_weights,
@@ -61,6 +62,7 @@ class _Layer:
     slope: float
     edge: dict[str, np.ndarray] | None  # per node type: (dim, k*H*C) its +-W_e^T (the fused
     # pass's attention-only table), None without edge attributes
+    extra: dict[EdgeType, np.ndarray]  # per relation with path features: (k, H*C) W_e^T part
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,7 @@ class _SortedPlan:
     rows: int
     node_offset: dict[str, int]
     total: int
+    attr_row: np.ndarray
 
 
 def _starts(sorted_keys: np.ndarray) -> np.ndarray:
@@ -89,13 +92,15 @@ def _starts(sorted_keys: np.ndarray) -> np.ndarray:
 
 def _sorted_plan(layer: _Layer, sizes: dict[str, int],
                  edges: dict[EdgeType, np.ndarray]) -> _SortedPlan:
-    a = relation_arrays(layer.edge_types, layer.self_loops, sizes, edges)
+    a = relation_arrays(layer.edge_types, layer.self_loops, sizes, edges,
+                        [et in layer.extra for et in layer.edge_types])
     order = np.lexsort((a.dst_row, a.dst_node))
     dst_row, dst_node = a.dst_row[order], a.dst_node[order]
     group_starts, node_starts = _starts(dst_row), _starts(dst_node)
     group_sizes = np.diff(group_starts, append=len(order))
     return _SortedPlan(a.src_row[order], dst_row, a.rel[order], group_starts, group_sizes,
-                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total)
+                       node_starts, dst_node[node_starts], a.rows, a.node_offset, a.total,
+                       a.attr_row[order])
 
 
 class NumpyHetGNN:
@@ -105,6 +110,7 @@ class NumpyHetGNN:
         self._plans: dict[tuple, _SortedPlan] = {}
         norm = model.norm
         self.edge_scale, self.location_dim = model.edge_scale, model.location_dim
+        self.path_features = model.path_features
         self.embed = {}
         for t in NODE_TYPES:
             mean, std = ((norm.con_mean, norm.con_std) if t == CONSTRAINT
@@ -116,7 +122,10 @@ class NumpyHetGNN:
         for conv, types in zip(model.convs, model.layer_edges, strict=True):
             mods = [conv.convs[et] for et in types]
             with torch.no_grad():  # the fused pass's own arrangement of the parameters
-                fused = fused_weights(conv, list(types))
+                fused = fused_weights(conv, list(types), model.location_dim)
+            extra = ({et: np.ascontiguousarray(_np(w).T) for et, w in
+                      zip(types, fused.extra, strict=True) if et in PATH_RELATIONS}
+                     if model.path_features else {})
             stacked = {t: (np.ascontiguousarray(_np(w).T), _np(b))
                        for t, (w, b) in fused.stacked.items()}
             self.layers.append(_Layer(list(types), self_loop_flags(conv, types), stacked,
@@ -125,7 +134,7 @@ class NumpyHetGNN:
                                       float(mods[0].negative_slope),
                                       None if fused.edge is None else {
                                           t: np.ascontiguousarray(_np(w).T)
-                                          for t, w in fused.edge.items()}))
+                                          for t, w in fused.edge.items()}, extra))
         heads = (model.object_head, model.action_head)
         hidden = [h[0].out_features for h in heads]
         w2 = np.zeros((sum(hidden), 2), dtype=np.float32)
@@ -142,6 +151,8 @@ class NumpyHetGNN:
         sizes = {t: len(v) for t, v in h.items()}
         pos = ({t: x[t][:, -self.location_dim:] / np.float32(self.edge_scale) for t in h}
                if self.edge_scale > 0 else None)
+        extra = (path_features({t: x[t][:, -self.location_dim:] for t in (CURRENT, GOAL)},
+                               edges, self.edge_scale) if self.path_features else None)
         # The plan depends only on the graph's shape: in the episode loop the same objects
         # and correspondence come back step after step, so recent plans are kept.
         shape = (tuple(sizes.values()),
@@ -155,7 +166,7 @@ class NumpyHetGNN:
             self._plans[key] = plan  # most recently used last
             while len(self._plans) > PLAN_CACHE_SIZE:
                 self._plans.pop(next(iter(self._plans)))
-            out = self._attention(layer, plan, h, pos)
+            out = self._attention(layer, plan, h, pos, extra)
             h = {t: h[t] + _elu(out[t]) if t in out else h[t] for t in NODE_TYPES}
         w1, b1, w2, b2 = self.head
         scores = _elu(h[CURRENT] @ w1 + b1) @ w2 + b2
@@ -163,7 +174,8 @@ class NumpyHetGNN:
 
     @staticmethod
     def _attention(layer: _Layer, plan: _SortedPlan, h: dict[str, np.ndarray],
-                   pos: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
+                   pos: dict[str, np.ndarray] | None,
+                   extra: dict[EdgeType, np.ndarray] | None) -> dict[str, np.ndarray]:
         heads, chans = layer.heads, layer.chans
         table = np.concatenate([(h[t] @ w + b).reshape(-1, heads, chans)
                                 for t, (w, b) in layer.stacked.items()])
@@ -173,6 +185,11 @@ class NumpyHetGNN:
             scored = table + np.concatenate([(pos[t] @ w).reshape(-1, heads, chans)
                                              for t, w in layer.edge.items()])
         s = scored[plan.src_row] + scored[plan.dst_row]
+        if layer.extra:
+            per_edge = [extra[et] @ layer.extra[et] for et in layer.edge_types
+                        if et in layer.extra]
+            per_edge.append(np.zeros((1, heads * chans), dtype=np.float32))
+            s = s + np.concatenate(per_edge).reshape(-1, heads, chans)[plan.attr_row]
         e = (np.maximum(s, layer.slope * s) * layer.att[plan.rel]).sum(-1)  # (E, H)
         nodes = np.zeros((plan.total, heads * chans), dtype=np.float32)
         if len(e):

@@ -31,6 +31,7 @@ from torch import nn
 from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
+from coordinator_node.edge_geometry import PATH_FEATURES, path_features
 from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
 from coordinator_node.hetero_attention import (
     RelationPlan,
@@ -76,11 +77,14 @@ class InputNorm(nn.Module):
 def edge_options(cfg: config.CoordinatorModel, location_dim: int) -> dict:
     """The attention layers' edge-attribute arguments: with ``edge_offset_scale_m`` > 0,
     each edge carries its source's location minus its destination's, in units of that scale
-    (zero on the self loops). Messages stay the source's projection; the offsets enter the
-    attention, so a node can weigh a neighbour by where it stands relative to itself."""
+    (zero on the self loops), and with ``edge_path_features`` the object relations' push-path
+    distances after it (``edge_geometry``; zero on every other relation). Messages stay the
+    source's projection; the attributes enter the attention, so a node can weigh a neighbour
+    by where it stands relative to itself and to its path."""
     if cfg.edge_offset_scale_m <= 0:
         return {}
-    return {"edge_dim": location_dim, "fill_value": 0.0}
+    extra = PATH_FEATURES if cfg.edge_path_features else 0
+    return {"edge_dim": location_dim + extra, "fill_value": 0.0}
 
 
 def scaled_locations(data: HeteroData, location_dim: int, scale: float
@@ -90,6 +94,28 @@ def scaled_locations(data: HeteroData, location_dim: int, scale: float
     if scale <= 0:
         return None
     return {t: data[t].x[:, -location_dim:] / scale for t in NODE_TYPES}
+
+
+def graph_path_features(data: HeteroData, location_dim: int, scale: float
+                        ) -> dict[tuple, torch.Tensor]:
+    """``edge_geometry.path_features`` of a (batched) graph, from its raw locations."""
+    locations = {t: data[t].x[:, -location_dim:] for t in (CURRENT, GOAL)}
+    return path_features(locations, {et: data[et].edge_index for et in EDGE_TYPES}, scale)
+
+
+def edge_attr_dict(pos: dict[str, torch.Tensor], extra: dict | None,
+                   edges: dict[tuple, torch.Tensor]) -> dict[tuple, torch.Tensor]:
+    """Every edge's attribute as PyG's convolutions take it: the offset, then (with
+    ``extra``) the path features, zeros on relations that have none."""
+    out = {}
+    for et, ei in edges.items():
+        attr = pos[et[0]][ei[0]] - pos[et[2]][ei[1]]
+        if extra is not None:
+            more = extra.get(et)
+            attr = torch.cat([attr, more if more is not None
+                              else attr.new_zeros(len(attr), PATH_FEATURES)], 1)
+        out[et] = attr
+    return out
 
 
 def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
@@ -111,6 +137,7 @@ class HetGNN(nn.Module):
         self.norm = InputNorm(in_dim)
         self.embed = nn.ModuleDict({t: nn.Linear(in_dim, h) for t in NODE_TYPES})
         self.edge_scale = cfg.edge_offset_scale_m
+        self.path_features = cfg.edge_path_features
         edge = edge_options(cfg, location_dim)
         # Only the current nodes' final embeddings reach the heads, so the last layer keeps
         # just the message functions into current nodes (same outputs, fewer calls).
@@ -134,17 +161,20 @@ class HetGNN(nn.Module):
         all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
         sizes = {t: v.size(0) for t, v in x.items()}
         pos = scaled_locations(data, self.location_dim, self.edge_scale)
+        extra = (graph_path_features(data, self.location_dim, self.edge_scale)
+                 if self.path_features else None)
         plans: dict[tuple, RelationPlan] = {}  # layers with the same edge types share one
         for conv, types in zip(self.convs, self.layer_edges, strict=True):
             edges = {et: all_edges[et] for et in types}
             if self.fused:
                 plan = plans.get(tuple(types))
                 if plan is None:
-                    plan = plans[tuple(types)] = plan_relations(conv, types, sizes, edges)
-                out = fused_hetero_gatv2(conv, types, x, edges, plan, positions=pos)
+                    plan = plans[tuple(types)] = plan_relations(
+                        conv, types, sizes, edges, attributed=extra)
+                out = fused_hetero_gatv2(conv, types, x, edges, plan, positions=pos,
+                                         extra=extra)
             elif pos is not None:
-                out = conv(x, edges, edge_attr_dict={
-                    et: pos[et[0]][ei[0]] - pos[et[2]][ei[1]] for et, ei in edges.items()})
+                out = conv(x, edges, edge_attr_dict=edge_attr_dict(pos, extra, edges))
             else:
                 out = conv(x, edges)
             x = {t: x[t] + nn.functional.elu(out[t]) if t in out else x[t] for t in NODE_TYPES}
@@ -162,6 +192,7 @@ class HomogeneousGNN(nn.Module):
         self.norm = InputNorm(in_dim)
         self.embed = nn.Linear(in_dim, h)
         self.edge_scale = cfg.edge_offset_scale_m
+        self.path_features = cfg.edge_path_features
         self.location_dim = location_dim
         self.convs = nn.ModuleList(CONVS[cfg.conv](h, h // cfg.heads, heads=cfg.heads,
                                                    dropout=cfg.dropout,
@@ -176,16 +207,20 @@ class HomogeneousGNN(nn.Module):
         pos = scaled_locations(data, self.location_dim, self.edge_scale)
         for t in NODE_TYPES:
             normed[t].x = self.norm(data[t].x, t)
-            if pos is not None:
-                normed[t].pos = pos[t]
-        for et in EDGE_TYPES:
-            normed[et].edge_index = data[et].edge_index
-        homo = normed.to_homogeneous(node_attrs=["x"] if pos is None else ["x", "pos"],
-                                     add_node_type=True, add_edge_type=False)
-        edge_attr = None
+        edges = {et: data[et].edge_index for et in EDGE_TYPES}
+        attrs = None
         if pos is not None:
-            src, dst = homo.edge_index
-            edge_attr = homo.pos[src] - homo.pos[dst]
+            extra = (graph_path_features(data, self.location_dim, self.edge_scale)
+                     if self.path_features else None)
+            attrs = edge_attr_dict(pos, extra, edges)
+        for et in EDGE_TYPES:
+            normed[et].edge_index = edges[et]
+            if attrs is not None:
+                normed[et].edge_attr = attrs[et]
+        homo = normed.to_homogeneous(node_attrs=["x"],
+                                     edge_attrs=None if attrs is None else ["edge_attr"],
+                                     add_node_type=True, add_edge_type=False)
+        edge_attr = None if attrs is None else homo.edge_attr
         x = nn.functional.elu(self.embed(homo.x))
         for conv in self.convs:
             x = x + nn.functional.elu(conv(x, homo.edge_index, edge_attr=edge_attr))

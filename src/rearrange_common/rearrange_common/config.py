@@ -793,10 +793,14 @@ class CoordinatorModel:
     dropout: float = bounded(0.0, 0.9)
     conv: str = "gatv2"
     edge_offset_scale_m: float = bounded(0.0, 10.0, default=0.0)
+    edge_path_features: bool = False
 
     def check(self, where: str) -> None:
         if self.conv not in ("gat", "gatv2"):
             raise ConfigError(f"{where}.conv: {self.conv!r} is not 'gat' or 'gatv2'")
+        if self.edge_path_features and self.edge_offset_scale_m <= 0:
+            raise ConfigError(f"{where}.edge_path_features needs edge_offset_scale_m > 0 "
+                              "(the features are distances in units of that scale)")
 
 
 @dataclass(frozen=True)
