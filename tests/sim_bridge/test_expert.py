@@ -385,3 +385,43 @@ def test_a_goal_is_taken_only_where_the_object_cannot_stand_there_as_the_actors_
     picked = ea.arrivals(spec, start, goal, turned=True)
     assert len(picked) == 4
     assert not all(ea.occupies(occupant, a, clr) for a in picked)  # a quarter turn fits
+
+
+def test_a_buffer_frees_the_goal_as_the_actors_leave_the_object_there():
+    """An occupant moved aside must end clear of the goal as occupancy sees it (the object in
+    the orientation it arrives in), not only of the task's goal yaw: a spot that passes the
+    latter can be the occupant's own start, and the closed-loop expert then "moved" it there
+    step after step (novel scene, 2026-12-17)."""
+    layout = scene_layout("tabletop")
+    long_box = _box("long_box", 0.20, 0.10)  # too wide to pick: it arrives as it starts
+    cube = _box("cube", 0.04, 0.04)
+    # the long box starts along x and its goal is along y; the cube stands on the goal's x
+    # end as the box will arrive (pushed, still along x), 1 cm clear of it in the task's
+    # yaw, and its own goal is the box's start: a cycle that needs the cube aside first
+    task = _task(layout, [
+        (long_box, ("table", 0.35, -0.25), ("table", 0.55, 0.0, math.pi / 2)),
+        (cube, ("table", 0.63, 0.0), ("table", 0.35, -0.25))])
+    geometry = _geometry(layout, path_obstacles="constraints")
+    built = build_problem(task, geometry)
+    assert not built.problem.graspable[0]
+    arrive = ea.arrivals(long_box, built.starts[0], built.goals[0], turned=False)
+    clr = geometry.cfg.block_clearance
+    assert ea.occupies(built.starts[1], arrive[0], clr)  # the cube takes the goal ...
+    assert not ea.occupies(built.starts[1], built.goals[0], clr)  # ... but not in task yaw
+    assert built.buffers[1], "the cube needs a spot aside"
+    for buf in built.buffers[1]:
+        assert not ea.occupies(buf.placement, arrive[0], clr)
+        assert np.linalg.norm(buf.placement.xy - built.starts[1].xy) > 0.02
+    plan = plan_task(task, geometry)
+    assert plan.steps[0]["object"] == "cube" and plan.steps[0]["to"].startswith("buffer")
+
+
+def test_minkowski_sum_of_a_quarter_turned_footprint():
+    """A footprint turned by a quarter turn has its bottom edge's ends a hair apart in y;
+    the sum must not start from the wrong end (it was shifted by the edge's length)."""
+    turned = ea.placement(_box("long_box", 0.20, 0.10), (0.55, 0.0, 0.025, *Rotation.from_euler(
+        "z", math.pi / 2).as_quat()), "table")
+    cube = np.array([[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]])
+    region = ea.minkowski_offsets(turned.polygon, cube, 0.0)
+    assert np.allclose(region.min(axis=0), [0.55 - 0.05 - 0.02, -0.10 - 0.02], atol=1e-9)
+    assert np.allclose(region.max(axis=0), [0.55 + 0.05 + 0.02, 0.10 + 0.02], atol=1e-9)

@@ -36,6 +36,11 @@ from sim_bridge import expert_actions as ea
 from sim_bridge.scenes import SceneLayout, scene_layout
 from sim_bridge.tasks import Task
 
+# Bumped whenever a change to the planner's code (not its settings) changes labels, so that
+# ``relabel_dataset`` replans the groups labelled before it. 2: a buffer spot must clear the
+# goal as the occupied object would arrive there, and Minkowski sums of quarter-turned
+# footprints are no longer shifted (2026-12-17).
+PLANNER_REVISION = 2
 START, GOAL, BUFFER = 0, 1, 2  # locations; buffer spot b of an object is BUFFER + b
 INF = float("inf")
 State = tuple[int, ...]
@@ -288,7 +293,11 @@ def build_problem(task: Task, geometry: ea.SceneGeometry | None = None,
     for j in range(n):
         if occ[j][START] and initial[j] == START:
             others = [((k, START), starts[k]) for k in range(n) if k != j]
-            others += [((k, GOAL), goals[k]) for k in range(n) if k != j and initial[k] == START]
+            # a goal as occupancy sees it: taken only where every arrival is (before, the
+            # task's goal yaw alone let a spot pass that still took the goal as the actors
+            # leave it, and the expert moved an occupant "aside" onto its own start forever)
+            others += [((k, GOAL), tuple(arrive[k])) for k in range(n)
+                       if k != j and initial[k] == START]
             others += [((k, BUFFER + b), buf.placement) for k in range(j)
                        for b, buf in enumerate(buffers[k])]
             avoid = frozenset((k, GOAL) for k in range(n) if occ[j][START] >> k & 1)

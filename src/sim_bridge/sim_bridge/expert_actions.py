@@ -61,11 +61,15 @@ def prism(polygon: g2.Polygon, z0: float, z1: float) -> fcl.Convex:
 
 def minkowski_sum(*polys: g2.Polygon) -> g2.Polygon:
     """Minkowski sum of convex counter-clockwise polygons, exact, by merging their edges in
-    angle order from the sum of their lowest vertices (linear, no hull of all pairs)."""
+    angle order from the sum of their lowest vertices (linear, no hull of all pairs). The
+    lowest vertex is the leftmost of those within 1e-9 of the lowest y: a footprint turned
+    by a quarter turn has its bottom edge's ends a few 1e-17 apart in y, and starting from
+    its right end shifted the whole sum by the edge's length."""
     start = np.zeros(2)
     edges = []
     for poly in polys:
-        k = int(np.lexsort((poly[:, 0], poly[:, 1]))[0])
+        low = np.flatnonzero(poly[:, 1] <= poly[:, 1].min() + 1e-9)
+        k = int(low[np.argmin(poly[low, 0])])
         q = np.roll(poly, -k, axis=0)
         start = start + q[0]
         edges.append(np.roll(q, -1, axis=0) - q)
@@ -336,7 +340,10 @@ class Buffer:
         return self.cost_in + self.cost_out
 
 
-Keyed = tuple[tuple[int, int], Placement]
+Keyed = tuple[tuple[int, int], Placement | tuple[Placement, ...]]
+# (object, location) and where it stands there; several placements (a goal as the actors may
+# leave the object there, ``arrivals``) count as overlapped only where all of them are, the
+# rule ``occupies`` applies to a start
 
 
 def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
@@ -344,8 +351,9 @@ def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
                 ) -> Iterator[tuple[tuple[int, int], str, np.ndarray, list[tuple[int, int]]]]:
     """Grid spots where the footprint lies on the surface and misses its holes, each with
     the ``others`` it would overlap or come within the clearance of (vectorised, exact in the
-    plane through Minkowski differences, for placements at an overlapping height). Spots
-    overlapping fewer of ``avoid``, then fewer placements, come first, then the nearest."""
+    plane through Minkowski differences, for placements at an overlapping height; an entry
+    of several placements only where it meets all of them). Spots overlapping fewer of
+    ``avoid``, then fewer placements, come first, then the nearest."""
     local = start.polygon - start.xy
     height = start.top - start.bottom
     clr = geometry.cfg.buffer_clearance
@@ -369,15 +377,19 @@ def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
                 cache[(start.key, name)] = fits
         pts = pts[fits]
         flags = np.zeros((len(others), len(pts)), dtype=bool)
-        for k, (_, o) in enumerate(others):
-            if o.bottom < surface.z + height and o.top > surface.z:
-                ck = (start.key, name, o.key) if o.key is not None else None
-                row = cache.get(ck) if ck else None
-                if row is None:
-                    row = g2.contains(minkowski_offsets(o.polygon, local, clr), pts)
+        for k, (_, where) in enumerate(others):
+            rows = []
+            for o in (where if isinstance(where, tuple) else (where,)):
+                row = np.zeros(len(pts), dtype=bool)
+                if o.bottom < surface.z + height and o.top > surface.z:
+                    ck = (start.key, name, o.key) if o.key is not None else None
+                    cached = cache.get(ck) if ck else None
+                    row = cached if cached is not None else g2.contains(
+                        minkowski_offsets(o.polygon, local, clr), pts)
                     if ck:
                         cache[ck] = row
-                flags[k] = row
+                rows.append(row)
+            flags[k] = np.logical_and.reduce(rows)
         blocks.append((si, pts, flags))
     if not blocks:
         return

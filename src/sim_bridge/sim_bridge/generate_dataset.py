@@ -38,7 +38,7 @@ from sim_bridge import dataset as ds
 from sim_bridge import expert_actions as ea
 from sim_bridge import objects as ob
 from sim_bridge import scenes
-from sim_bridge.expert import plan_task
+from sim_bridge.expert import PLANNER_REVISION, plan_task
 from sim_bridge.sampler import SamplerStats, _Sampler
 from sim_bridge.tasks import Task, TaskObject, make_client
 
@@ -68,7 +68,8 @@ class GroupError(RuntimeError):
 def planner_settings() -> dict:
     """What the labels hang on: the expert planner's settings and tau, recorded in each group
     (``relabel_dataset`` replans the groups labelled under other settings)."""
-    return {**dataclasses.asdict(config.expert().planner), "tau_m": config.task().success.tau_m}
+    return {**dataclasses.asdict(config.expert().planner), "tau_m": config.task().success.tau_m,
+            "revision": PLANNER_REVISION}
 
 
 def plan_groups(images: int, pairs: int, per_group: int) -> list[GroupSpec]:
