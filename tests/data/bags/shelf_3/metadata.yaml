@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 110257737100
+    nanoseconds: 78656867146
   files:
   - duration:
-      nanoseconds: 110257737100
-    message_count: 211
+      nanoseconds: 78656867146
+    message_count: 173
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797504275757085701
-  message_count: 211
+      nanoseconds_since_epoch: 1797513100947916618
+  message_count: 173
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797504275757085701
+    nanoseconds_since_epoch: 1797513100947916618
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 185
+  - message_count: 147
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 126903829367
+    nanoseconds: 186448031573
   files:
   - duration:
-      nanoseconds: 126903829367
-    message_count: 232
+      nanoseconds: 186448031573
+    message_count: 375
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797504087156582035
-  message_count: 232
+      nanoseconds_since_epoch: 1797512893189811759
+  message_count: 375
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797504087156582035
+    nanoseconds_since_epoch: 1797512893189811759
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6
+  - message_count: 8
     topic_metadata:
       name: /camera/camera/color/image_raw
       offered_qos_profiles: ''
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 6
+  - message_count: 8
     topic_metadata:
       name: /camera/camera/aligned_depth_to_color/image_raw
       offered_qos_profiles: ''
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 6
+  - message_count: 8
     topic_metadata:
       name: /camera/camera/color/camera_info
       offered_qos_profiles: ''
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 210
+  - message_count: 344
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -75,7 +75,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 1
+  - message_count: 4
     topic_metadata:
       name: /coordinator/decision
       offered_qos_profiles: ''
