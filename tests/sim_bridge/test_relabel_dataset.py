@@ -35,6 +35,7 @@ def test_relabel_reproduces_the_labels_and_skips_current_groups(tmp_path):
     _rewrite(path, stale)
     res = rl.relabel_group(path)
     assert not res.get("skipped") and res["pairs"] == res["pairs_before"] == len(want["pair"])
+    assert res["first_moves_changed"] == len(want["pair"])  # every zeroed selection is undone
     with np.load(path) as data:
         for key in rl.LABEL_KEYS:
             if key != "plan_ms":  # timing differs

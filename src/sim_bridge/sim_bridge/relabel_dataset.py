@@ -55,6 +55,7 @@ def relabel_group(path: Path) -> dict:
     before, cost_before = len(order), float(arrays["cost"].sum())
     labels, _, skipped = label_pairs(meta["scene"], meta["scene_params"], specs,
                                      arrays["poses"].tolist(), surfaces, order, before)
+    changed = changed_first_moves(arrays, labels)
     arrays.update(labels)
     kept = {key: meta["pairs_skipped"].get(key, 0) for key in meta["pairs_skipped"]
             if not key.startswith("relabel_")}
@@ -65,7 +66,18 @@ def relabel_group(path: Path) -> dict:
     meta["seconds"]["relabel"] = seconds
     ds.write_group(path, arrays, meta)
     return {"group": meta["group"], "pairs_before": before, "pairs": len(labels["pair"]),
-            "cost_before": cost_before, "cost": float(labels["cost"].sum()), "seconds": seconds}
+            "cost_before": cost_before, "cost": float(labels["cost"].sum()), "seconds": seconds,
+            "first_moves_changed": changed}
+
+
+def changed_first_moves(old: dict[str, np.ndarray], new: dict[str, np.ndarray]) -> int:
+    """How many of the pairs labelled both times got another set of optimal first objects
+    (what the coordinator learns to pick), so that a relabelling says how much it moved."""
+    before = {tuple(int(v) for v in pair): sel for pair, sel in zip(old["pair"], old["select"],
+                                                                      strict=True)}
+    return sum(1 for pair, sel in zip(new["pair"], new["select"], strict=True)
+               if (key := tuple(int(v) for v in pair)) in before
+               and not np.array_equal(before[key], sel))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,16 +92,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no group files under {args.data / ds.GROUPS_DIR}")
     t0 = time.perf_counter()
     totals = {"relabelled_groups": 0, "pairs_before": 0, "pairs": 0, "cost_before": 0.0,
-              "cost": 0.0}
+              "cost": 0.0, "first_moves_changed": 0}
     for res in imap_progress(relabel_group, paths, args.workers, "groups"):
         if not res.get("skipped"):
             totals["relabelled_groups"] += 1
-            for key in ("pairs_before", "pairs", "cost_before", "cost"):
+            for key in ("pairs_before", "pairs", "cost_before", "cost", "first_moves_changed"):
                 totals[key] += res[key]
     summary = {"relabelled_groups": totals["relabelled_groups"],
                "pairs_before": totals["pairs_before"], "pairs_after": totals["pairs"],
                "mean_cost_before": round(totals["cost_before"] / max(totals["pairs_before"], 1), 3),
                "mean_cost_after": round(totals["cost"] / max(totals["pairs"], 1), 3),
+               "first_moves_changed": totals["first_moves_changed"],
                "wall_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(summary), file=sys.stderr)
     card_path = args.data / ds.CARD_JSON
