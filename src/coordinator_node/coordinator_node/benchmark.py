@@ -96,6 +96,10 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
     scene_key, method, trial, seed, task_dict = job
     if not _worker:
         _setup_worker()
+    # A new simulator client per episode: with one client reused, an episode depended on the
+    # episodes the worker ran before it (the same task, seed and code went another way from
+    # its fourth action after another task had run first).
+    _worker["cell"].renew_world()
     t0 = time.perf_counter()
     try:
         if task_dict is not None:

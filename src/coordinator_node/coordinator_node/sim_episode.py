@@ -48,6 +48,21 @@ class InProcessCell:
         self.goal_observation = None  # the perception Observation of the goal image
         self.actions: list[dict] = []
 
+    def renew_world(self) -> None:
+        """Replace the simulator client with a new one of the same renderer (before loading a
+        task, 0.2 s), so that a task's physics does not depend on what the client simulated
+        before: Bullet keeps solver and contact state across removed bodies."""
+        from actor_node.robot import SimRobot
+        from sim_bridge.camera import SimCamera
+        from sim_bridge.world import SimWorld
+
+        renderer = self.world.renderer
+        self.world.close()
+        self.world = SimWorld(renderer=renderer)
+        self.camera = SimCamera(renderer=renderer)
+        self.robot = SimRobot(self.world)
+        self.loaded = self.last = self.goal_observation = None
+
     # ---- task set-up (the operator's part) --------------------------------------------------
     def load(self, task, seed: int | None = None) -> Scene:
         """Load ``task``: capture the empty scene, perceive the goal image, reset to the start.
