@@ -231,7 +231,7 @@ def fused_hetero_gatv2(conv: HeteroConv, edge_types: list[EdgeType], x: dict[str
                               edge_index, extra)
     first = conv.convs[edge_types[0]]
     heads, chans = first.heads, first.out_channels
-    offset_dim = next(iter(positions.values())).size(1) if positions else 3
+    offset_dim = next(iter(positions.values())).size(1) if positions else 0
     weights = fused_weights(conv, edge_types, offset_dim)
     table = torch.cat([functional.linear(x[t], w, b).view(-1, heads, chans)
                        for t, (w, b) in weights.stacked.items()])
