@@ -425,3 +425,20 @@ def test_minkowski_sum_of_a_quarter_turned_footprint():
     region = ea.minkowski_offsets(turned.polygon, cube, 0.0)
     assert np.allclose(region.min(axis=0), [0.55 - 0.05 - 0.02, -0.10 - 0.02], atol=1e-9)
     assert np.allclose(region.max(axis=0), [0.55 + 0.05 + 0.02, 0.10 + 0.02], atol=1e-9)
+
+
+def test_a_direct_push_is_swept_in_the_orientation_the_push_keeps():
+    """The push actor steers the position, never the yaw: a box lying along x stays along x
+    to its goal. Swept to the task's goal yaw (along y) the path cleared the wall beside the
+    goal; pushed as it lies, its end stands in the wall, so it is picked instead."""
+    walled = _walled_table()  # a wall at x 0.50-0.56, |y| <= 0.25 (kept 2 cm clear)
+    long_box = _box("long_box", 0.22, 0.04)
+    task = _task(walled, [(long_box, ("table", 0.38, 0.35), ("table", 0.38, 0.10, math.pi / 2))])
+    geometry = _geometry(walled)
+    built = build_problem(task, geometry)
+    start, goal = built.starts[0], built.goals[0]
+    pushed = ea.pushed_to(long_box, start, goal)
+    assert np.allclose(pushed.xy, goal.xy) and np.allclose(pushed.quat, start.quat)
+    assert geometry.direct_path(start, goal)  # the goal yaw would have passed
+    plan = plan_task(task, geometry)
+    assert plan.direct == [False] and plan.push == [0] and plan.cost == COSTS.pick_place

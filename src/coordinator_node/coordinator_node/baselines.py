@@ -192,7 +192,8 @@ def expert_push(geometry: ea.SceneGeometry, spec: ob.ObjectSpec, src: ea.Placeme
                 dst: ea.Placement) -> bool:
     """The expert's action selection (paper Sec. IV-E): push if the object is not graspable
     or a direct pushing path exists, else pick-place."""
-    return ea.action_of(geometry.graspable(spec, src), geometry.direct_path(src, dst)) == PUSH
+    return ea.action_of(geometry.graspable(spec, src),
+                        geometry.direct_path(src, ea.pushed_to(spec, src, dst))) == PUSH
 
 
 # --- the policies --------------------------------------------------------------------------

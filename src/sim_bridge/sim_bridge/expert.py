@@ -33,14 +33,16 @@ import numpy as np
 
 from rearrange_common import config
 from sim_bridge import expert_actions as ea
+from sim_bridge import objects as ob
 from sim_bridge.scenes import SceneLayout, scene_layout
 from sim_bridge.tasks import Task
 
 # Bumped whenever a change to the planner's code (not its settings) changes labels, so that
 # ``relabel_dataset`` replans the groups labelled before it. 2: a buffer spot must clear the
 # goal as the occupied object would arrive there, and Minkowski sums of quarter-turned
-# footprints are no longer shifted (2026-12-17).
-PLANNER_REVISION = 2
+# footprints are no longer shifted (2026-12-17). 3: a direct push is swept to the goal in the
+# orientation the push leaves the object in, not the task's goal yaw (2026-12-17).
+PLANNER_REVISION = 3
 START, GOAL, BUFFER = 0, 1, 2  # locations; buffer spot b of an object is BUFFER + b
 INF = float("inf")
 State = tuple[int, ...]
@@ -258,6 +260,7 @@ class Built:
     starts: list[ea.Placement]
     goals: list[ea.Placement]
     buffers: list[list[ea.Buffer]]
+    specs: list[ob.ObjectSpec]
 
     def placement(self, obj: int, loc: int) -> ea.Placement:
         if loc == START:
@@ -265,6 +268,14 @@ class Built:
         if loc == GOAL:
             return self.goals[obj]
         return self.buffers[obj][loc - BUFFER].placement
+
+    def push_ends(self, obj: int, src: int, dst: int) -> tuple[ea.Placement, ea.Placement]:
+        """The ends of a straight push of ``obj`` from ``src`` to ``dst``: at the goal the
+        object keeps the orientation it is pushed in (``pushed_to``), not the task's goal yaw,
+        so the swept footprint is the one the push actor sweeps (buffer spots already keep
+        the start orientation)."""
+        a, b = self.placement(obj, src), self.placement(obj, dst)
+        return (a, ea.pushed_to(self.specs[obj], a, b)) if dst == GOAL else (a, b)
 
 
 def build_problem(task: Task, geometry: ea.SceneGeometry | None = None,
@@ -312,14 +323,15 @@ def build_problem(task: Task, geometry: ea.SceneGeometry | None = None,
                     mine = conflicts[k][loc - BUFFER]
                     mine[BUFFER + b] = mine.get(BUFFER + b, 0) | 1 << j
             occ[j][BUFFER + b] = conflicts[j][b].get(GOAL, 0)
-    built = Built(Problem(n, grasp, [], [], occ, costs), starts, goals, buffers)
+    built = Built(Problem(n, grasp, [], [], occ, costs), starts, goals, buffers,
+                  [o.spec for o in objs])
     pr = built.problem
     pr.n_buffers = [len(b) for b in buffers]
     pr.conflicts = conflicts
     for j in range(n):
         legs = [(START, GOAL)] + [leg for b in range(len(buffers[j]))
                                   for leg in ((START, BUFFER + b), (BUFFER + b, GOAL))]
-        ends = {leg: (built.placement(j, leg[0]), built.placement(j, leg[1])) for leg in legs}
+        ends = {leg: built.push_ends(j, *leg) for leg in legs}
         pr.direct.append({leg: geometry.direct_path(a, b) for leg, (a, b) in ends.items()})
         pr.feasible.append({leg: ea.feasible_move(grasp[j], a, b)
                             for leg, (a, b) in ends.items()})
@@ -340,7 +352,7 @@ def _path_hits(j: int, built: Built, geometry: ea.SceneGeometry) -> dict[Leg, di
         if not is_direct:
             continue
         others = [built.placement(k, loc) for k, loc in spots]
-        for idx in geometry.path_hits(built.placement(j, src), built.placement(j, dst), others):
+        for idx in geometry.path_hits(*built.push_ends(j, src, dst), others):
             k, loc = spots[idx]
             out[(src, dst)][loc] = out[(src, dst)].get(loc, 0) | 1 << k
     return out

@@ -296,6 +296,12 @@ def arrivals(spec: ob.ObjectSpec, start: Placement, goal: Placement, turned: boo
     return out
 
 
+def pushed_to(spec: ob.ObjectSpec, start: Placement, goal: Placement) -> Placement:
+    """Where a push leaves the object at ``goal``: its start orientation (the push actor
+    steers the position, never the yaw), the end of the footprint a direct path sweeps."""
+    return arrivals(spec, start, goal, turned=False)[0]
+
+
 def occupies(occupant: Placement, goal: Placement, clearance: float) -> bool:
     """Whether ``occupant`` stands on (or too close to) the ``goal`` placement (FCL)."""
     if np.linalg.norm(occupant.xy - goal.xy) > occupant.radius + goal.radius + clearance:
