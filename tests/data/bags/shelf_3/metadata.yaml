@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 78656867146
+    nanoseconds: 76210171932
   files:
   - duration:
-      nanoseconds: 78656867146
-    message_count: 173
+      nanoseconds: 76210171932
+    message_count: 168
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797513100947916618
-  message_count: 173
+      nanoseconds_since_epoch: 1797516481723353401
+  message_count: 168
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797513100947916618
+    nanoseconds_since_epoch: 1797516481723353401
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 147
+  - message_count: 142
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''

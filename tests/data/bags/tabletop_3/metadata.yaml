@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 186448031573
+    nanoseconds: 193548713767
   files:
   - duration:
-      nanoseconds: 186448031573
-    message_count: 375
+      nanoseconds: 193548713767
+    message_count: 376
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797512893189811759
-  message_count: 375
+      nanoseconds_since_epoch: 1797516256528524792
+  message_count: 376
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797512893189811759
+    nanoseconds_since_epoch: 1797516256528524792
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 8
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 344
+  - message_count: 346
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -75,7 +75,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4
+  - message_count: 3
     topic_metadata:
       name: /coordinator/decision
       offered_qos_profiles: ''
