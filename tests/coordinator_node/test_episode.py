@@ -117,12 +117,29 @@ def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     cell = RefusingCell(_away(goal), lambda d, _: "refused: test double"
                         if d.object_id == "o0" else None)
     result = run_episode(goal, cell, FirstMovable())
-    chosen = [(d.object_id, d.action) for d in result.decisions]
-    # o0's refused push is followed by its pick-place (refused too); then o1, then o0 again
-    assert chosen[:4] == [("o0", "push"), ("o0", "pick_place"), ("o1", "pick_place"),
-                          ("o0", "push")]
-    assert ("o2", "push") in chosen
-    assert not result.success and result.steps == 6
+    chosen = [(d.step, d.object_id, d.action) for d in result.decisions]
+    # o0's refused push is followed by its pick-place (refused too); nothing moved, so the
+    # policy's next choice, o1, is carried out in the same step; then o0 is offered again
+    assert chosen[:6] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                          (1, "o0", "push"), (1, "o0", "pick_place"), (1, "o2", "push")]
+    # with only o0 left, each step in which it is refused is spent
+    assert chosen[6:] == [(s, "o0", a) for s in range(2, 6) for a in ("push", "pick_place")]
+    assert not result.success and result.steps == 6 and result.refused == 12
+
+
+def test_a_step_goes_on_until_the_arm_acts():
+    rng = np.random.default_rng(8)
+    goal = Scene(_objects(rng, 4, 0.0))
+    # o0, o1 and o2 cannot be moved before o3 has: each is refused, and o3 goes in step 0
+    cell = RefusingCell(_away(goal), lambda d, done: (
+        "refused: no reachable collision-free grasp (test double)"
+        if d.object_id != "o3" and not any(e.object_id == "o3" for e in done
+                                           if e.action == "pick_place") else None))
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success and result.steps == 4
+    assert [(d.step, d.object_id) for d in result.decisions][:6] == [
+        (0, "o0"), (0, "o0"), (0, "o1"), (0, "o2"), (0, "o2"), (0, "o3")]
+    assert result.refused == 5 and result.planning_cost == 3 * 2 + 1 * 2
 
 
 def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
@@ -236,12 +253,12 @@ def test_a_swap_is_undone_by_moving_an_occupant_aside():
     # o0 is refused, pushed and picked (o1 on its goal); o1 is refused (o0 on its goal)
     # and, standing on o0's goal itself, goes aside in the same step; then o0 and o1 go to
     # their goals
-    assert moves[:3] == [(0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place")]
+    assert moves[:3] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place")]
     aside = result.decisions[3]
-    assert aside.step == 1 and aside.object_id == "o1"
+    assert aside.step == 0 and aside.object_id == "o1"
     others = [np.array([0.45, 0.10]), np.array([0.45, -0.10]), np.array([0.65, 0.25])]
     assert min(np.linalg.norm(aside.target[:2] - z) for z in others) >= 0.12
-    assert result.steps == 4 and result.refused == 3
+    assert result.steps == 3 and result.refused == 3
 
 
 def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
@@ -268,10 +285,10 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
-    # o0 waits for o1; o1's pick-place to its goal is refused and it goes aside in the same
-    # step; then o0 and o1 reach their goals
-    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (1, "o1", "pick_place"),
-                     (1, "o1", "pick_place"), (2, "o0", "push"), (3, "o1", "pick_place")]
+    # o0 waits for o1; o1, chosen next in the same step, is refused for its goal and goes
+    # aside in that step; then o0 and o1 reach their goals
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
     aside = result.decisions[3].target[:2]
     assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
     assert result.refused == 3 and result.planning_cost == 3 + 1 + 3

@@ -19,9 +19,13 @@ the actor finds occupied for the action it tried last is withheld until the obje
 named as the occupant has been moved (the policy would otherwise choose it
 again after any other success, for another refused step). An occupant the actor refuses for
 its own goal, for whatever reason, is moved aside to a free spot in the same step
-(``free_space``), so that the goals it blocks free up. Planning cost is the paper's "number of
-actions taken" (push 1, pick-place 3): an action the actor refused before moving costs nothing
-(``refused`` counts them). The 2N limit counts planning steps: the policy's choices.
+(``free_space``), so that the goals it blocks free up. A refusal moves nothing, so the scene
+the policy saw still holds: the policy chooses again in the same step among the objects not yet
+refused in it (its next-best object), until the arm acts or every object has been refused.
+Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
+actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
+planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
+refused every object offered in it.
 """
 
 from __future__ import annotations
@@ -185,6 +189,59 @@ def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
     return result, cost
 
 
+def _offer(candidates: np.ndarray, corr: np.ndarray, waiting: dict[int, int],
+           failed_goals: set[int]) -> np.ndarray | None:
+    """The objects offered to the policy among ``candidates``: those not waiting for an
+    occupant and not refused since the last success, where any are left; None if none is."""
+    if not candidates.any():
+        return None
+    free = candidates & ~np.isin(corr, list(waiting))
+    if free.any():
+        candidates = free
+    retry = candidates & ~np.isin(corr, list(failed_goals))
+    return retry if retry.any() else candidates
+
+
+def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | None:
+    """The goal index of the object a goal-occupied refusal names, or None."""
+    if result.success or not refusals.goal_occupied(result.message):
+        return None
+    named = refusals.occupant(result.message)
+    k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
+    return int(corr[k]) if k is not None and corr[k] >= 0 else None
+
+
+def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
+          index: int, push: bool, p_o: float, p_a: float, step: int,
+          log: tuple[list, list, Callable | None], costs, waiting: dict[int, int]
+          ) -> tuple[ActResult, float]:
+    """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
+    ``policy.target_for`` sends it), and aside to a free spot in the same step where it
+    stands on a goal another object waits for and cannot reach its own."""
+    obj = scene.objects[index]
+    target = goal.objects[corr[index]]
+    aim = np.asarray(target.z, dtype=float)
+    target_for = getattr(policy, "target_for", None)
+    if target_for is not None:  # e.g. a baseline clearing an occupied goal to free space
+        spot = target_for(scene, goal, corr, index)
+        if spot is not None:
+            aim = np.asarray(spot, dtype=float)
+    chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
+    result, cost = _act(cell, chosen, scene, target, log, costs)
+    if not result.success and refusals.is_refusal(result.message) \
+            and int(corr[index]) in waiting.values():
+        # It stands on another's goal (a refusal named it) and cannot reach its own:
+        # taken (a cycle that moves to the goals never undo), or out of the actor's
+        # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
+        # Either way the goals it blocks free up only if it moves aside, in this step.
+        spot = aside_spot(scene, goal, index)
+        if spot is not None:
+            result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
+                                 costs)
+            cost += spent
+    return result, cost
+
+
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision: Callable[[StepDecision], None] | None = None,
                 should_stop: Callable[[], bool] | None = None,
@@ -206,7 +263,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
     waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
 
-    steps = 0  # planning steps: the policy's choices (a refused push's pick-place is in one)
+    steps = 0  # planning steps: each ends when the arm acts or every object was refused
 
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
@@ -240,54 +297,35 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         movable = (errors >= placed) & (corr >= 0)
         if not movable.any():
             return finish(False, disagree, scene, corr)
-        free = movable & ~np.isin(corr, list(waiting))
-        if free.any():
-            movable = free
-        retry = movable & ~np.isin(corr, list(failed_goals))
-        if retry.any():
-            movable = retry
-        t0 = time.perf_counter()
-        index, push, p_o, p_a = policy.choose(scene, goal, corr, movable)
-        times.append(time.perf_counter() - t0)
         steps += 1
-        obj = scene.objects[index]
-        target = goal.objects[corr[index]]
-        aim = np.asarray(target.z, dtype=float)
-        target_for = getattr(policy, "target_for", None)
-        if target_for is not None:  # e.g. a baseline clearing an occupied goal to free space
-            spot = target_for(scene, goal, corr, index)
-            if spot is not None:
-                aim = np.asarray(spot, dtype=float)
-        log = (decisions, outcomes, on_decision)
-        chosen = StepDecision(steps - 1, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
-        result, spent = _act(cell, chosen, scene, target, log, costs)
-        cost += spent
-        me = int(corr[index])
-        occupant = None
-        if not result.success and refusals.goal_occupied(result.message):
-            named = refusals.occupant(result.message)
-            k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
-            occupant = int(corr[k]) if k is not None and corr[k] >= 0 else None
-        if not result.success and refusals.is_refusal(result.message) \
-                and me in waiting.values():
-            # It stands on another's goal (a refusal named it) and cannot reach its own:
-            # taken (a cycle that moves to the goals never undo), or out of the actor's
-            # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
-            # Either way the goals it blocks free up only if it moves aside, in this step.
-            spot = aside_spot(scene, goal, index)
-            if spot is not None:
-                result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
-                                     costs)
-                cost += spent
-        if not result.success and result.message.startswith("fatal:"):
-            return finish(False, result.message, scene, corr)
-        if result.success:
-            failed_goals.clear()
-            waiting = {g: o for g, o in waiting.items() if o != me}
-        else:
-            failed_goals.add(me)
-        if occupant is not None:
-            waiting[me] = occupant
+        tried = np.zeros(len(scene.objects), dtype=bool)  # refused in this step
+        while True:
+            offered = _offer(movable & ~tried, corr, waiting, failed_goals)
+            if offered is None:  # every object refused in this step: the step is spent
+                break
+            t0 = time.perf_counter()
+            index, push, p_o, p_a = policy.choose(scene, goal, corr, offered)
+            times.append(time.perf_counter() - t0)
+            result, spent = _step(cell, policy, scene, goal, corr, index, push, p_o, p_a,
+                                  steps - 1, (decisions, outcomes, on_decision), costs,
+                                  waiting)
+            cost += spent
+            if not result.success and result.message.startswith("fatal:"):
+                return finish(False, result.message, scene, corr)
+            me = int(corr[index])
+            if result.success:
+                failed_goals.clear()
+                waiting = {g: o for g, o in waiting.items() if o != me}
+            else:
+                failed_goals.add(me)
+            occupant = _occupant_goal(result, scene, corr)
+            if occupant is not None:
+                waiting[me] = occupant
+            if result.success or not refusals.is_refusal(result.message):
+                break  # the arm acted: the scene changed, observe it again
+            tried[index] = True  # nothing moved: the policy's next choice, same step
+            if should_stop is not None and should_stop():
+                return finish(False, "episode cancelled", scene, corr)
     budget = f"{limit} steps = 2N" if max_steps <= 0 else f"{limit} steps, as asked"
     return finish(False, f"step limit reached ({budget}) with objects still away from their "
                   "goals", scene, corr)
