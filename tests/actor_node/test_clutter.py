@@ -184,3 +184,43 @@ def test_a_swept_hull_meets_a_column_only_where_it_reaches_it():
     assert scene.collide_hull("cube", np.concatenate([above, above + [0.05, 0, 0]])) is None
     hit = scene.collide_hull("cube", np.concatenate([above, above + [0.09, 0, 0]]))
     assert hit is not None and hit.startswith("cube hits column")
+
+
+def _dense_cylinder(centre, radius, height, step=0.004) -> np.ndarray:
+    """Top disc and side samples every ``step`` of an upright cylinder on the table."""
+    r = np.arange(0.0, radius + 1e-9, step)
+    top = [[centre[0] + rr * np.cos(a), centre[1] + rr * np.sin(a), height] for rr in r
+           for a in np.linspace(0.0, 2 * np.pi, max(6, int(2 * np.pi * rr / step)),
+                                endpoint=False)]
+    a = np.linspace(0.0, 2 * np.pi, int(2 * np.pi * radius / step), endpoint=False)
+    side = [[centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), z] for t in a
+            for z in np.arange(0.0, height + 1e-9, step)]
+    return np.array(top + side)
+
+
+def test_a_round_objects_goal_beside_a_diagonal_neighbour_is_free():
+    """A bowl's goal 1 cm from a neighbour off its diagonal: the bowl carried as its
+    outline fits there; the footprint rectangle it was carried as before reached 3 cm past
+    its rim at the corners, into the neighbour, and called the goal occupied."""
+    from actor_node import grasping
+
+    goal = np.array([0.45, -0.10, 0.0])
+    bowl = _dense_cylinder((0.40, 0.20), 0.08, 0.05)
+    gap = 0.01
+    corner = goal[:2] + (0.08 + gap) / np.sqrt(2.0)  # the neighbour's near corner
+    neighbour = _dense_box(corner + 0.03, (0.06, 0.06, 0.12))
+    _, _, others = _scenes({"bottle": neighbour})
+    pp = PickPlace(Motion())
+    est = pc.estimate(bowl)
+    assert pp.goal_problem(est, goal, 0.0, others) is None
+    outline = grasping.footprint_outline(est)
+    radii = np.linalg.norm(outline, axis=1)
+    assert radii.max() <= 0.08 + grasping.CARRY_PAD + 0.002 and radii.min() >= 0.08
+    # the rectangle's corner reaches into the neighbour
+    rect = (np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * (est.half + grasping.CARRY_PAD)
+            ) @ est.axes.T + goal[:2]
+    lo, hi = grasping.CARRY_BOTTOM_GAP, est.height + grasping.CARRY_PAD
+    assert others.collide_prism("rectangle", rect, lo, hi) is not None
+    # moved 2 cm closer, the outline meets it too
+    closer = goal[:2] + 0.02 / np.sqrt(2.0)
+    assert pp.goal_problem(est, np.array([*closer, 0.0]), 0.0, others) is not None

@@ -51,6 +51,31 @@ class Box:
     half: np.ndarray
 
 
+@dataclass(frozen=True)
+class Prism:
+    """A vertical prism: 4x4 pose of its frame, a convex polygon (K, 2) in that frame's x-y
+    plane, and the half height about it (m). A carried object's outline: a round object's
+    bounding box reaches 41 % further on the diagonals, into neighbours it never meets."""
+
+    name: str
+    pose: np.ndarray
+    polygon: np.ndarray
+    half_height: float
+
+
+def prism_geometry(polygon: np.ndarray, z0: float, z1: float) -> fcl.Convex:
+    """The FCL convex of the vertical prism over a convex polygon (N, 2), ``z0`` to ``z1``."""
+    poly = _convex_ccw(np.asarray(polygon, dtype=float))
+    n = len(poly)
+    verts = np.empty((2 * n, 3))
+    verts[:n, :2] = verts[n:, :2] = poly
+    verts[:n, 2], verts[n:, 2] = z0, max(z1, z0 + 1e-4)
+    faces = [n, *range(n - 1, -1, -1), n, *range(n, 2 * n)]
+    for k in range(n):
+        faces += [4, k, (k + 1) % n, n + (k + 1) % n, n + k]
+    return fcl.Convex(verts, n + 2, np.asarray(faces, dtype=np.int32))
+
+
 def _tf(T: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
@@ -66,6 +91,17 @@ class _Named:
              ) -> fcl.CollisionObject:
         geom = fcl.Box(*(2.0 * np.asarray(half, dtype=float)))
         self.names[id(geom)] = name
+        obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
+        self._keep.append(geom)
+        return obj
+
+    def make_shape(self, shape: Box | Prism, pose: np.ndarray | None = None
+                   ) -> fcl.CollisionObject:
+        """A Box or a Prism as a named FCL object at ``pose`` (default: none yet)."""
+        if isinstance(shape, Box):
+            return self.make(shape.name, shape.half, pose)
+        geom = prism_geometry(shape.polygon, -shape.half_height, shape.half_height)
+        self.names[id(geom)] = shape.name
         obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
         self._keep.append(geom)
         return obj
@@ -173,14 +209,14 @@ class RobotCollisionModel:
         self._attached: fcl.CollisionObject | None = None
         self._attached_local: np.ndarray | None = None
 
-    def attach(self, box_in_grasp_frame: Box | None) -> None:
-        """Carry a box (pose relative to the grasp frame) or drop it (None)."""
+    def attach(self, shape_in_grasp_frame: Box | Prism | None) -> None:
+        """Carry a box or a prism (pose relative to the grasp frame) or drop it (None)."""
         if self._attached is not None:
             self.manager.unregisterObject(self._attached)
             self._attached = None
-        if box_in_grasp_frame is not None:
-            self._attached = self.named.make("grasped object", box_in_grasp_frame.half)
-            self._attached_local = box_in_grasp_frame.pose
+        if shape_in_grasp_frame is not None:
+            self._attached = self.named.make_shape(shape_in_grasp_frame)
+            self._attached_local = shape_in_grasp_frame.pose
             self.manager.registerObject(self._attached)
         self.manager.setup()
 
@@ -467,10 +503,11 @@ class ConstraintScene:
             return None
         return self._describe(data, named.names)
 
-    def overlapped(self, box: Box) -> list[str]:
-        """Names of every solid the box overlaps (not only the first, as ``collide_box``)."""
+    def overlapped(self, shape: Box | Prism) -> list[str]:
+        """Names of every solid a box or prism (at its pose) overlaps (not only the first, as
+        ``collide_box``)."""
         named = _Named()
-        obj = named.make(box.name, box.half, box.pose)
+        obj = named.make_shape(shape, shape.pose)
         request = fcl.CollisionRequest()
         return [b.name for b, other in zip(self.boxes, self.objects, strict=True)
                 if fcl.collide(obj, other, request, fcl.CollisionResult())]
@@ -489,16 +526,7 @@ class ConstraintScene:
         from ``z0`` to ``z1`` overlaps a constraint, else None (a swept footprint)."""
         if not self.objects:
             return None
-        poly = _convex_ccw(np.asarray(polygon, dtype=float))
-        n = len(poly)
-        verts = np.empty((2 * n, 3))
-        verts[:n, :2] = verts[n:, :2] = poly
-        verts[:n, 2], verts[n:, 2] = z0, max(z1, z0 + 1e-4)
-        faces = [n, *range(n - 1, -1, -1), n, *range(n, 2 * n)]
-        for k in range(n):
-            faces += [4, k, (k + 1) % n, n + (k + 1) % n, n + k]
-        return self._collide_convex(name, fcl.Convex(verts, n + 2,
-                                                     np.asarray(faces, dtype=np.int32)))
+        return self._collide_convex(name, prism_geometry(polygon, z0, z1))
 
     def collide_hull(self, name: str, vertices: np.ndarray) -> str | None:
         """'<name> hits <constraint>' if the convex hull of ``vertices`` (N, 3) overlaps a

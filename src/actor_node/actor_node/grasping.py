@@ -188,35 +188,59 @@ def gsp_input(candidate_pose: np.ndarray, observed: np.ndarray, completed: np.nd
 
 
 CARRY_PAD = 0.005
-"""The carried object's box reaches this far past its footprint rectangle and top."""
+"""The carried object's outline reaches this far past its footprint and top."""
 CARRY_BOTTOM_GAP = 0.012
 """... and leaves out its lowest part, so that setting it down on its support is no collision."""
 
 
-def carried_rectangle(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
-                      pad: float = CARRY_PAD) -> np.ndarray:
-    """(4, 2) corners of the carried box's footprint with the object's centre at
-    ``centre_xy``, turned by ``yaw``: where ``object_box_in_grasp`` stands once placed."""
-    signs = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+def footprint_outline(est: pc.ObjectEstimate, pad: float = CARRY_PAD) -> np.ndarray:
+    """(K, 2) convex outline of the object's footprint about its centre (``est.xy``), grown
+    by ``pad``: the hull of its points and of their reflection through the centre (the side
+    the camera does not see, as ``pointcloud.complete`` mirrors it). It lies inside the
+    footprint rectangle, which is symmetric about the same centre, and cuts its corners
+    off a round object (a bowl's reach 3 cm past its rim on the diagonals). The rectangle
+    where the points do not span an area."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    xy = est.points[:, :2] - est.xy
+    both = np.concatenate([xy, -xy])
+    try:
+        hull = both[ConvexHull(both).vertices]
+    except (QhullError, ValueError):
+        signs = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+        hull = (signs * est.half) @ est.axes.T
+    if pad <= 0.0:
+        return hull
+    # 16 points on the pad's circle: along the rectangle's axes the outline reaches exactly
+    # as far as the padded rectangle, elsewhere at most 2 % of the pad (0.1 mm) inside the circle
+    a = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+    ring = pad * np.column_stack([np.cos(a), np.sin(a)])
+    grown = (hull[:, None, :] + ring[None]).reshape(-1, 2)
+    try:
+        return grown[ConvexHull(grown).vertices]
+    except (QhullError, ValueError):
+        return grown
+
+
+def carried_outline(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
+                    pad: float = CARRY_PAD) -> np.ndarray:
+    """(K, 2) the carried object's footprint outline with its centre at ``centre_xy``,
+    turned by ``yaw``: where ``object_prism_in_grasp`` stands once placed."""
     c, s = math.cos(yaw), math.sin(yaw)
     R = np.array([[c, -s], [s, c]])
-    local = (signs * (est.half + pad)) @ est.axes.T
-    return np.asarray(centre_xy, dtype=float)[:2] + local @ R.T
+    return np.asarray(centre_xy, dtype=float)[:2] + footprint_outline(est, pad) @ R.T
 
 
-def object_box_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,
-                        pad: float = CARRY_PAD, bottom_gap: float = CARRY_BOTTOM_GAP):
-    """The object's footprint box (rectangle x height) in the grasp frame, for collision
-    checks while it is carried. Its lowest ``bottom_gap`` is left out, so that setting the
-    object down on its support (flat, checked before) is not a collision."""
-    from actor_node.collision import Box
+def object_prism_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,
+                          pad: float = CARRY_PAD, bottom_gap: float = CARRY_BOTTOM_GAP):
+    """The object as a prism (its footprint outline x height) in the grasp frame, for
+    collision checks while it is carried. Its lowest ``bottom_gap`` is left out, so that
+    setting the object down on its support (flat, checked before) is not a collision."""
+    from actor_node.collision import Prism
 
-    T = np.eye(4)
-    T[:2, :2] = est.axes
-    if np.linalg.det(T[:3, :3]) < 0:
-        T[:2, 1] *= -1.0
     lo, hi = est.bottom + bottom_gap, est.top + pad
-    T[:3, 3] = [est.centre[0], est.centre[1], (lo + hi) / 2.0]
-    half = np.array([est.half[0] + pad, est.half[1] + pad, max(hi - lo, 0.002) / 2.0])
+    T = np.eye(4)
+    T[:3, 3] = [est.xy[0], est.xy[1], (lo + hi) / 2.0]
     local = np.linalg.inv(candidate_pose) @ T
-    return Box("grasped object", local, half)
+    return Prism("grasped object", local, footprint_outline(est, pad),
+                 max(hi - lo, 0.002) / 2.0)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -289,17 +289,17 @@ class PickPlace:
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
                      others: ConstraintScene) -> str | None:
         """Why the object cannot be set down at ``target``: in each of the ``PLACE_YAWS``
-        turns placing may take, the box it is carried as (``grasping.carried_rectangle``,
+        turns placing may take, the prism it is carried as (``grasping.carried_outline``,
         the geometry the place check tests) meets another object. None if one turn fits.
-        Testing less here (the bare outline) let goals pass that every candidate's descent
+        Testing less here (the bare points) let goals pass that every candidate's descent
         then hit, refused as "no reachable grasp" instead of naming the occupant to move."""
         hits = []
         lo = place_support + max(grasping.CARRY_BOTTOM_GAP,
                                  self.motion.cfg.collision.support_step)
         hi = place_support + est.height + grasping.CARRY_PAD
         for yaw in PLACE_YAWS:
-            box = grasping.carried_rectangle(est, target, yaw)
-            hit = others.collide_prism("the footprint at the goal", box, lo, hi)
+            outline = grasping.carried_outline(est, target, yaw)
+            hit = others.collide_prism("the footprint at the goal", outline, lo, hi)
             if hit is None:
                 return None
             hits.append(hit)
@@ -355,9 +355,9 @@ class PickPlace:
         the grasp (see the module doc)."""
         m = self.motion
         m.clear(scene, qs, cand.width, what)
-        box = grasping.object_box_in_grasp(cand.pose, est)
-        beside = scene.overlapped(Box(box.name, cand.pose @ box.pose, box.half))
-        m.collision.attach(box)
+        held = grasping.object_prism_in_grasp(cand.pose, est)
+        beside = scene.overlapped(replace(held, pose=cand.pose @ held.pose))
+        m.collision.attach(held)
         try:
             m.clear(scene.without(beside) if beside else scene, qs, cand.width, what)
         finally:
@@ -421,8 +421,7 @@ class PickPlace:
         q_top = rise[-1] if rise else q_lift
         obj_bottom = np.array([est.xy[0], est.xy[1], est.bottom])
         goal_bottom = np.array([target[0], target[1], place_support + cfg.release_height])
-        box = grasping.object_box_in_grasp(T_grasp, est)
-        m.collision.attach(box)
+        m.collision.attach(grasping.object_prism_in_grasp(T_grasp, est))
         try:
             last: PlanningError | None = None
             for yaw in PLACE_YAWS:

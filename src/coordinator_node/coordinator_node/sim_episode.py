@@ -116,6 +116,10 @@ class InProcessCell:
             return self.perception.locate(frame.color, frame.depth, reference)
 
         t0, sim0 = time.perf_counter(), self.world.sim_time
+        before = self.true_poses()
+        centre = obj.points.mean(axis=0)
+        truth_object = min(before, key=lambda k: float(np.linalg.norm(
+            np.subtract(before[k][:2], centre[:2]))))
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
                                           obj.points), self.robot, constraints,
                                  observe=observe_target, rng=self.rng, policy=self.grasp_policy,
@@ -125,8 +129,22 @@ class InProcessCell:
                              "message": out.message, "phase": out.phase,
                              "wall_s": round(time.perf_counter() - t0, 3),
                              "sim_s": round(self.world.sim_time - sim0, 3),
-                             "details": _plain(out.details)})
+                             "details": _plain(out.details),
+                             "truth_object": truth_object,
+                             "truth": self._truth_trace(before)})
         return ActResult(out.success, out.message)
+
+    def _truth_trace(self, before: dict[str, tuple[float, ...]]) -> dict:
+        """For the record only (scoring and diagnosis; the system never sees it): each
+        object that the action moved by more than 5 mm, with how far it moved and how far
+        from its goal it ended (m), from the simulator."""
+        after, errors = self.true_poses(), self.true_errors()
+        moved = {}
+        for name, pose in after.items():
+            shift = float(np.linalg.norm(np.subtract(pose[:3], before[name][:3])))
+            if shift > 0.005:
+                moved[name] = {"moved": round(shift, 4), "error": round(errors[name], 4)}
+        return moved
 
     # ---- scoring (ground truth) -------------------------------------------------------------
     def true_errors(self) -> dict[str, float]:
