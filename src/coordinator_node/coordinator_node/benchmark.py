@@ -3,9 +3,10 @@
 The paper's simulated experiments (Sec. V-A, Tables I-IV) in our cell: every method runs the
 same tasks through the same in-process episode loop (camera -> perception -> coordinator ->
 actor on the simulated Panda), scored by ground truth: success = every object within tau at
-the end (at most 2N planning steps: the policy's choices; a push the actor refuses and the
-pick-place that follows are one), planning cost = push 1 + pick-place 3 for every action taken
-(a decision the actor refuses before moving costs nothing). Episodes are independent
+the end (at most 2N planning steps; a step ends when the arm acts or when the actor has
+refused every object the policy offered in it, coordinator_node.episode), planning cost =
+push 1 + pick-place 3 for every action taken (a decision the actor refuses before moving
+costs nothing). Episodes are independent
 jobs over worker processes; finished ones are kept in OUT.episodes.jsonl, so a rerun resumes.
 
 Methods, in the paper's column order: model, plan, gnn, nerp_push, hetgnn (ours), expert.

@@ -174,8 +174,9 @@ def document(report: dict, command: str, commit: str, notes: str = "",
                   f"{total / 60 / report.get('workers', 2):.0f} min with "
                   f"{report.get('workers', 2)} workers on this 2-core machine.", ""]
     lines += ["Success: every object within tau = 3 cm of its goal at the end (ground truth), "
-              "at most 2N planning steps (the coordinator's choices: a push the actor refuses and "
-              "the pick-place of the same object that follows are one step). Planning cost: "
+              "at most 2N planning steps (a step ends when the arm acts; a decision the actor "
+              "refuses before moving is followed, in the same step, by the coordinator's next "
+              "choice, until every object has been refused). Planning cost: "
               "push 1, pick-place 3 for every action taken, failed episodes included; a "
               "decision the actor refused before moving costs nothing (column refused: "
               "refusals per episode).", "", tables(rows),
