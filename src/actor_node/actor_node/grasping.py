@@ -193,42 +193,46 @@ CARRY_BOTTOM_GAP = 0.012
 """... and leaves out its lowest part, so that setting it down on its support is no collision."""
 
 
-def footprint_outline(est: pc.ObjectEstimate, pad: float = CARRY_PAD) -> np.ndarray:
-    """(K, 2) convex outline of the object's footprint about its centre (``est.xy``), grown
-    by ``pad``: the hull of its points and of their reflection through the centre (the side
-    the camera does not see, as ``pointcloud.complete`` mirrors it). It lies inside the
-    footprint rectangle, which is symmetric about the same centre, and cuts its corners
-    off a round object (a bowl's reach 3 cm past its rim on the diagonals). The rectangle
-    where the points do not span an area."""
-    from scipy.spatial import ConvexHull, QhullError
+OUTLINE_SIDES = 32
+"""Sides of the carried outline: 11.25 degrees apart, it reaches at most 0.5 % of a round
+object's radius past the true outline (0.4 mm on a bowl), and a collision check against a
+32-vertex prism costs little more than one against a box."""
 
+
+def footprint_outline(est: pc.ObjectEstimate, pad: float = CARRY_PAD) -> np.ndarray:
+    """(OUTLINE_SIDES, 2) convex outline of the object's footprint about its centre
+    (``est.xy``), grown by ``pad``: the polygon of the tangents, in ``OUTLINE_SIDES``
+    directions starting along the footprint rectangle's axes, to its points and to their
+    reflection through the centre (the side the camera does not see, as
+    ``pointcloud.complete`` mirrors it). It contains the padded hull of those points and lies
+    inside the padded rectangle (symmetric about the same centre), whose sides it keeps, and
+    cuts the rectangle's corners off a round object (a bowl's reach 3 cm past its rim on the
+    diagonals)."""
     xy = est.points[:, :2] - est.xy
-    both = np.concatenate([xy, -xy])
-    try:
-        hull = both[ConvexHull(both).vertices]
-    except (QhullError, ValueError):
-        signs = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
-        hull = (signs * est.half) @ est.axes.T
-    if pad <= 0.0:
-        return hull
-    # 16 points on the pad's circle: along the rectangle's axes the outline reaches exactly
-    # as far as the padded rectangle, elsewhere at most 2 % of the pad (0.1 mm) inside the circle
-    a = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
-    ring = pad * np.column_stack([np.cos(a), np.sin(a)])
-    grown = (hull[:, None, :] + ring[None]).reshape(-1, 2)
-    try:
-        return grown[ConvexHull(grown).vertices]
-    except (QhullError, ValueError):
-        return grown
+    start = math.atan2(est.axes[1, 0], est.axes[0, 0])
+    angles = start + np.arange(OUTLINE_SIDES) * (2.0 * math.pi / OUTLINE_SIDES)
+    u = np.column_stack([np.cos(angles), np.sin(angles)])
+    reach = (xy @ u.T).max(axis=0)
+    reach = np.maximum(reach, np.roll(reach, OUTLINE_SIDES // 2)) + pad  # and the reflection
+    nxt = np.roll(np.arange(OUTLINE_SIDES), -1)
+    # each vertex: where the tangent in one direction meets the next one's
+    det = u[:, 0] * u[nxt, 1] - u[:, 1] * u[nxt, 0]
+    x = (reach * u[nxt, 1] - reach[nxt] * u[:, 1]) / det
+    y = (u[:, 0] * reach[nxt] - u[nxt, 0] * reach) / det
+    return np.column_stack([x, y])
 
 
 def carried_outline(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
-                    pad: float = CARRY_PAD) -> np.ndarray:
+                    pad: float = CARRY_PAD, outline: np.ndarray | None = None) -> np.ndarray:
     """(K, 2) the carried object's footprint outline with its centre at ``centre_xy``,
-    turned by ``yaw``: where ``object_prism_in_grasp`` stands once placed."""
+    turned by ``yaw``: where ``object_prism_in_grasp`` stands once placed. ``outline``:
+    ``footprint_outline(est, pad)`` where the caller has it already (two hulls of every
+    point: a goal test over many spots and turns computes it once)."""
     c, s = math.cos(yaw), math.sin(yaw)
     R = np.array([[c, -s], [s, c]])
-    return np.asarray(centre_xy, dtype=float)[:2] + footprint_outline(est, pad) @ R.T
+    if outline is None:
+        outline = footprint_outline(est, pad)
+    return np.asarray(centre_xy, dtype=float)[:2] + outline @ R.T
 
 
 def object_prism_in_grasp(candidate_pose: np.ndarray, est: pc.ObjectEstimate,

@@ -243,11 +243,12 @@ class PickPlace:
         target = np.asarray(target, dtype=float)
         place_support = self.place_support(support, est, target)
         if others is not None:
-            why = self.goal_problem(est, target, place_support, others)
+            footprint = grasping.footprint_outline(est)
+            why = self.goal_problem(est, target, place_support, others, footprint)
             if why:
                 aims = goal_aims(target, self.cfg.goal_slack)[1:]
                 aim = next((a for a in aims if self.goal_problem(
-                    est, a, place_support, others) is None), None)
+                    est, a, place_support, others, footprint) is None), None)
                 if aim is None:
                     raise PlanningError(why)
                 target = aim
@@ -287,18 +288,22 @@ class PickPlace:
         return scene.table_height
 
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
-                     others: ConstraintScene) -> str | None:
+                     others: ConstraintScene, footprint: np.ndarray | None = None
+                     ) -> str | None:
         """Why the object cannot be set down at ``target``: in each of the ``PLACE_YAWS``
         turns placing may take, the prism it is carried as (``grasping.carried_outline``,
         the geometry the place check tests) meets another object. None if one turn fits.
         Testing less here (the bare points) let goals pass that every candidate's descent
-        then hit, refused as "no reachable grasp" instead of naming the occupant to move."""
+        then hit, refused as "no reachable grasp" instead of naming the occupant to move.
+        ``footprint``: ``grasping.footprint_outline(est)``, where the caller tests many goals."""
         hits = []
         lo = place_support + max(grasping.CARRY_BOTTOM_GAP,
                                  self.motion.cfg.collision.support_step)
         hi = place_support + est.height + grasping.CARRY_PAD
+        if footprint is None:
+            footprint = grasping.footprint_outline(est)
         for yaw in PLACE_YAWS:
-            outline = grasping.carried_outline(est, target, yaw)
+            outline = grasping.carried_outline(est, target, yaw, outline=footprint)
             hit = others.collide_prism("the footprint at the goal", outline, lo, hi)
             if hit is None:
                 return None
