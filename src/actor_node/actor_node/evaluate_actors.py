@@ -423,8 +423,11 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1, default=_default) + "\n")
+    trials = out.with_suffix(".trials.json")  # every trial, for finding out why one failed
+    trials.write_text(json.dumps({"pick_place": picks, "push": pushes}, indent=1,
+                                 default=_default) + "\n")
     print_table(summary)
-    print(f"wrote {out}")
+    print(f"wrote {out} and {trials}")
     return 0
 
 
