@@ -293,11 +293,15 @@ def test_actor_killed_during_a_decision(cell, tmp_path):
             "the actor never executed a decision"
         os.killpg(actor.pid, signal.SIGKILL)
         killed = time.monotonic()
+        sent = len(cell.decisions)  # a refused decision before it (no motion) is no failure
         assert done.wait(TIMEOUTS["actor_timeout_s"] + 5.0), "/rearrange hung on a dead actor"
     reply, after_kill = future.result(), time.monotonic() - killed
     MESSAGES["actor_killed"] = f"{reply.message} ({after_kill:.1f} s after the kill)"
     assert not reply.success and reply.message.startswith("fatal: the actor")
-    assert len(reply.decisions) == 1 and after_kill < TIMEOUTS["actor_timeout_s"] + 1.0
+    # Nothing after the first decision the dead actor does not answer: the one it died on,
+    # or, where it had just refused one (no motion), the next, sent as it died.
+    assert sent >= 1 and len(reply.decisions) in (sent, sent + 1)
+    assert after_kill < TIMEOUTS["actor_timeout_s"] + 1.0
     # The failed episode leaves the robot stopped: the arm comes to rest (the segment it was
     # sent finishes or is cancelled) and stays there, with nothing commanding it any more.
     assert wait_for(lambda: cell.arm_speed < 0.01, 20.0), \
