@@ -226,8 +226,8 @@ def carried_outline(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
                     pad: float = CARRY_PAD, outline: np.ndarray | None = None) -> np.ndarray:
     """(K, 2) the carried object's footprint outline with its centre at ``centre_xy``,
     turned by ``yaw``: where ``object_prism_in_grasp`` stands once placed. ``outline``:
-    ``footprint_outline(est, pad)`` where the caller has it already (two hulls of every
-    point: a goal test over many spots and turns computes it once)."""
+    ``footprint_outline(est, pad)`` where the caller has it already (a goal test over many
+    spots and turns computes it once)."""
     c, s = math.cos(yaw), math.sin(yaw)
     R = np.array([[c, -s], [s, c]])
     if outline is None:
