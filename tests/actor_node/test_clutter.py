@@ -41,14 +41,9 @@ def _table() -> np.ndarray:
 
 def _scenes(objects: dict[str, np.ndarray]):
     """(arm scene, support scene, others) as ``Actor.execute`` builds them."""
-    from actor_node.collision import Box
+    from actor_node.executor import scenes_for
 
-    table = _table()
-    arm = ConstraintScene.from_points(np.concatenate([table, *objects.values()]))
-    support = ConstraintScene.from_points(table)
-    others = ConstraintScene([Box(k, b.pose, b.half) for k, o in objects.items()
-                              for b in ConstraintScene.from_points(o, slab=False).boxes])
-    return arm, support, others
+    return scenes_for(_table(), objects)
 
 
 @pytest.fixture(scope="module")

@@ -85,15 +85,11 @@ class _Named:
 
     def __init__(self) -> None:
         self.names: dict[int, str] = {}
-        self._keep: list[fcl.Box] = []  # the geometries (and so their ids) stay alive
+        self._keep: list = []  # the geometries (and so their ids) stay alive
 
     def make(self, name: str, half: np.ndarray, pose: np.ndarray | None = None
              ) -> fcl.CollisionObject:
-        geom = fcl.Box(*(2.0 * np.asarray(half, dtype=float)))
-        self.names[id(geom)] = name
-        obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
-        self._keep.append(geom)
-        return obj
+        return self._named(fcl.Box(*(2.0 * np.asarray(half, dtype=float))), name, pose)
 
     def make_shape(self, shape: Box | Prism, pose: np.ndarray | None = None
                    ) -> fcl.CollisionObject:
@@ -101,7 +97,10 @@ class _Named:
         if isinstance(shape, Box):
             return self.make(shape.name, shape.half, pose)
         geom = prism_geometry(shape.polygon, -shape.half_height, shape.half_height)
-        self.names[id(geom)] = shape.name
+        return self._named(geom, shape.name, pose)
+
+    def _named(self, geom, name: str, pose: np.ndarray | None) -> fcl.CollisionObject:
+        self.names[id(geom)] = name
         obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
         self._keep.append(geom)
         return obj

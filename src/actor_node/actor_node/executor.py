@@ -44,6 +44,25 @@ class Decision:
     goal_points: np.ndarray | None = None  # (M, 3) the matched goal object, when available
 
 
+def scenes_for(constraint_points: np.ndarray,
+               object_points: Mapping[str, np.ndarray] | Sequence[np.ndarray] | None = None
+               ) -> tuple[ConstraintScene, ConstraintScene | None, ConstraintScene | None]:
+    """(everything the arm must miss, the constraints alone, the other objects) as height
+    maps; without ``object_points`` the last two are None (see the module doc). The other
+    objects get one height map each, its columns named after the object (by id where given
+    as a mapping), so that a refusal names the one in the way."""
+    constraints = np.asarray(constraint_points, dtype=float).reshape(-1, 3)
+    if object_points is None:
+        return ConstraintScene.from_points(constraints), None, None
+    named = dict(object_points) if isinstance(object_points, Mapping) else \
+        {f"object {k}": o for k, o in enumerate(object_points)}
+    named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
+    scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
+    others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
+                              for b in ConstraintScene.from_points(o, slab=False).boxes])
+    return scene, ConstraintScene.from_points(constraints), others
+
+
 class Actor:
     """Runs decisions; one kinematic model, trajectory generator and GSP for all of them."""
 
@@ -90,19 +109,7 @@ class Actor:
             return ActionResult(False, f"refused: {why}", "validation",
                                 time.perf_counter() - t0)
         rng = rng if rng is not None else np.random.default_rng(0)
-        constraints = np.asarray(constraint_points, dtype=float).reshape(-1, 3)
-        support, others = None, None
-        if object_points is None:
-            scene = ConstraintScene.from_points(constraints)
-        else:
-            named = dict(object_points) if isinstance(object_points, Mapping) else \
-                {f"object {k}": o for k, o in enumerate(object_points)}
-            named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
-            scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
-            support = ConstraintScene.from_points(constraints)
-            # One height map per object, its columns named after it.
-            others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
-                                      for b in ConstraintScene.from_points(o, slab=False).boxes])
+        scene, support, others = scenes_for(constraint_points, object_points)
         target = np.asarray(decision.target, dtype=float)
         pts = np.asarray(decision.object_points, dtype=float)
         if decision.action == "pick_place":

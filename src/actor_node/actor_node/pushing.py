@@ -138,8 +138,7 @@ class Push:
         if hit:
             return f"path blocked: {hit}"
         if others is not None:
-            hit = others.collide_prism("the footprint at the goal", est.points[:, :2] + (
-                target - est.xy), z0 + self.step_tol, est.top)
+            hit = self.goal_footprint_hit(est, target, others)
             if hit:  # worded as pick-place words it: no action can take the object there now
                 return f"{GOAL_OCCUPIED}: {hit}"
             hit = others.collide_prism("swept footprint", swept, z0 + self.step_tol,
@@ -147,6 +146,13 @@ class Push:
             if hit:
                 return f"path blocked by another object: {hit}"
         return None
+
+    def goal_footprint_hit(self, est: pc.ObjectEstimate, target: np.ndarray,
+                           others: ConstraintScene) -> str | None:
+        """'the footprint at the goal hits <object>' where the object pushed to ``target``
+        (unturned: a push does not turn it) meets another object, else None."""
+        return others.collide_prism("the footprint at the goal", est.points[:, :2] + (
+            np.asarray(target, dtype=float)[:2] - est.xy), est.bottom + self.step_tol, est.top)
 
     def route(self, est: pc.ObjectEstimate, target: np.ndarray, support: ConstraintScene,
               others: ConstraintScene | None, arm: ConstraintScene,

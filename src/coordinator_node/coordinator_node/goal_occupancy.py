@@ -25,17 +25,16 @@ from coordinator_node.benchmark import SCENES
 def _check_frame(actor, obs, truth: dict) -> list[dict]:
     """The actor's goal tests for every perceived object at the place it stands."""
     from actor_node import pointcloud as pc
-    from actor_node.collision import Box, ConstraintScene
+    from actor_node.executor import scenes_for
     from actor_node.pick_place import goal_aims, support_under
+    from coordinator_node.sim_episode import true_object_of
 
     constraints = np.concatenate([np.zeros((0, 3))] + [c.points for c in obs.constraints])
-    support = ConstraintScene.from_points(constraints)
     pp, push = actor.pick_place, actor.push
     out = []
     for o in obs.objects:
-        named = {q.id: q.points for q in obs.objects if q.id != o.id}
-        others = ConstraintScene([Box(name, b.pose, b.half) for name, pts in named.items()
-                                  for b in ConstraintScene.from_points(pts, slab=False).boxes])
+        _, support, others = scenes_for(constraints, {q.id: q.points for q in obs.objects
+                                                      if q.id != o.id})
         settings = actor.motion.cfg.points
         est = pc.estimate(o.points, bottom=support_under(support, pc.estimate(
             o.points, settings=settings)), settings=settings)
@@ -44,11 +43,8 @@ def _check_frame(actor, obs, truth: dict) -> list[dict]:
         at_goal = pp.goal_problem(est, target, level, others)
         slack = at_goal and all(pp.goal_problem(est, a, level, others) for a in
                                 goal_aims(target, pp.cfg.goal_slack)[1:])
-        pushed = others.collide_prism("the footprint at the goal", est.points[:, :2],
-                                      est.bottom + push.step_tol, est.top)
-        centre = o.points.mean(axis=0)
-        name = min(truth, key=lambda k: float(np.linalg.norm(
-            np.subtract(truth[k][:2], centre[:2]))))
+        pushed = push.goal_footprint_hit(est, est.xy, others)
+        name = true_object_of(o.points, truth)
         out.append({"object": name, "pick_place_at_goal": at_goal,
                     "pick_place_with_slack": at_goal if slack else None, "push": pushed})
     return out

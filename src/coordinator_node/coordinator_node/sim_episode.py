@@ -117,9 +117,7 @@ class InProcessCell:
 
         t0, sim0 = time.perf_counter(), self.world.sim_time
         before = self.true_poses()
-        centre = obj.points.mean(axis=0)
-        truth_object = min(before, key=lambda k: float(np.linalg.norm(
-            np.subtract(before[k][:2], centre[:2]))))
+        truth_object = true_object_of(obj.points, before)
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
                                           obj.points), self.robot, constraints,
                                  observe=observe_target, rng=self.rng, policy=self.grasp_policy,
@@ -160,6 +158,14 @@ class InProcessCell:
         return {oid: tuple(float(v) for part in p.getBasePositionAndOrientation(
                     body, physicsClientId=self.world.client) for v in part)
                 for oid, body in self.loaded.items()}
+
+
+def true_object_of(points: np.ndarray, poses: dict[str, tuple[float, ...]]) -> str:
+    """For records only: the true object whose position is nearest, across the table, to
+    the centre of a perceived object's points."""
+    centre = np.asarray(points, dtype=float).mean(axis=0)
+    return min(poses, key=lambda k: float(np.linalg.norm(np.subtract(poses[k][:2],
+                                                                     centre[:2]))))
 
 
 def _plain(details: dict) -> dict:
