@@ -5,7 +5,8 @@ Every object of a benchmark task is put exactly at its goal (ground truth; the g
 object the actor's own goal tests are asked about its goal, with the other objects as
 perceived: pick-place (``PickPlace.goal_problem``, the carried outline in any of the quarter
 turns placing may take; and with ``grasp.goal_slack``'s nearby spots, as ``plan`` tries them)
-and push (the pushed footprint at the goal, as ``Push.path_problem`` tests it). Every "occupied"
+and push (the footprint moved to the goal's perceived centre, as ``Push.path_problem``
+moves it: ``Push.goal_footprint_hit``). Every "occupied"
 here is a false refusal: it would hold the object back in an episode however well the
 coordinator orders the moves. Writes OUT (JSON: counts per scene and every refusal).
 """
@@ -43,7 +44,7 @@ def _check_frame(actor, obs, truth: dict) -> list[dict]:
         at_goal = pp.goal_problem(est, target, level, others)
         slack = at_goal and all(pp.goal_problem(est, a, level, others) for a in
                                 goal_aims(target, pp.cfg.goal_slack)[1:])
-        pushed = push.goal_footprint_hit(est, est.xy, others)
+        pushed = push.goal_footprint_hit(est, target, others)
         name = true_object_of(o.points, truth)
         out.append({"object": name, "pick_place_at_goal": at_goal,
                     "pick_place_with_slack": at_goal if slack else None, "push": pushed})
