@@ -62,6 +62,14 @@ grasp:
   rank_tilt_penalty: 0.1    # GSP ranking: score minus this x tilt / max_tilt ... (grasp data: lifted and
   rank_centre_penalty: 0.05 # ... held 98 % top-down vs 71 % at 35 deg; 93 % within 5 mm of the centre vs 67 %
                             # beyond 5 cm) minus this x the grasp's horizontal offset / the footprint's half-diagonal
+  match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
+                             # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
+                             # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
+  turn_step_deg: 5.0         # footprint turns tried this far apart ...
+  turn_tolerance: 0.001      # ... the smallest within this (m, mean point distance) of the best match wins (rendered test
+                             # objects: a box's half turn within 0.05 mm, a bottle unturned within 0.1 mm mostly,
+                             # a mug's handle or a banana turned away 2-3 mm worse)
+  turn_max_shift: 0.015      # the footprint fit moves the centre at most this far (seen: up to 9 mm on a banana)
   goal_slack: [0.005, 0.01, 0.015]  # goal occupied or its path blocked: aims this far from it (8 directions each, nearest
                                     # first) are tried too; at most tau / 2 so a push's own tolerance still lands within tau
 

@@ -228,8 +228,11 @@ class ActorNode(Node):
                                  f"observation ({sorted(objects)})"
                 return result
             t = req.decision.target
+            g = req.goal.centroid
+            has_goal = len(req.goal.points) > 0
             decision = Decision(req.decision.action, np.array([t.x, t.y, t.z]), points_of(obj),
-                                points_of(req.goal) if len(req.goal.points) else None)
+                                points_of(req.goal) if has_goal else None,
+                                np.array([g.x, g.y, g.z]) if has_goal else None)
             # The other objects are obstacles to the arm as much as the constraints are; given
             # apart, the actor also knows a push blocked or a goal occupied by one of them.
             constraints = np.concatenate(

@@ -169,7 +169,7 @@ class Evaluator:
         from sim_bridge.tasks import unload_task
 
         w = self.world
-        loaded, body, target, _, pts, scene = self._prepare(task)
+        loaded, body, target, goal_pts, pts, scene = self._prepare(task)
         state = p.saveState(physicsClientId=w.client)
         out = {"scene": task.scene, "object": task.objects[0].spec.name,
                "start_surface": task.objects[0].start_surface,
@@ -180,7 +180,8 @@ class Evaluator:
             robot = CheckedRobot(w, loaded.scene.body_ids)
             rng = np.random.default_rng(rng_seed)
             t0 = time.perf_counter()
-            res = self.pick.run(robot, pts, target, scene, rng, policy=policy)
+            res = self.pick.run(robot, pts, target, scene, rng, policy=policy,
+                                goal_points=goal_pts)
             wall = time.perf_counter() - t0
             w.settle([body], max_seconds=1.0)
             err = self._error(task, body)

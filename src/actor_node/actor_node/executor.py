@@ -13,6 +13,13 @@ kind of thing to the object: a support, a step or a wall is a constraint, anothe
 the way blocks a push or occupies a goal. Given apart (``object_points``), they are added to
 the arm's height map and also kept in their own, for those checks; merged into
 ``constraint_points`` they are treated as constraints.
+
+Where the decision carries the matched goal object (its points and the location the
+coordinator has for it), the actor aims at the goal summarised as it summarises the object it
+moves (``aim_at_goal``): perception's location is the centre of the voxel solid, the actor's
+the centre of the footprint rectangle, and on a mug the two are a centimetre apart towards
+different sides at different yaws. A target off the goal (a spot aside, a slack spot) keeps
+its offset from it.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actor_node import pointcloud as pc
 from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress
@@ -42,6 +50,7 @@ class Decision:
     target: np.ndarray  # (3,) goal location of the object
     object_points: np.ndarray  # (N, 3) the object as perceived when deciding
     goal_points: np.ndarray | None = None  # (M, 3) the matched goal object, when available
+    goal_centroid: np.ndarray | None = None  # (3,) its location as the coordinator has it
 
 
 def scenes_for(constraint_points: np.ndarray,
@@ -61,6 +70,30 @@ def scenes_for(constraint_points: np.ndarray,
     others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
                               for b in ConstraintScene.from_points(o, slab=False).boxes])
     return scene, ConstraintScene.from_points(constraints), others
+
+
+def aim_at_goal(decision: Decision, settings: config.ActorPoints | None = None
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """(target, goal points) in the actor's terms: the goal object's footprint centre plus
+    the target's offset from the goal's location as the coordinator has it, and the goal's
+    points moved by that offset (where the object is to end up, for the push's MSE and the
+    placing turn). Without the goal's location the target and points are taken as given."""
+    target = np.asarray(decision.target, dtype=float)
+    if decision.goal_points is None or len(decision.goal_points) == 0:
+        return target, None
+    goal = np.asarray(decision.goal_points, dtype=float)
+    if decision.goal_centroid is None:
+        return target, goal
+    try:
+        est = pc.estimate(goal, settings=settings)
+    except ValueError:  # too few goal points to summarise: the target as given
+        return target, None
+    offset = target[:2] - np.asarray(decision.goal_centroid, dtype=float)[:2]
+    aim = target.copy()
+    aim[:2] = est.xy + offset
+    moved = goal.copy()
+    moved[:, :2] += offset
+    return aim, moved
 
 
 class Actor:
@@ -91,6 +124,14 @@ class Actor:
             return f"object points have shape {pts.shape}, expected (N, 3)"
         if int(np.all(np.isfinite(pts), axis=1).sum()) < 20:
             return "fewer than 20 valid object points: the object is not seen"
+        if decision.goal_points is not None:
+            goal = np.asarray(decision.goal_points, dtype=float)
+            if goal.ndim != 2 or goal.shape[1] != 3:
+                return f"goal points have shape {goal.shape}, expected (M, 3)"
+        if decision.goal_centroid is not None:
+            c = np.asarray(decision.goal_centroid, dtype=float)
+            if c.shape != (3,) or not np.all(np.isfinite(c)):
+                return f"goal location {decision.goal_centroid!r} is not 3 finite numbers"
         return None
 
     def execute(self, decision: Decision, robot: Robot, constraint_points: np.ndarray,
@@ -110,14 +151,14 @@ class Actor:
                                 time.perf_counter() - t0)
         rng = rng if rng is not None else np.random.default_rng(0)
         scene, support, others = scenes_for(constraint_points, object_points)
-        target = np.asarray(decision.target, dtype=float)
+        target, goal_points = aim_at_goal(decision, self.motion.cfg.points)
         pts = np.asarray(decision.object_points, dtype=float)
         if decision.action == "pick_place":
             return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
-                                       should_cancel, support, others)
+                                       should_cancel, support, others, goal_points)
         if observe is None:
             return ActionResult(False, "refused: a push needs a closed-loop observation",
                                 "validation")
-        return self.push.run(robot, observe, target, scene, rng, decision.goal_points,
+        return self.push.run(robot, observe, target, scene, rng, goal_points,
                              progress, should_cancel, points=pts, support=support,
                              others=others)

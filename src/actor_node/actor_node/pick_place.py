@@ -11,11 +11,16 @@ When the other objects are told apart from the constraints (``others``), the sup
 goal comes from the constraints alone and a goal footprint that meets another object is
 refused: the object would otherwise be set down on top of it.
 
-Placement keeps the hand's grasp orientation (turned about the vertical through the object
-where IK needs it), so the object is carried upright and set down with its bottom
-``release_height`` above the goal support, whose height comes from the constraint height map
-(shelf board, bin floor, table). The object's location is the footprint-rectangle centre of
-``pointcloud.estimate``: the goal must be summarised the same way (see that module).
+Placement (with ``grasp.match_goal_yaw``, off: turned carries lost objects) turns the object
+about the vertical through its footprint centre to the goal's
+yaw (``pointcloud.matching_turns``, given the goal's points: the footprint centre is the same
+spot on a mug only at the same yaw, and then only roughly: the footprints are fitted, and the
+centre shifted by the fit), or a quarter turn from it where IK or a collision
+refuses; the hand keeps its grasp otherwise, so the object is carried upright and set down
+with its bottom ``release_height`` above the goal support, whose height comes from the
+constraint height map (shelf board, bin floor, table). The object's location is the
+footprint-rectangle centre of ``pointcloud.estimate``: the goal must be summarised the same
+way (see that module; ``executor.aim_at_goal`` does it from the goal's points).
 """
 
 from __future__ import annotations
@@ -42,7 +47,14 @@ _BACK = np.array([0.0, 0.0, -1.0])
 """The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
 
 PLACE_YAWS = (0.0, math.pi / 2, -math.pi / 2, math.pi)
-"""Turns about the vertical tried at the place pose, in order, when IK or collisions refuse."""
+"""Turns about the vertical tried at the place pose, in order, when IK or collisions refuse
+and the goal's points are not given (with them: ``PickPlace.place_turns``)."""
+
+Turn = tuple[float, np.ndarray]
+"""A way to place: (turn about the vertical in rad, shift (2,) of the footprint centre off
+the target), ``pointcloud.matching_turns``."""
+
+UNMATCHED_TURNS: tuple[Turn, ...] = tuple((t, np.zeros(2)) for t in PLACE_YAWS)
 
 
 def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
@@ -70,6 +82,7 @@ class PickPlacePlan:
     planning_seconds: float
     tried: int  # candidates tried before this one planned
     ranked: int  # candidates ranked
+    turn: float = 0.0  # rad about the vertical, from the start yaw to the placed one
 
 
 @dataclass
@@ -228,13 +241,14 @@ class PickPlace:
     # ---- planning ---------------------------------------------------------------------------
     def plan(self, points: np.ndarray, target: np.ndarray, scene: ConstraintScene,
              q_now: np.ndarray, rng: np.random.Generator, policy: str = "gsp",
-             support: ConstraintScene | None = None, others: ConstraintScene | None = None
-             ) -> PickPlacePlan:
+             support: ConstraintScene | None = None, others: ConstraintScene | None = None,
+             goal_points: np.ndarray | None = None) -> PickPlacePlan:
         """The best candidate that plans end to end, or PlanningError with the reasons.
 
         ``scene`` is everything the arm and the carried object must miss; ``support`` (the
         constraints alone, default ``scene``) gives the support heights; ``others`` (the
-        other objects, when told apart) are checked against the goal footprint."""
+        other objects, when told apart) are checked against the goal footprint;
+        ``goal_points`` (the goal object's) give the turn to its yaw (``place_turns``)."""
         t0 = time.perf_counter()
         support = support if support is not None else scene
         strays = self.motion.cfg.points
@@ -242,13 +256,14 @@ class PickPlace:
         est = pc.estimate(points, bottom=support_under(support, raw), settings=strays)
         target = np.asarray(target, dtype=float)
         place_support = self.place_support(support, est, target)
+        turns = self.place_turns(est, goal_points)
         if others is not None:
             footprint = grasping.footprint_outline(est)
-            why = self.goal_problem(est, target, place_support, others, footprint)
+            why = self.goal_problem(est, target, place_support, others, footprint, turns)
             if why:
                 aims = goal_aims(target, self.cfg.goal_slack)[1:]
                 aim = next((a for a in aims if self.goal_problem(
-                    est, a, place_support, others, footprint) is None), None)
+                    est, a, place_support, others, footprint, turns) is None), None)
                 if aim is None:
                     raise PlanningError(why)
                 target = aim
@@ -263,14 +278,14 @@ class PickPlace:
         reasons: dict[str, int] = {}
         for k, cand in enumerate(ranked[: self.max_plan_tries]):
             try:
-                steps = self.plan_candidate(cand, est, target, place_support, scene, q_now,
-                                            rng)
+                steps, turn = self.plan_candidate(cand, est, target, place_support, scene,
+                                                  q_now, rng, turns)
             except PlanningError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
             return PickPlacePlan(cand, steps, est, place_support, time.perf_counter() - t0,
-                                 k, len(ranked))
+                                 k, len(ranked), turn)
         summary = ", ".join(f"{n} x {r}" for r, n in sorted(reasons.items(), key=lambda x: -x[1]))
         raise PlanningError(f"no reachable collision-free grasp among the "
                             f"{min(len(ranked), self.max_plan_tries)} best candidates "
@@ -287,11 +302,24 @@ class PickPlace:
                 return float(np.median(heights))
         return scene.table_height
 
+    def place_turns(self, est: pc.ObjectEstimate, goal_points: np.ndarray | None
+                    ) -> tuple[Turn, ...]:
+        """The turns placing tries, in order: with ``grasp.match_goal_yaw``, to the goal's
+        yaw first where its points are given (``pointcloud.matching_turns``, shifted onto
+        the goal's footprint), else none, then the quarter turns."""
+        if not self.cfg.match_goal_yaw or goal_points is None or len(goal_points) == 0:
+            return UNMATCHED_TURNS
+        try:
+            return pc.matching_turns(est, goal_points, self.cfg.turn_step_deg,
+                                     self.cfg.turn_tolerance, self.cfg.turn_max_shift)
+        except ValueError:  # too few valid goal points to compare footprints
+            return UNMATCHED_TURNS
+
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
-                     others: ConstraintScene, footprint: np.ndarray | None = None
-                     ) -> str | None:
-        """Why the object cannot be set down at ``target``: in each of the ``PLACE_YAWS``
-        turns placing may take, the prism it is carried as (``grasping.carried_outline``,
+                     others: ConstraintScene, footprint: np.ndarray | None = None,
+                     turns: tuple[Turn, ...] = UNMATCHED_TURNS) -> str | None:
+        """Why the object cannot be set down at ``target``: in each of the ``turns``
+        placing may take, the prism it is carried as (``grasping.carried_outline``,
         the geometry the place check tests) meets another object. None if one turn fits.
         Testing less here (the bare points) let goals pass that every candidate's descent
         then hit, refused as "no reachable grasp" instead of naming the occupant to move.
@@ -302,8 +330,9 @@ class PickPlace:
         hi = place_support + est.height + grasping.CARRY_PAD
         if footprint is None:
             footprint = grasping.footprint_outline(est)
-        for yaw in PLACE_YAWS:
-            outline = grasping.carried_outline(est, target, yaw, outline=footprint)
+        for yaw, shift in turns:
+            outline = grasping.carried_outline(est, np.asarray(target)[:2] + shift, yaw,
+                                               outline=footprint)
             hit = others.collide_prism("the footprint at the goal", outline, lo, hi)
             if hit is None:
                 return None
@@ -312,13 +341,16 @@ class PickPlace:
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,
-                       q_now: np.ndarray, rng: np.random.Generator) -> list[Step]:
-        """All waypoints of one candidate, IK-solved and collision-checked."""
+                       q_now: np.ndarray, rng: np.random.Generator,
+                       turns: tuple[Turn, ...] = UNMATCHED_TURNS
+                       ) -> tuple[list[Step], float]:
+        """All waypoints of one candidate, IK-solved and collision-checked, and the turn
+        it places the object in."""
         last: PlanningError | None = None
         for variant in (cand, cand.flipped()):
             try:
                 return self._plan_variant(variant, est, target, place_support, scene, q_now,
-                                          rng)
+                                          rng, turns)
             except PlanningError as err:
                 last = err
         raise last
@@ -403,7 +435,8 @@ class PickPlace:
 
     def _plan_variant(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                       target: np.ndarray, place_support: float, scene: ConstraintScene,
-                      q_now: np.ndarray, rng: np.random.Generator) -> list[Step]:
+                      q_now: np.ndarray, rng: np.random.Generator,
+                      turns: tuple[Turn, ...]) -> tuple[list[Step], float]:
         m, cfg = self.motion, self.cfg
         steps, q_lift, T_lift, opening = self.pick_steps(cand, scene, q_now, rng, est)
         T_grasp = cand.pose
@@ -429,10 +462,11 @@ class PickPlace:
         m.collision.attach(grasping.object_prism_in_grasp(T_grasp, est))
         try:
             last: PlanningError | None = None
-            for yaw in PLACE_YAWS:
+            for turn, shift in turns:
                 try:
-                    place = self._place_path(T_grasp, obj_bottom, goal_bottom, yaw, carry_z,
-                                             q_top, scene, rng, cand.width)
+                    place = self._place_path(T_grasp, obj_bottom,
+                                             goal_bottom + [shift[0], shift[1], 0.0], turn,
+                                             carry_z, q_top, scene, rng, cand.width)
                     break
                 except PlanningError as err:
                     last = err
@@ -458,7 +492,7 @@ class PickPlace:
                   Step("gripper_move", "release", width=opening),
                   Step("move", "retreat", retreat, speed=cfg.approach_speed),
                   Step("move", "retreat", home)]
-        return steps
+        return steps, turn
 
     def _place_path(self, T_grasp: np.ndarray, obj_bottom: np.ndarray,
                     goal_bottom: np.ndarray, yaw: float, carry_z: float, q_top: np.ndarray,
@@ -488,16 +522,16 @@ class PickPlace:
     def run(self, robot: Robot, points: np.ndarray, target: np.ndarray,
             scene: ConstraintScene, rng: np.random.Generator, policy: str = "gsp",
             progress: Progress | None = None, should_cancel=None,
-            support: ConstraintScene | None = None, others: ConstraintScene | None = None
-            ) -> ActionResult:
+            support: ConstraintScene | None = None, others: ConstraintScene | None = None,
+            goal_points: np.ndarray | None = None) -> ActionResult:
         """Plan and execute one pick-place; a failed grasp or a lost object is reported.
-        ``support`` and ``others``: see ``plan``."""
+        ``support``, ``others`` and ``goal_points``: see ``plan``."""
         if progress:
             progress("planning", 0.0)
         t0 = time.perf_counter()
         try:
             plan = self.plan(points, target, scene, robot.joint_positions(), rng, policy,
-                             support, others)
+                             support, others, goal_points)
         except (PlanningError, ValueError) as err:
             return ActionResult(False, f"refused: {err}", "planning",
                                 time.perf_counter() - t0)
@@ -506,7 +540,8 @@ class PickPlace:
         details = {"candidate_score": plan.candidate.score, "candidates": plan.ranked,
                    "candidate_rank": plan.tried, "grasp_width": plan.candidate.width,
                    "tilt_deg": math.degrees(plan.candidate.tilt),
-                   "place_support": plan.place_support, "held_width": res.held_width}
+                   "place_support": plan.place_support, "held_width": res.held_width,
+                   "place_turn_deg": math.degrees(plan.turn)}
         if not res.success:
             self.recover(robot, scene, rng)
             return ActionResult(False, res.message, res.phase, planning, res.wall_seconds,

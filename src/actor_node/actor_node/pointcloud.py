@@ -234,6 +234,103 @@ def moved(est: ObjectEstimate, shift: np.ndarray, yaw: float = 0.0) -> ObjectEst
     return ObjectEstimate(centre, est.bottom, est.top, R @ est.axes, est.half, pts)
 
 
+MISMATCH_QUANTILE = 0.9
+"""How ``footprint_turns`` scores a footprint's fit: high enough to see a mug's handle."""
+REFINE_ITERATIONS = 20
+"""Fit steps for the shift of the turns ``matching_turns`` returns (a synthetic mug: 4 steps
+leave its body 4.7 mm off, 16 steps 0.9 mm)."""
+
+
+def footprint_turns(est: ObjectEstimate, goal_points: np.ndarray, step_deg: float,
+                    iterations: int = 4, cell: float = 0.003,
+                    turns: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(turns, mismatch, shift): for each turn about the vertical through the object's
+    footprint centre (every ``step_deg`` in [-180, 180)), how unlike the goal's footprint the
+    turned footprint is (m: the ``MISMATCH_QUANTILE`` of the planar distances from each
+    footprint's points to the other's nearest one, both ways: a handle on the wrong side is
+    a tenth of a mug's footprint, which the mean dilutes into the noise), once the turned
+    footprint is shifted by ``shift`` (a few point-to-point steps, from the two footprint
+    centres put together).
+
+    Why: the footprint centre is where an object is placed, and for a symmetric object
+    (box, can, bottle) it sits at the same spot on the object whatever its yaw. For a mug
+    or a banana it does not: it lies towards the handle, so a mug set down at its start
+    yaw in a goal seen at another yaw lands with its body up to twice the handle's offset
+    from the goal (3 to 4 cm: the misses of the actor evaluation). Turned to the goal's
+    yaw, the two are the same spot again, give or take the shift: the smallest rectangle
+    around a round body with a handle turns with the points only roughly. The footprints
+    are the points projected on the table, one per ``cell``; ``turns`` (rad), if given,
+    replace the ``step_deg`` ones (a few, fitted with more ``iterations``: the steps are
+    short where the footprints overlap only in part)."""
+    from scipy.spatial import cKDTree
+
+    goal = estimate(goal_points)
+    own = np.unique(np.round((est.points[:, :2] - est.xy) / cell), axis=0) * cell
+    seen = np.unique(np.round((goal.points[:, :2] - goal.xy) / cell), axis=0) * cell
+    own_tree, seen_tree = cKDTree(own), cKDTree(seen)
+    turns = np.radians(np.arange(-180.0, 180.0, step_deg)) if turns is None \
+        else np.asarray(turns, dtype=float)
+    mismatch = np.empty(len(turns))
+    shift = np.zeros((len(turns), 2))
+    for k, t in enumerate(turns):
+        c, s = np.cos(t), np.sin(t)
+        R = np.array([[c, -s], [s, c]])
+        turned = own @ R.T
+        for _ in range(iterations + 1):
+            to_goal, i = seen_tree.query(turned + shift[k])
+            to_own, j = own_tree.query((seen - shift[k]) @ R)
+            mismatch[k] = 0.5 * (np.quantile(to_goal, MISMATCH_QUANTILE)
+                                 + np.quantile(to_own, MISMATCH_QUANTILE))
+            # both ways: each footprint's points drawn to the other's nearest
+            shift[k] += 0.5 * ((seen[i] - turned - shift[k]).mean(axis=0)
+                               + (seen - shift[k] - turned[j]).mean(axis=0))
+    return turns, mismatch, shift
+
+
+def matching_turns(est: ObjectEstimate, goal_points: np.ndarray, step_deg: float,
+                   tolerance: float, max_shift: float
+                   ) -> tuple[tuple[float, np.ndarray], ...]:
+    """Four ways to place the object, a quarter turn apart, best first: (turn in rad, shift
+    (2,) of the footprint centre from the goal's; ``footprint_turns``). The first is the
+    smallest of the turns that fit best (where the mismatch with the goal's footprint stays
+    within ``tolerance`` of the least, the best turn of each such run of turns; no turn at
+    all if that is within it too):
+    an asymmetric object turns to the goal's yaw, a symmetric one no further than its
+    symmetry needs (a can not at all, a box at most a quarter turn either way). The
+    other three follow by their own mismatch (a box's half turn is as good as none), for
+    when IK or a collision refuses the first. A shift longer than ``max_shift`` is a fit
+    gone astray, not a footprint centre off: that turn keeps the centres together.
+    ``step_deg`` must divide 90."""
+    turns, mismatch, _ = footprint_turns(est, goal_points, step_deg)
+    good = mismatch <= mismatch.min() + tolerance
+    none = int(np.argmin(np.abs(turns)))
+    if good[none]:
+        first = none
+    else:  # the best of each run of good turns (the list wraps round), then the smallest
+        start = int(np.argmin(good))  # a bad turn: no run is cut in two from here
+        order = (start + np.arange(len(turns))) % len(turns)
+        runs, run = [], []
+        for i in order:
+            if good[i]:
+                run.append(i)
+            elif run:
+                runs.append(run)
+                run = []
+        if run:
+            runs.append(run)
+        best = [min(r, key=lambda i: mismatch[i]) for r in runs]
+        first = int(min(best, key=lambda i: abs(turns[i])))
+    quarter = int(round(90.0 / step_deg))
+    others = sorted(((first + k * quarter) % len(turns) for k in (1, 2, 3)),
+                    key=lambda i: mismatch[i])
+    chosen = turns[[first, *others]]
+    _, _, shift = footprint_turns(est, goal_points, step_deg, REFINE_ITERATIONS,
+                                  turns=chosen)
+    shift[np.linalg.norm(shift, axis=1) > max_shift] = 0.0
+    return tuple((float(t), d) for t, d in zip(chosen, shift, strict=True))
+
+
 def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations: int,
           gate: float, voxel: float = 0.003) -> tuple[ObjectEstimate, float]:
     """Where the object of ``model`` (a full view) is now, from a partial view ``seen``:

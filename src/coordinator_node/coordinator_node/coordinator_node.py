@@ -172,6 +172,7 @@ class CoordinatorNode(Node):
         self._obs_lock = threading.Condition()
         self._latest: tuple[float, Observation] | None = None
         self.last_observation: Observation | None = None
+        self.goal_observation: Observation | None = None  # the last goal image, perceived
         self._busy = threading.Lock()
 
         io_group = ReentrantCallbackGroup()
@@ -225,6 +226,7 @@ class CoordinatorNode(Node):
         if not reply.success:
             raise EpisodeError(f"goal image rejected: {reply.message}")
         goal = scene_from_msg(reply.observation)
+        self.goal_observation = reply.observation
         outside = goal_outside_workspace({o.id: o.z for o in goal.objects},
                                          self.workspace_margin)
         if outside:
@@ -259,7 +261,12 @@ class CoordinatorNode(Node):
         goal_msg.decision = self.decision_header(decision_msg(decision, None))
         if self.last_observation is not None:
             goal_msg.observation = self.last_observation
-        goal_msg.goal = ObjectObservation(id=goal.id, centroid=goal_msg.decision.target)
+        # The matched goal object as perception saw it: the actor places and pushes to its
+        # points, summarised as it summarises the object it moves, plus the target's offset.
+        seen = next((o for o in getattr(self.goal_observation, "objects", [])
+                     if o.id == goal.id), None)
+        goal_msg.goal = seen if seen is not None else \
+            ObjectObservation(id=goal.id, centroid=goal_msg.decision.target)
         handle = self._wait(self.actor.send_goal_async(goal_msg), 5.0)
         if handle is None or not handle.accepted:
             return ActResult(False, "fatal: the actor did not accept the decision")

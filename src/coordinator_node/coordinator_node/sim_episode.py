@@ -118,8 +118,14 @@ class InProcessCell:
         t0, sim0 = time.perf_counter(), self.world.sim_time
         before = self.true_poses()
         truth_object = true_object_of(obj.points, before)
+        # The matched goal object as perception saw it in the goal image (see
+        # actor_node.executor.aim_at_goal).
+        seen = next((o for o in self.goal_observation.objects if o.id == goal.id), None)
         out = self.actor.execute(Decision(decision.action, np.asarray(decision.target),
-                                          obj.points), self.robot, constraints,
+                                          obj.points,
+                                          None if seen is None else seen.points,
+                                          None if seen is None else np.asarray(seen.centroid)),
+                                 self.robot, constraints,
                                  observe=observe_target, rng=self.rng, policy=self.grasp_policy,
                                  object_points=others)
         self.actions.append({"step": decision.step, "action": decision.action,
