@@ -124,6 +124,7 @@ class DryRunActor:
         self.problems: list[str] = []
         self.bag = None
         self.received: list = []
+        self.goals: list = []  # the matched goal object each decision came with
         group = ReentrantCallbackGroup()
         node.create_subscription(Observation, NAMES.observation_topic, self._observed, 5,
                                  callback_group=group)
@@ -161,12 +162,13 @@ class DryRunActor:
         return False
 
     def start(self, bag) -> bool:
-        self.bag, self.received, self.problems = bag, [], []
+        self.bag, self.received, self.goals, self.problems = bag, [], [], []
         return self.show_settled(bag.decision_frame(0))
 
     def _execute(self, goal_handle):
         k = len(self.received)
         self.received.append(goal_handle.request.decision)
+        self.goals.append(goal_handle.request.goal)
         recorded = self.bag.meta["decisions"]
         outcome = recorded[k]["actor_success"] if k < len(recorded) else False
         nxt = min(k + 1, len(self.bag.decisions) - 1)
@@ -233,3 +235,7 @@ def test_replay_gives_the_recorded_decisions(replay, path):
         assert got.p_o == pytest.approx(want.p_o, abs=1e-3)
         assert got.p_a == pytest.approx(want.p_a, abs=1e-3)
     assert [(d.object_id, d.action) for d in actor.received] == replayed
+    # Each decision carries its matched goal object as perception saw it in the goal image
+    # (the actor aims at its points' footprint centre, executor.aim_at_goal).
+    assert all(len(g.id) and len(g.points) >= 3 * 20 for g in actor.goals), \
+        [(g.id, len(g.points)) for g in actor.goals]
