@@ -12,6 +12,11 @@ push with the closed loop observing a fresh image after every segment. Success i
 truth: the object's position within tau of its goal. Every trajectory is re-checked against
 the limits before it reaches the simulator, and every physics step of commanded motion is
 scanned for contacts between the robot and the constraint bodies.
+
+The work is cut into (scene, kind) jobs spread over ``--workers`` processes, and every
+finished trial is saved beside the JSON (``OUT.parts/KEY/``, KEY a digest of the seed, the
+trial count, the GSP weights, the renderer and the config files): a rerun of the same command
+reuses them, so a long run killed part way is finished by running it again.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import hashlib
 import json
 import sys
 import time
@@ -355,33 +361,74 @@ def _pusher_fits(task) -> tuple[bool, str]:
     return mode is not None, why
 
 
+def run_key(seed: int, trials: int, gsp_file: str, renderer: str) -> str:
+    """What a finished trial depends on: the seed, the trial count (the task sampler draws
+    per scene from it), the GSP weights, the renderer and every config file. Checkpointed
+    trials are reused only under the same key."""
+    from rearrange_common import config
+
+    h = hashlib.sha1(json.dumps([seed, trials, renderer]).encode())
+    h.update(Path(gsp_file).read_bytes())
+    for f in sorted(config.config_dir().glob("*.yaml")):
+        h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _part_path(parts: Path, scene: str, kind: str, j: int) -> Path:
+    return parts / f"{scene}-{kind}-{j:03d}.json"
+
+
+def _save_part(path: Path, record: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record, default=_default))
+    tmp.replace(path)  # atomic: a killed run leaves whole trials or none
+
+
 def run_scene(scene: str, index: int, trials: int, seed: int, gsp: str | None,
-              renderer: str, position: int = 0) -> dict:
-    """All trials of one scene in this process (a worker when --workers > 1)."""
+              renderer: str, kind: str, parts: str, position: int = 0) -> dict:
+    """One scene's trials of one kind ("pick" or "push") in this process (a worker when
+    --workers > 1); each finished trial is saved under ``parts`` and reused on a rerun."""
     from tqdm import tqdm
 
-    ev = Evaluator(gsp, renderer)
+    parts_dir = Path(parts)
     picks, pushes, tried = collect_tasks(scene, trials, seed * 100000 + index * 10000,
                                          _pushable)
-    out = {"scene": scene, "sampled": tried, "pick_place": [], "push": []}
-    with tqdm(total=len(picks) + len(pushes), desc=scene, unit="trial", file=sys.stdout,
-              position=position) as bar:
-        for j, task in enumerate(picks):
-            out["pick_place"].append(ev.pick_trial(task, [seed, index, j, 0]))
+    tasks = picks if kind == "pick" else pushes
+    records = [None] * len(tasks)
+    for j in range(len(tasks)):
+        f = _part_path(parts_dir, scene, kind, j)
+        if f.exists():
+            records[j] = json.loads(f.read_text())
+    ev = None
+    with tqdm(total=len(tasks), initial=sum(r is not None for r in records),
+              desc=f"{scene} {kind}", unit="trial", file=sys.stdout, position=position) as bar:
+        for j, task in enumerate(tasks):
+            if records[j] is not None:
+                continue
+            if ev is None:
+                ev = Evaluator(gsp, renderer)
+            n_ik, n_traj = len(ev.motion.kin.timings), len(ev.motion.traj.timings)
+            if kind == "pick":
+                trial = ev.pick_trial(task, [seed, index, j, 0])
+            else:
+                trial = ev.push_trial(task, [seed, index, j, 1])
+                trial["pusher_fits"], trial["pusher_problem"] = _pusher_fits(task)
+            records[j] = {"trial": trial,
+                          "ik_times": list(ev.motion.kin.timings[n_ik:]),
+                          "traj_times": list(ev.motion.traj.timings[n_traj:])}
+            _save_part(_part_path(parts_dir, scene, kind, j), records[j])
             bar.update(1)
-        for j, task in enumerate(pushes):
-            trial = ev.push_trial(task, [seed, index, j, 1])
-            trial["pusher_fits"], trial["pusher_problem"] = _pusher_fits(task)
-            out["push"].append(trial)
-            bar.update(1)
-    out["ik_times"] = list(ev.motion.kin.timings)
-    out["traj_times"] = list(ev.motion.traj.timings)
-    out["gsp"] = ev.gsp_file
-    ev.world.close()
-    return out
+    if ev is not None:
+        ev.world.close()
+    return {"scene": scene, "kind": kind, "sampled": tried,
+            "trials": [r["trial"] for r in records],
+            "ik_times": [t for r in records for t in r["ik_times"]],
+            "traj_times": [t for r in records for t in r["traj_times"]]}
 
 
 def main(argv: list[str] | None = None) -> int:
+    from actor_node.gsp import model_path
+
     ap = argparse.ArgumentParser(prog="evaluate_actors", description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, required=True,
                     help="pick-place and push trials per scene")
@@ -391,16 +438,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gsp", default=None, help="GSP weights (default: the shipped model)")
     ap.add_argument("--renderer", default="egl", choices=("tiny", "egl"),
                     help="egl is ~3x faster than tiny for the closed-loop views")
-    ap.add_argument("--workers", type=int, default=1, help="scenes run in parallel processes")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="scene x kind jobs run in parallel processes")
     args = ap.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         ap.error("--trials and --workers must be >= 1")
     t0 = time.time()
+    gsp_file = str(args.gsp or model_path())
+    key = run_key(args.seed, args.trials, gsp_file, args.renderer)
+    out = Path(args.json)
+    parts = out.with_suffix(".parts") / key
+    parts.mkdir(parents=True, exist_ok=True)
     print(f"evaluate_actors: {args.trials} pick-place + {args.trials} push trials per scene "
-          f"in {', '.join(args.scenes)} (seed {args.seed}, {args.workers} worker(s))",
-          flush=True)
-    jobs = [(scene, SCENE_ORDER.index(scene), args.trials, args.seed, args.gsp, args.renderer)
-            for scene in args.scenes]
+          f"in {', '.join(args.scenes)} (seed {args.seed}, {args.workers} worker(s)); "
+          f"finished trials are kept in {parts} and reused by a rerun", flush=True)
+    # Pick-place trials take about twice as long as pushes: they go first, so that the
+    # pushes fill in the end of the run on both workers.
+    jobs = [(scene, SCENE_ORDER.index(scene), args.trials, args.seed, gsp_file,
+             args.renderer, kind, str(parts))
+            for kind in ("pick", "push") for scene in args.scenes]
     if args.workers == 1:
         results = [run_scene(*job) for job in jobs]
     else:
@@ -411,17 +467,18 @@ def main(argv: list[str] | None = None) -> int:
             futures = [pool.submit(run_scene, *job, k % args.workers)
                        for k, job in enumerate(jobs)]
             results = [f.result() for f in futures]
-    picks = [t for r in results for t in r["pick_place"]]
-    pushes = [t for r in results for t in r["push"]]
+    picks = [t for r in results if r["kind"] == "pick" for t in r["trials"]]
+    pushes = [t for r in results if r["kind"] == "push" for t in r["trials"]]
     meta = {"command": " ".join(["evaluate_actors", *(argv if argv is not None
                                                         else sys.argv[1:])]),
             "seed": args.seed, "trials_per_scene": args.trials, "scenes": args.scenes,
             "tasks_sampled": {r["scene"]: r["sampled"] for r in results},
-            "gsp": results[0]["gsp"] if results else None, "renderer": args.renderer,
-            "wall_seconds": round(time.time() - t0, 1)}
+            "gsp": gsp_file, "renderer": args.renderer, "run_key": key,
+            "wall_seconds": round(time.time() - t0, 1),
+            "wall_seconds_note": "this invocation only; trials reused from a checkpoint "
+                                 "cost nothing here"}
     summary = summarise(picks, pushes, [t for r in results for t in r["ik_times"]],
                         [t for r in results for t in r["traj_times"]], meta)
-    out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1, default=_default) + "\n")
     trials = out.with_suffix(".trials.json")  # every trial, for finding out why one failed
