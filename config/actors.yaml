@@ -42,8 +42,12 @@ grasp:
   candidates: 96             # sampled per object before scoring
   max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
   depth: [0.0, 0.035]        # grasp frame this far below the sampled surface point
-  yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
-  random_yaw_fraction: 0.2   # candidates with an arbitrary closing axis
+  random_yaw_fraction: 1.0   # candidates with an arbitrary closing axis (uniform about the approach, as the
+                             # paper's sampler); the rest close across the footprint's narrow side, a quarter of
+                             # them exactly, the others within yaw_jitter_deg. 1.0: the GSP chooses, not a prior
+                             # (evaluate_actors --trials 20, seeds 0 / 1: GSP 98 / 94 %, random 91 / 79 %;
+                             # at 0.2, seed 0: GSP 97 %, random 84 %; docs/actors.md)
+  yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side (unused at random_yaw_fraction 1)
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
   palm_above_target: 0.031   # palm bottom above the grasp frame
   support_clearance: 0.004   # fingertips stay this far above the support surface
@@ -53,6 +57,11 @@ grasp:
   release_height: 0.004      # object bottom this far above the surface when released
   retreat_distance: 0.08     # back along the approach axis after releasing
   approach_speed: 0.15       # m/s, at most, on the last approach, the lift and the descent
+  carry_speed: 0.15          # m/s, at most, of the grasp frame while carrying (the transfer): held by friction
+                             # alone, objects slid in the fingers on a full-speed carry (a mustard bottle 2.4 cm,
+                             # ending 5 cm off its goal; 1.4 cm at 0.3 m/s, 0.3 cm at 0.15)
+  carry_turn_rate: 0.5       # rad/s, at most, of the hand's turn on the transfer (a turn to the goal's yaw spins the
+                             # object about the fingers)
   min_held_width: 0.004      # a closed gripper wider than this holds something
   grasp_epsilon: 0.01        # franka Grasp epsilons (inner and outer) around the expected width
   open_margin: 0.01          # open this much wider than the object on each side

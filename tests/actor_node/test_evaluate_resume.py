@@ -4,6 +4,7 @@ part way is finished by running the same command again, and a changed setting st
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 from actor_node import evaluate_actors as ea
@@ -41,6 +42,8 @@ def test_the_checkpoint_key_follows_the_seed_the_weights_and_the_config(tmp_path
     monkeypatch.setenv("REARRANGE_CONFIG_DIR", str(cfg))
     assert ea.run_key(0, 3, gsp, "egl") == base
     actors = cfg / "actors.yaml"
-    actors.write_text(actors.read_text().replace("random_yaw_fraction: 0.2",
-                                                 "random_yaw_fraction: 0.5"))
+    changed = re.sub(r"random_yaw_fraction: [0-9.]+", "random_yaw_fraction: 0.35",
+                     actors.read_text())
+    assert changed != actors.read_text()
+    actors.write_text(changed)
     assert ea.run_key(0, 3, gsp, "egl") != base

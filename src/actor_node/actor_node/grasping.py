@@ -31,6 +31,11 @@ TOP_FACE_SHARE = 0.6
 """Share of candidates started on top-facing points (normal within ~45 deg of up)."""
 ALIGNED_SHARE = 0.25
 """Share of candidates closing exactly across the footprint's narrow side."""
+TRIES_PER_CANDIDATE = 20
+"""Sampling gives up after this many draws per candidate asked for. With the closing axis at
+an arbitrary yaw, about one draw in four fits the gripper across a 6 x 16 cm box (the cheap
+width test rejects the rest before the hand's sweep is checked); 6 left a tall box with 16
+of 30 candidates."""
 FINGER_LENGTH = 0.045
 """Reach of the finger pads along the approach, from the fingertips back towards the palm."""
 
@@ -126,7 +131,7 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
         return []
     out: list[GraspCandidate] = []
     tries = 0
-    while len(out) < n and tries < 6 * n:
+    while len(out) < n and tries < TRIES_PER_CANDIDATE * n:
         tries += 1
         pool = tops if len(tops) and rng.random() < TOP_FACE_SHARE else upward
         i = int(pool[rng.integers(len(pool))])

@@ -36,6 +36,7 @@ class Step:
     phase: str
     waypoints: list[np.ndarray] = field(default_factory=list)
     speed: float | None = None  # Cartesian m/s cap over the step (None: time-optimal)
+    turn_rate: float | None = None  # rad/s cap on the grasp frame's rotation (None: none)
     width: float = 0.0
     epsilon_inner: float = 0.0
     epsilon_outer: float = 0.0
@@ -49,6 +50,19 @@ class StepsResult:
     phase: str
     wall_seconds: float
     held_width: float | None = None
+
+
+def segment_duration(a: pin.SE3, b: pin.SE3, speed: float | None,
+                     turn_rate: float | None) -> float:
+    """The least time from grasp frame ``a`` to ``b`` at ``speed`` (m/s) and ``turn_rate``
+    (rad/s), either None for no cap."""
+    t = 0.0
+    if speed:
+        t = float(np.linalg.norm(b.translation - a.translation)) / speed
+    if turn_rate:
+        angle = float(np.linalg.norm(pin.log3(a.rotation.T @ b.rotation)))
+        t = max(t, angle / turn_rate)
+    return t
 
 
 def translate(T: np.ndarray, offset: Sequence[float]) -> np.ndarray:
@@ -124,7 +138,7 @@ class Motion:
     def _run_step(self, robot: Robot, step: Step) -> tuple[bool, str, float | None]:
         g = self.gripper
         if step.kind == "move":
-            ok, msg = self.move(robot, step.waypoints, step.speed, step.phase)
+            ok, msg = self.move(robot, step.waypoints, step.speed, step.phase, step.turn_rate)
             if not ok and step.guarded and "refused" not in msg:
                 # Blocked on the way down: the object already stands on its support.
                 return True, f"stopped on contact ({msg})", None
@@ -149,14 +163,16 @@ class Motion:
         raise ValueError(f"unknown step kind {step.kind!r}")
 
     def move(self, robot: Robot, waypoints: Sequence[np.ndarray], speed: float | None,
-             label: str) -> tuple[bool, str]:
-        """Ruckig through ``waypoints`` from the actual joint state; limit-checked, sent."""
+             label: str, turn_rate: float | None = None) -> tuple[bool, str]:
+        """Ruckig through ``waypoints`` from the actual joint state; limit-checked, sent.
+        ``speed`` (m/s) and ``turn_rate`` (rad/s) cap the grasp frame's mean translation and
+        rotation over each segment by stretching its duration."""
         q_now = np.asarray(robot.joint_positions(), dtype=float)
         wps = [q_now] + [np.asarray(w, dtype=float) for w in waypoints]
         durations = None
-        if speed:
-            poses = [self.kin.fk(q).translation for q in wps]
-            durations = [float(np.linalg.norm(b - a)) / speed
+        if speed or turn_rate:
+            poses = [self.kin.fk(q) for q in wps]
+            durations = [segment_duration(a, b, speed, turn_rate)
                          for a, b in zip(poses[:-1], poses[1:], strict=True)]
         try:
             traj = self.traj.through(wps, durations, [label] * (len(wps) - 1))

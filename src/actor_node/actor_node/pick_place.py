@@ -486,7 +486,8 @@ class PickPlace:
             q_high = m.ik(T_high, retreat[-1], rng, "retreat high")
             m.clear(scene, [retreat[-1], q_high, q_obs], opening, "return to observe")
             home = [q_high, q_obs]
-        steps += [Step("move", "transfer", [*rise, *transfer]),
+        steps += [Step("move", "transfer", [*rise, *transfer], speed=cfg.carry_speed,
+                       turn_rate=cfg.carry_turn_rate),
                   Step("check_held", "transfer", width=cfg.min_held_width),
                   Step("move", "place", descent, speed=cfg.approach_speed, guarded=True),
                   Step("gripper_move", "release", width=opening),

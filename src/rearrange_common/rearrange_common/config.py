@@ -494,6 +494,8 @@ class ActorGrasp:
     release_height: float = bounded(0.0, 0.05)
     retreat_distance: float = bounded(0.0, 0.3, lo_open=True)
     approach_speed: float = bounded(0.0, 1.0, lo_open=True)
+    carry_speed: float = bounded(0.0, 1.0, lo_open=True)
+    carry_turn_rate: float = bounded(0.0, 3.0, lo_open=True)
     min_held_width: float = bounded(0.0, 0.08)
     grasp_epsilon: float = bounded(0.0, 0.08)
     open_margin: float = bounded(0.0, 0.08)
