@@ -74,6 +74,11 @@ grasp:
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
+  place_reference: rectangle # the point put on the goal's: rectangle (the footprint rectangle's centre, which a mug's
+                             # handle pulls half its reach away) or area (pointcloud.area_centre, near a mug's body);
+                             # area, evaluate_actors --trials 20 --seed 0: GSP 98 %, random 92 % (rectangle 98 / 91), median
+                             # error mug 1.47 cm (1.59), banana 0.26 (0.46), but mustard bottle 0.49 (0.27), sugar box 0.21
+                             # (0.08): the visible points' area is as much the camera's as the object's
   turn_step_deg: 5.0         # footprint turns tried this far apart ...
   turn_tolerance: 0.001      # ... the smallest within this (m, mean point distance) of the best match wins (rendered test
                              # objects: a box's half turn within 0.05 mm, a bottle unturned within 0.1 mm mostly,

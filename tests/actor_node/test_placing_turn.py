@@ -113,3 +113,31 @@ def test_pick_place_plans_the_mug_at_its_goals_yaw(goal_yaw):
     assert abs(_angle(first - (goal_yaw - 0.3))) <= math.radians(STEP)
     assert plan.turn == pytest.approx(first) or \
         abs(abs(_angle(plan.turn - first)) - math.pi / 2) < 1e-6  # a quarter where IK refused
+
+
+def test_an_unturned_mug_is_set_down_by_its_area_centre_near_its_goal():
+    """Without the turn a mug keeps its start yaw; put down by its footprint rectangle's
+    centre, its body lands up to twice that centre's offset from the body away; by the
+    area centre (``grasp.place_reference: area``, not the shipped setting) closer: 1.1
+    against 2.1 cm on this mug seen whole."""
+    pick = PickPlace(Motion())
+    pick.cfg = dataclasses.replace(pick.cfg, place_reference="area")
+    now, _ = _mug((0.45, 0.10), 0.3)
+    goal, body_goal = _mug((0.50, -0.12), 0.3 + math.pi)
+    est = pc.estimate(now)
+    rect_turns = ((0.0, np.zeros(2)),)
+    by_area = pick.referenced(rect_turns, est, goal)
+    target = pc.estimate(goal).xy
+
+    def body_after(turns):
+        # the object moved so that its rectangle centre lands on the target + shift
+        shift = target + turns[0][1] - est.xy
+        return np.asarray((0.45, 0.10)) + shift
+
+    err_rect = np.linalg.norm(body_after(rect_turns) - body_goal[:2])
+    err_area = np.linalg.norm(body_after(by_area) - body_goal[:2])
+    assert err_rect > 0.015, err_rect  # the case is real: the handle pulls the rectangle
+    assert err_area < 0.6 * err_rect, (err_area, err_rect)  # 1.1 against 2.1 cm
+    rect_pick = PickPlace(Motion())
+    rect_pick.cfg = dataclasses.replace(pick.cfg, place_reference="rectangle")
+    assert np.allclose(rect_pick.referenced(rect_turns, est, goal)[0][1], 0.0)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+import traceback
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -260,6 +261,11 @@ class ActorNode(Node):
             except RuntimeError as err:  # a robot action timed out or vanished
                 out = None
                 result.message = f"failed: {err}"
+            except Exception as err:  # a bug: answer it (and leave the arm safe), do not hang
+                self.get_logger().error(f"decision failed: {traceback.format_exc()}")
+                out = None
+                result.message = f"failed: internal error in the actor: " \
+                                 f"{type(err).__name__}: {err}"
             if not goal_handle.is_cancel_requested:
                 self._return_to_observation_pose()
             if out is not None:

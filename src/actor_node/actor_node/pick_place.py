@@ -256,7 +256,7 @@ class PickPlace:
         est = pc.estimate(points, bottom=support_under(support, raw), settings=strays)
         target = np.asarray(target, dtype=float)
         place_support = self.place_support(support, est, target)
-        turns = self.place_turns(est, goal_points)
+        turns = self.referenced(self.place_turns(est, goal_points), est, goal_points)
         if others is not None:
             footprint = grasping.footprint_outline(est)
             why = self.goal_problem(est, target, place_support, others, footprint, turns)
@@ -314,6 +314,27 @@ class PickPlace:
                                      self.cfg.turn_tolerance, self.cfg.turn_max_shift)
         except ValueError:  # too few valid goal points to compare footprints
             return UNMATCHED_TURNS
+
+    def referenced(self, turns: tuple[Turn, ...], est: pc.ObjectEstimate,
+                   goal_points: np.ndarray | None) -> tuple[Turn, ...]:
+        """The turns' shifts for ``grasp.place_reference``: "rectangle" puts the footprint
+        rectangle's centre on the target; "area" (given the goal's points) adds what puts the
+        object's ``pointcloud.area_centre`` where the goal's is instead, each turn turning
+        the object's own offset between the two centres."""
+        if self.cfg.place_reference != "area" or goal_points is None or len(goal_points) < 5:
+            return turns
+        try:
+            goal = pc.estimate(goal_points, settings=self.motion.cfg.points)
+        except ValueError:
+            return turns
+        d_goal = pc.area_centre(goal.points) - goal.xy
+        d_obj = pc.area_centre(est.points) - est.xy
+        out = []
+        for yaw, shift in turns:
+            c, s = math.cos(yaw), math.sin(yaw)
+            out.append((yaw, shift + d_goal - np.array([c * d_obj[0] - s * d_obj[1],
+                                                        s * d_obj[0] + c * d_obj[1]])))
+        return tuple(out)
 
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
                      others: ConstraintScene, footprint: np.ndarray | None = None,

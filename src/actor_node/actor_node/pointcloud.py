@@ -142,6 +142,20 @@ def estimate(points: np.ndarray, bottom: float | None = None,
     return ObjectEstimate(centre, low, top, axes, half, pts)
 
 
+def area_centre(points: np.ndarray, cell: float = 0.005) -> np.ndarray:
+    """(2,) centre of the area the points cover seen from above: the mean of the occupied
+    ``cell`` squares. Unlike the smallest rectangle's centre it stays near the body of an
+    object with a handle or a spout (a tenth of a mug's footprint moves it a few millimetres,
+    where it moves the rectangle's centre by half the handle's reach), so setting an object
+    down by it is off by less where the object keeps a yaw other than the goal's."""
+    xy = np.asarray(points, dtype=float).reshape(-1, 3)[:, :2]
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if len(xy) == 0:
+        raise ValueError("no valid points: no area to take the centre of")
+    cells = np.unique(np.floor(xy / cell).astype(np.int64), axis=0)
+    return (cells.mean(axis=0) + 0.5) * cell
+
+
 def complete(est: ObjectEstimate, mode: str = "mirror", step: float = 0.004) -> np.ndarray:
     """The visible points plus a completion of the unseen side (see module doc).
 

@@ -505,6 +505,7 @@ class ActorGrasp:
     rank_centre_penalty: float = bounded(0.0, 1.0)
     goal_slack: tuple[float, ...] = bounded(0.0, 0.05, lo_open=True)
     match_goal_yaw: bool = bounded()
+    place_reference: str = bounded(choices=("rectangle", "area"))
     turn_step_deg: float = bounded(0.0, 90.0, lo_open=True)
     turn_tolerance: float = bounded(0.0, 0.05)
     turn_max_shift: float = bounded(0.0, 0.05)
