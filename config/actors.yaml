@@ -42,12 +42,13 @@ grasp:
   candidates: 96             # sampled per object before scoring
   max_tilt_deg: 35.0         # approach up to this far from vertical (top-down and tilted)
   depth: [0.0, 0.035]        # grasp frame this far below the sampled surface point
-  random_yaw_fraction: 1.0   # candidates with an arbitrary closing axis (uniform about the approach, as the
-                             # paper's sampler); the rest close across the footprint's narrow side, a quarter of
-                             # them exactly, the others within yaw_jitter_deg. 1.0: the GSP chooses, not a prior
-                             # (evaluate_actors --trials 20, seeds 0 / 1: GSP 98 / 94 %, random 91 / 79 %;
-                             # at 0.2, seed 0: GSP 97 %, random 84 %; docs/actors.md)
-  yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side (unused at random_yaw_fraction 1)
+  random_yaw_fraction: 0.2   # candidates with an arbitrary closing axis; the rest close across the footprint's
+                             # narrow side, a quarter of them exactly, the others within yaw_jitter_deg. At 1.0 (any
+                             # yaw, as the paper's sampler) the GSP chose as well (evaluate_actors --trials 20: GSP 98 /
+                             # 94 %, random 91 / 79 %, seeds 0 / 1; here, seed 0: 97 / 84 %), but in clutter boxes near the
+                             # gripper's width were refused as too wide: benchmark --methods hetgnn --trials 3, 2 of 21
+                             # successes at 1.0 against 4 of 20 (of 21; one pantry episode unfinished) at 0.2 (docs/results.md)
+  yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
   palm_above_target: 0.031   # palm bottom above the grasp frame
   support_clearance: 0.004   # fingertips stay this far above the support surface
