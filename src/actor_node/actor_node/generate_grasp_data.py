@@ -186,6 +186,21 @@ def run_shard(shard: int, seed: int, observations: int, per_observation: int, ou
     return shard, n, int(sum(rec["label"]))
 
 
+def _sampler_settings() -> dict:
+    """The candidate sampler's settings these trials were drawn with: a GSP scores well only
+    on candidates drawn the way its training trials were (the model card quotes them)."""
+    import dataclasses
+
+    from actor_node import grasping
+    from rearrange_common import config
+
+    g = config.actors().grasp
+    keys = ("candidates", "max_tilt_deg", "depth", "random_yaw_fraction", "yaw_jitter_deg")
+    settings = {k: getattr(g, k) for k in keys if k in {f.name for f in dataclasses.fields(g)}}
+    settings["tries_per_candidate"] = grasping.TRIES_PER_CANDIDATE
+    return settings
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="generate_grasp_data", description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, required=True, help="grasp trials in all")
@@ -233,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"shards": shards, "new_trials": done["trials"],
                "new_positive_rate": done["positives"] / max(1, done["trials"]),
                "seconds": round(time.time() - t0, 1), "seed": args.seed,
-               "command": " ".join(["generate_grasp_data", *(argv or sys.argv[1:])])}
+               "command": " ".join(["generate_grasp_data", *(argv or sys.argv[1:])]),
+               "sampler": _sampler_settings()}
     (out / "generation.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary))
     return 0
