@@ -49,6 +49,8 @@ grasp:
                              # gripper's width were refused as too wide: benchmark --methods hetgnn --trials 3, 2 of 21
                              # successes at 1.0 against 4 of 20 (of 21; one pantry episode unfinished) at 0.2 (docs/results.md)
   yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
+  top_face_share: 0.6        # candidates started on top-facing points (normal within ~45 deg of up); the rest
+                             # anywhere that faces up at all (rims, curved and vertical sides)
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
   palm_above_target: 0.031   # palm bottom above the grasp frame
   support_clearance: 0.004   # fingertips stay this far above the support surface

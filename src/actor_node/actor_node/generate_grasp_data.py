@@ -195,7 +195,8 @@ def _sampler_settings() -> dict:
     from rearrange_common import config
 
     g = config.actors().grasp
-    keys = ("candidates", "max_tilt_deg", "depth", "random_yaw_fraction", "yaw_jitter_deg")
+    keys = ("candidates", "max_tilt_deg", "depth", "random_yaw_fraction", "yaw_jitter_deg",
+            "top_face_share")
     settings = {k: getattr(g, k) for k in keys if k in {f.name for f in dataclasses.fields(g)}}
     settings["tries_per_candidate"] = grasping.TRIES_PER_CANDIDATE
     return settings

@@ -27,8 +27,6 @@ from rearrange_common import config
 
 FINGER_HALF_DEPTH = 0.01
 """Half the fingers' pad size along the palm normal (x): the slice a grasp closes on."""
-TOP_FACE_SHARE = 0.6
-"""Share of candidates started on top-facing points (normal within ~45 deg of up)."""
 ALIGNED_SHARE = 0.25
 """Share of candidates closing exactly across the footprint's narrow side."""
 TRIES_PER_CANDIDATE = 20
@@ -133,7 +131,7 @@ def sample_candidates(est: pc.ObjectEstimate, completed: np.ndarray,
     tries = 0
     while len(out) < n and tries < TRIES_PER_CANDIDATE * n:
         tries += 1
-        pool = tops if len(tops) and rng.random() < TOP_FACE_SHARE else upward
+        pool = tops if len(tops) and rng.random() < cfg.top_face_share else upward
         i = int(pool[rng.integers(len(pool))])
         approach, tilt = _tilted(-nrm[i], max_tilt)
         u = rng.random()

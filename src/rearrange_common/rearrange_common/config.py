@@ -485,6 +485,7 @@ class ActorGrasp:
     depth: tuple[float, ...] = bounded(0.0, 0.1, length=2)
     yaw_jitter_deg: float = bounded(0.0, 90.0)
     random_yaw_fraction: float = bounded(0.0, 1.0)
+    top_face_share: float = bounded(0.0, 1.0)
     finger_below_target: float = bounded(0.0, 0.05)
     palm_above_target: float = bounded(0.0, 0.1)
     support_clearance: float = bounded(0.0, 0.05)
