@@ -31,7 +31,7 @@ import numpy as np
 import pybullet_data
 
 from actor_node.kinematics import PANDA_URDF, PandaKinematics
-from rearrange_common import config
+from rearrange_common import config, rotations
 
 LINKS = ("panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
          "panda_link6", "panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger")
@@ -107,9 +107,8 @@ class _Named:
 
 
 def yaw_box(name: str, centre: Sequence[float], half: Sequence[float], yaw: float = 0.0) -> Box:
-    c, s = np.cos(yaw), np.sin(yaw)
     T = np.eye(4)
-    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    T[:3, :3] = rotations.about_z(yaw)
     T[:3, 3] = centre
     return Box(name, T, np.asarray(half, dtype=float))
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from actor_node import pointcloud as pc
-from rearrange_common import config
+from rearrange_common import config, rotations
 
 FINGER_HALF_DEPTH = 0.01
 """Half the fingers' pad size along the palm normal (x): the slice a grasp closes on."""
@@ -231,8 +231,7 @@ def carried_outline(est: pc.ObjectEstimate, centre_xy: np.ndarray, yaw: float,
     turned by ``yaw``: where ``object_prism_in_grasp`` stands once placed. ``outline``:
     ``footprint_outline(est, pad)`` where the caller has it already (a goal test over many
     spots and turns computes it once)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    R = np.array([[c, -s], [s, c]])
+    R = rotations.planar(yaw)
     if outline is None:
         outline = footprint_outline(est, pad)
     return np.asarray(centre_xy, dtype=float)[:2] + outline @ R.T

@@ -40,7 +40,7 @@ from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
-from rearrange_common import config
+from rearrange_common import config, rotations
 from rearrange_common.refusals import GOAL_OCCUPIED
 
 _BACK = np.array([0.0, 0.0, -1.0])
@@ -331,9 +331,7 @@ class PickPlace:
         d_obj = pc.area_centre(est.points) - est.xy
         out = []
         for yaw, shift in turns:
-            c, s = math.cos(yaw), math.sin(yaw)
-            out.append((yaw, shift + d_goal - np.array([c * d_obj[0] - s * d_obj[1],
-                                                        s * d_obj[0] + c * d_obj[1]])))
+            out.append((yaw, shift + d_goal - rotations.planar(yaw) @ d_obj))
         return tuple(out)
 
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
@@ -522,8 +520,7 @@ class PickPlace:
         """(transfer waypoints to above the goal, descent waypoints, place pose) for one
         turn ``yaw``, from ``q_top`` (the object held at the carry height over its start)."""
         m = self.motion
-        c, s = math.cos(yaw), math.sin(yaw)
-        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        Rz = rotations.about_z(yaw)
         T_place = np.eye(4)
         T_place[:3, :3] = Rz @ T_grasp[:3, :3]
         T_place[:3, 3] = goal_bottom + Rz @ (T_grasp[:3, 3] - obj_bottom)

@@ -21,7 +21,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import ConvexHull, QhullError
 
-from rearrange_common import config
+from rearrange_common import config, rotations
 
 
 @dataclass(frozen=True)
@@ -239,8 +239,7 @@ def world_voxels(points: np.ndarray, centre: np.ndarray, voxel: float,
 
 def moved(est: ObjectEstimate, shift: np.ndarray, yaw: float = 0.0) -> ObjectEstimate:
     """``est`` turned by ``yaw`` about its vertical axis, then shifted by ``shift`` (x, y)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s], [s, c]])
+    R = rotations.planar(yaw)
     pts = est.points.copy()
     pts[:, :2] = (pts[:, :2] - est.xy) @ R.T + est.xy + shift
     centre = est.centre.copy()
@@ -288,8 +287,7 @@ def footprint_turns(est: ObjectEstimate, goal_points: np.ndarray, step_deg: floa
     mismatch = np.empty(len(turns))
     shift = np.zeros((len(turns), 2))
     for k, t in enumerate(turns):
-        c, s = np.cos(t), np.sin(t)
-        R = np.array([[c, -s], [s, c]])
+        R = rotations.planar(t)
         turned = own @ R.T
         for _ in range(iterations + 1):
             to_goal, i = seen_tree.query(turned + shift[k])
@@ -369,8 +367,7 @@ def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations
     seen_t = np.ascontiguousarray(pts.T)  # (3, M): axis-1 reductions (fast) below
     shift, yaw = np.asarray(guess, dtype=float)[:2].copy(), 0.0
     for _ in range(iterations):
-        c, s = np.cos(yaw), np.sin(yaw)
-        R = np.array([[c, -s], [s, c]])
+        R = rotations.planar(yaw)
         rel = seen_t[:2] - (centre + shift)[:, None]  # seen, about the moved centre
         back = np.vstack([R.T @ rel + centre[:, None], seen_t[2:]])
         dist, idx = tree.query(back.T)
@@ -382,8 +379,7 @@ def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations
         ma, mb = a.mean(axis=1), b.mean(axis=1)
         h = (a - ma[:, None]) @ (b - mb[:, None]).T
         dyaw = float(np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1]))
-        c, s = np.cos(dyaw), np.sin(dyaw)
-        dt = mb - np.array([[c, -s], [s, c]]) @ ma
+        dt = mb - rotations.planar(dyaw) @ ma
         shift, yaw = shift + dt, yaw + dyaw
         if np.linalg.norm(dt) < 1e-4 and abs(dyaw) < 1e-4:
             break

@@ -43,7 +43,7 @@ from actor_node.motion import Motion, Progress, Step, se3, translate
 from actor_node.pick_place import ActionResult, footprint_grid, goal_aims, support_under
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
-from rearrange_common import config
+from rearrange_common import config, rotations
 from rearrange_common.refusals import GOAL_OCCUPIED
 
 MODES = ((False, False), (True, False), (False, True), (True, True))
@@ -82,11 +82,6 @@ def pusher_pose(xy: np.ndarray, z: float, direction: np.ndarray, flip: bool = Fa
 def _unit(v: np.ndarray) -> np.ndarray:
     n = float(np.linalg.norm(v))
     return v / n if n > 1e-9 else np.array([1.0, 0.0])
-
-
-def _rotate(v: np.ndarray, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
 
 
 class Push:
@@ -619,7 +614,7 @@ class Push:
         goal_vox = pc.world_voxels(goal_pts, centre, self.cfg.voxel)
         scored = []
         for a in self.cfg.mpc_angles_deg:
-            d = _rotate(d_goal, math.radians(a))
+            d = rotations.planar(math.radians(a)) @ d_goal
             moved = est.points + np.append(d * step, 0.0)
             cost = float(np.mean((pc.world_voxels(moved, centre, self.cfg.voxel)
                                   - goal_vox) ** 2))

@@ -13,6 +13,8 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import ConvexHull, QhullError
 
+from rearrange_common import rotations
+
 Polygon = np.ndarray  # (K, 2) vertices, counter-clockwise
 
 
@@ -23,9 +25,8 @@ def rect(x0: float, x1: float, y0: float, y1: float) -> Polygon:
 
 def oriented_rect(cx: float, cy: float, hx: float, hy: float, yaw: float) -> Polygon:
     """A rectangle of half sizes (hx, hy) centred at (cx, cy), rotated by yaw."""
-    c, s = np.cos(yaw), np.sin(yaw)
     local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+    return local @ rotations.planar(yaw).T + np.array([cx, cy])
 
 
 def area(poly: Polygon) -> float:
