@@ -51,6 +51,10 @@ free_space:
   radii_m: [0.10, 0.14, 0.18, 0.22, 0.26, 0.30]
   directions: 16
   clearance_m: 0.12
+  tries: 3                    # aside spots offered to the actor in turn while it refuses them
+                              # (it checks footprints; these are centroids: with one spot, a flat
+                              # cracker box's was refused as taken in 8 steps running of a
+                              # tabletop-7 benchmark episode)
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

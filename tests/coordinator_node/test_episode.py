@@ -304,3 +304,38 @@ def test_an_object_seen_just_inside_tau_is_still_placed():
     result = run_episode(goal, DirectMoveCell(start), FirstMovable())
     assert result.success and result.steps == 1
     assert [d.object_id for d in result.decisions] == ["o0"]
+
+
+def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
+    # As the last test, but the actor, which checks footprints where the loop sees only
+    # centroids, finds the first spot aside taken too (a wide object's footprint): the next
+    # spot is offered in the same step.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.60, -0.20, 0.02]), np.eye(10)[1])])
+    o1_start = np.array([0.45, 0.10, 0.02])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1])]
+    refused_spots = []
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if d.object_id == "o1" and np.allclose(o1, o1_start):
+            at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+            if at_goal:
+                return "refused: no reachable collision-free grasp (test double)"
+            if not refused_spots:
+                refused_spots.append(np.asarray(d.target))
+                return "refused: goal occupied by another object: the footprint at the goal hits o0"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves[:5] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                         (0, "o1", "pick_place"), (0, "o1", "pick_place")]
+    first, second = result.decisions[3].target, result.decisions[4].target
+    assert np.allclose(first, refused_spots[0]) and not np.allclose(first, second)
+    assert np.allclose(cell.objects["o1"].z, goal.objects[1].z) or result.steps <= 4

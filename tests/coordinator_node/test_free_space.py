@@ -2,10 +2,11 @@
 
 import numpy as np
 
-from coordinator_node.free_space import free_spot
+from coordinator_node.free_space import free_spot, free_spots
 from rearrange_common import config
 
-SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12)
+SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
+                                       tries=3)
 X, Y, REACH = (0.25, 0.80), (-0.40, 0.40), 0.65
 
 
@@ -26,3 +27,14 @@ def test_no_spot_outside_the_workspace_or_reach_or_in_a_crowd():
     assert free_spot(me, ring, SETTINGS, X, Y, REACH) is None
     corner = np.array([0.78, 0.38, 0.02])  # every spot around it is out of reach or bounds
     assert free_spot(corner, [], SETTINGS, X, Y, REACH) is None
+
+
+def test_the_spots_come_nearest_ring_first_and_every_one_keeps_clear():
+    me = np.array([0.5, 0.0, 0.02])
+    others = [np.array([0.6, 0.0, 0.02])]
+    spots = free_spots(me, others, SETTINGS, X, Y, REACH)
+    assert len(spots) > 3
+    assert np.allclose(spots[0], free_spot(me, others, SETTINGS, X, Y, REACH))
+    radii = [np.linalg.norm(s[:2] - me[:2]) for s in spots]
+    assert np.all(np.diff(radii) > -1e-9)
+    assert all(np.linalg.norm(s[:2] - others[0][:2]) >= 0.12 for s in spots)

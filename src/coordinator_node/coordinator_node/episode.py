@@ -19,9 +19,10 @@ the actor finds occupied for the action it tried last is withheld until the obje
 named as the occupant has been moved (the policy would otherwise choose it
 again after any other success, for another refused step). An occupant the actor refuses for
 its own goal, for whatever reason, is moved aside to a free spot in the same step
-(``free_space``), so that the goals it blocks free up. A refusal moves nothing, so the scene
-the policy saw still holds: the policy chooses again in the same step among the objects not yet
-refused in it (its next-best object), until the arm acts or every object has been refused.
+(``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
+up. A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
+again in the same step among the objects not yet refused in it (its next-best object), until
+the arm acts or every object has been refused.
 Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
 actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
 planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
@@ -38,7 +39,7 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from coordinator_node.free_space import aside_spot
+from coordinator_node.free_space import aside_spots
 from rearrange_common import config, refusals
 
 PUSH, PICK_PLACE = "push", "pick_place"
@@ -234,11 +235,14 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # taken (a cycle that moves to the goals never undo), or out of the actor's
         # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
         # Either way the goals it blocks free up only if it moves aside, in this step.
-        spot = aside_spot(scene, goal, index)
-        if spot is not None:
+        # The spots are chosen from centroids; the actor, which checks footprints, may
+        # refuse one as taken: the next is tried, in the same step (a refusal moves nothing).
+        for spot in aside_spots(scene, goal, index):
             result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
                                  costs)
             cost += spent
+            if result.success or not refusals.is_refusal(result.message):
+                break
     return result, cost
 
 

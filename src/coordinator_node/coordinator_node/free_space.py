@@ -17,17 +17,19 @@ import numpy as np
 from rearrange_common import config
 
 
-def free_spot(me: np.ndarray, others: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
-              x_range: Sequence[float], y_range: Sequence[float], reach: float
-              ) -> np.ndarray | None:
-    """The nearest spot around ``me`` (x, y, z) on the rings of ``settings`` that keeps
+def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
+               settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
+               y_range: Sequence[float], reach: float) -> list[np.ndarray]:
+    """Every spot around ``me`` (x, y, z) on the rings of ``settings`` that keeps
     ``clearance_m`` from every point of ``others`` (the other objects and all goals), inside
-    the x/y ranges and within ``reach`` of the base; among a ring's spots the one with the
-    most clearance. None if there is none."""
+    the x/y ranges and within ``reach`` of the base, nearest ring first and, within a ring,
+    the most clearance first; each keeps ``me``'s height. Centroids only: the actor, which
+    sees the footprints, may still find one taken, and the next is the fallback."""
     me = np.asarray(me, dtype=float)
     pts = np.asarray(others, dtype=float).reshape(-1, 3)[:, :2]
     angles = np.linspace(0.0, 2.0 * np.pi, settings.directions, endpoint=False)
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    out: list[np.ndarray] = []
     for radius in sorted(settings.radii_m):
         spots = me[:2] + radius * ring
         ok = (spots[:, 0] >= x_range[0]) & (spots[:, 0] <= x_range[1]) \
@@ -36,16 +38,40 @@ def free_spot(me: np.ndarray, others: Sequence[np.ndarray], settings: config.Coo
         gap = (np.linalg.norm(spots[:, None, :] - pts[None], axis=2).min(axis=1)
                if len(pts) else np.full(len(spots), np.inf))
         ok &= gap >= settings.clearance_m
-        if ok.any():
-            best = int(np.flatnonzero(ok)[np.argmax(gap[ok])])
-            return np.array([spots[best, 0], spots[best, 1], me[2]])
-    return None
+        for k in sorted(np.flatnonzero(ok), key=lambda k: -gap[k]):
+            out.append(np.array([spots[k, 0], spots[k, 1], me[2]]))
+    return out
 
 
-def aside_spot(scene, goal, index: int) -> np.ndarray | None:
-    """``free_spot`` for object ``index`` of a perceived scene, with the cell's settings."""
+def free_spot(me: np.ndarray, others: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
+              x_range: Sequence[float], y_range: Sequence[float], reach: float
+              ) -> np.ndarray | None:
+    """The first of ``free_spots``: the nearest ring's spot with the most clearance; None if
+    there is none."""
+    spots = free_spots(me, others, settings, x_range, y_range, reach)
+    return spots[0] if spots else None
+
+
+def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
+    """``free_spots`` for object ``index`` of a perceived scene, with the cell's settings:
+    at most ``free_space.tries`` of them, a spot a ring apart from the one before where
+    there is one (a spot next to a taken one is likely taken too)."""
     others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
         [g.z for g in goal.objects]
     ws = config.cell().workspace
-    return free_spot(scene.objects[index].z, others, config.coordinator().free_space, ws.x, ws.y,
-                     config.actors().push.max_distance_from_base)
+    settings = config.coordinator().free_space
+    spots = free_spots(scene.objects[index].z, others, settings, ws.x, ws.y,
+                       config.actors().push.max_distance_from_base)
+    chosen: list[np.ndarray] = []
+    for spot in spots:  # spread out: each next spot at least one ring step from the chosen
+        if all(np.linalg.norm(spot[:2] - c[:2]) >= _ring_step(settings) for c in chosen):
+            chosen.append(spot)
+        if len(chosen) == settings.tries:
+            break
+    return chosen
+
+
+def _ring_step(settings: config.CoordinatorFreeSpace) -> float:
+    radii = sorted(settings.radii_m)
+    return float(min(np.diff(radii))) if len(radii) > 1 else float(radii[0])
+

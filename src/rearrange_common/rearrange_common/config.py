@@ -857,6 +857,7 @@ class CoordinatorFreeSpace:
     radii_m: tuple[float, ...] = bounded(0.01, 1.0)
     directions: int = bounded(1, 360)
     clearance_m: float = bounded(0.0, 0.5)
+    tries: int = bounded(1, 20)
 
 
 @dataclass(frozen=True)
