@@ -50,7 +50,10 @@ grasp:
                              # successes at 1.0 against 4 of 20 (of 21; one pantry episode unfinished) at 0.2 (docs/results.md)
   yaw_jitter_deg: 20.0       # spread of the closing axis around the narrow side
   top_face_share: 0.6        # candidates started on top-facing points (normal within ~45 deg of up); the rest
-                             # anywhere that faces up at all (rims, curved and vertical sides)
+                             # anywhere that faces up at all (rims, curved and vertical sides). Uniform (0) with tilts
+                             # to 55 deg and a GSP trained on it: GSP 83 %, random 80 % (evaluate_actors --trials 20,
+                             # seed 0; docs/actors.md): the GSP chose tilted grasps that drop bottles; with the shipped
+                             # GSP, 96 / 92 % against 80 / 78 % (seeds 0 / 1): a wider margin, a lower GSP success
   finger_below_target: 0.0125   # fingertips reach this far beyond the grasp frame
   palm_above_target: 0.031   # palm bottom above the grasp frame
   support_clearance: 0.004   # fingertips stay this far above the support surface
