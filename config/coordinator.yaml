@@ -50,7 +50,8 @@ free_space:
   # (centroids), inside cell.yaml's workspace and the pusher's reach.
   radii_m: [0.10, 0.14, 0.18, 0.22, 0.26, 0.30]
   directions: 16
-  clearance_m: 0.12
+  clearance_m: 0.12           # between centroids, for objects up to typical_width_m across; a wider mover
+  typical_width_m: 0.10       # keeps what it is wider by on top (its least footprint width, as perceived)
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

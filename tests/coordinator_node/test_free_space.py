@@ -6,7 +6,7 @@ from coordinator_node.free_space import free_spot, free_spots
 from rearrange_common import config
 
 SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
-                                       tries=3)
+                                       tries=3, typical_width_m=0.10)
 X, Y, REACH = (0.25, 0.80), (-0.40, 0.40), 0.65
 
 
@@ -38,3 +38,12 @@ def test_the_spots_come_nearest_ring_first_and_every_one_keeps_clear():
     radii = [np.linalg.norm(s[:2] - me[:2]) for s in spots]
     assert np.all(np.diff(radii) > -1e-9)
     assert all(np.linalg.norm(s[:2] - others[0][:2]) >= 0.12 for s in spots)
+
+
+def test_a_wide_object_keeps_more_clearance():
+    me = np.array([0.5, 0.0, 0.02])
+    others = [np.array([0.5, 0.13, 0.02])]
+    narrow = free_spots(me, others, SETTINGS, X, Y, REACH, width=0.06)
+    wide = free_spots(me, others, SETTINGS, X, Y, REACH, width=0.16)
+    assert len(wide) < len(narrow)
+    assert all(np.linalg.norm(s[:2] - others[0][:2]) >= 0.18 - 1e-9 for s in wide)

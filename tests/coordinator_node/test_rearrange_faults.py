@@ -26,9 +26,9 @@ from sensor_msgs.msg import Image, JointState
 
 from coordinator_node.bad_requests import bad_requests, goal_request
 from coordinator_node.bringup import graph_nodes, running_graph
-from coordinator_node.coordinator_node import footprint_width
 from coordinator_node.demo import Probe
 from coordinator_node.episode import Scene, SceneObject, infeasible_moves
+from coordinator_node.footprint import footprint_width
 from coordinator_node.goal_input import goal_outside_workspace
 from rearrange_common import config
 from rearrange_interfaces.action import ExecuteDecision

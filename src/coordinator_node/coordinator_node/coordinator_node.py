@@ -19,7 +19,6 @@ from __future__ import annotations
 import threading
 import time
 
-import cv2
 import numpy as np
 from geometry_msgs.msg import Point
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -35,6 +34,7 @@ from coordinator_node.episode import (
     match_objects,
     run_episode,
 )
+from coordinator_node.footprint import footprint_width
 from coordinator_node.goal_input import (
     GoalInputError,
     goal_outside_workspace,
@@ -48,23 +48,6 @@ from rearrange_common.schema import ConfigError
 from rearrange_interfaces.action import ExecuteDecision
 from rearrange_interfaces.msg import Decision, ObjectObservation, Observation
 from rearrange_interfaces.srv import ObserveGoal, Rearrange
-
-TOP_SLICE_M = 0.015
-
-
-def footprint_width(points) -> float:
-    """Least width (m) of an object seen from above: the smallest side of the rectangle
-    (cv2.minAreaRect, so a rotated box is not taken for a wider one) around its points within
-    TOP_SLICE_M of its highest one. Only the top: pixels on a depth edge back-project between
-    the object and what lies behind it and smear the lower points along the view ray (a 3.8
-    cm box on a shelf edge spans 7 cm there); a top narrower than the body (a bottle) gives
-    a smaller width, which only ever makes an object count as graspable. 0 if too few."""
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    top = pts[pts[:, 2] >= pts[:, 2].max() - TOP_SLICE_M] if len(pts) else pts
-    if len(top) < 3:
-        return 0.0
-    _, (w, h), _ = cv2.minAreaRect(np.ascontiguousarray(top[:, :2]))
-    return float(min(w, h))
 
 
 def scene_from_msg(msg: Observation) -> Scene:

@@ -19,9 +19,11 @@ from rearrange_common import config
 
 def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
                settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
-               y_range: Sequence[float], reach: float) -> list[np.ndarray]:
+               y_range: Sequence[float], reach: float, width: float = 0.0
+               ) -> list[np.ndarray]:
     """Every spot around ``me`` (x, y, z) on the rings of ``settings`` that keeps
-    ``clearance_m`` from every point of ``others`` (the other objects and all goals), inside
+    ``clearance(settings, width)`` from every point of ``others`` (the other objects and all
+    goals; ``width``: the mover's least footprint width, 0 if unknown), inside
     the x/y ranges and within ``reach`` of the base, nearest ring first and, within a ring,
     the most clearance first; each keeps ``me``'s height. Centroids only: the actor, which
     sees the footprints, may still find one taken, and the next is the fallback."""
@@ -37,10 +39,17 @@ def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
             & (np.hypot(spots[:, 0], spots[:, 1]) <= reach)
         gap = (np.linalg.norm(spots[:, None, :] - pts[None], axis=2).min(axis=1)
                if len(pts) else np.full(len(spots), np.inf))
-        ok &= gap >= settings.clearance_m
+        ok &= gap >= clearance(settings, width)
         for k in sorted(np.flatnonzero(ok), key=lambda k: -gap[k]):
             out.append(np.array([spots[k, 0], spots[k, 1], me[2]]))
     return out
+
+
+def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
+    """Centroid distance a spot keeps from the others: ``clearance_m`` for an object up to
+    ``typical_width_m`` across, and what it is wider by on top (a flat cracker box set aside
+    12 cm from two goals' centroids still covered them)."""
+    return settings.clearance_m + max(0.0, float(width) - settings.typical_width_m)
 
 
 def free_spot(me: np.ndarray, others: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
@@ -60,8 +69,9 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
         [g.z for g in goal.objects]
     ws = config.cell().workspace
     settings = config.coordinator().free_space
-    spots = free_spots(scene.objects[index].z, others, settings, ws.x, ws.y,
-                       config.actors().push.max_distance_from_base)
+    me = scene.objects[index]
+    spots = free_spots(me.z, others, settings, ws.x, ws.y,
+                       config.actors().push.max_distance_from_base, me.width)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
         if all(np.linalg.norm(spot[:2] - c[:2]) >= _ring_step(settings) for c in chosen):

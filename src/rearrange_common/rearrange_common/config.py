@@ -858,6 +858,7 @@ class CoordinatorFreeSpace:
     directions: int = bounded(1, 360)
     clearance_m: float = bounded(0.0, 0.5)
     tries: int = bounded(1, 20)
+    typical_width_m: float = bounded(0.0, 0.5)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,25 @@
+"""How wide an object is, seen from above: one measure for the node (from the observation
+message's points) and the in-process cell of the benchmark (from perception's own), so that
+both loops judge graspability and clearances alike."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+TOP_SLICE_M = 0.015
+
+
+def footprint_width(points) -> float:
+    """Least width (m) of an object seen from above: the smallest side of the rectangle
+    (cv2.minAreaRect, so a rotated box is not taken for a wider one) around its points within
+    TOP_SLICE_M of its highest one. Only the top: pixels on a depth edge back-project between
+    the object and what lies behind it and smear the lower points along the view ray (a 3.8
+    cm box on a shelf edge spans 7 cm there); a top narrower than the body (a bottle) gives
+    a smaller width, which only ever makes an object count as graspable. 0 if too few."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    top = pts[pts[:, 2] >= pts[:, 2].max() - TOP_SLICE_M] if len(pts) else pts
+    if len(top) < 3:
+        return 0.0
+    _, (w, h), _ = cv2.minAreaRect(np.ascontiguousarray(top[:, :2]))
+    return float(min(w, h))
