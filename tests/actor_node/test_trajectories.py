@@ -79,3 +79,16 @@ def test_out_of_limit_waypoints_are_refused(gen):
     bad[3] = 0.5  # joint 4 must stay below -0.0698
     with pytest.raises(PlanningError, match="outside the official position limits"):
         gen.joint_move(np.array(ROBOT.home), bad)
+
+
+def test_a_waypoint_repeated_with_a_minimum_duration_is_a_hold(gen):
+    # A carry whose turn needs no joint motion still has its minimum duration (from the
+    # carry caps): that was an empty reduction, and a crashed benchmark episode.
+    q = np.asarray(ROBOT.home, dtype=float)
+    q2 = q + 0.1
+    traj = gen.through([q, q, q2], [0.5, None], ["hold", "move"])
+    assert np.allclose(traj.q[0], q) and np.allclose(traj.q[-1], q2)
+    held = traj.times <= 0.5 - 1e-9
+    assert held.sum() >= 2 and np.allclose(traj.q[held], q) and np.allclose(traj.qd[held], 0.0)
+    assert not check_trajectory(traj.times, traj.q, traj.qd, traj.qdd,
+                                robot=ROBOT, jerk=True)

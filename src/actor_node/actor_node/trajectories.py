@@ -170,9 +170,11 @@ class TrajectoryGenerator:
                 raise PlanningError(f"{label}: {name} {np.round(q, 4).tolist()} is outside "
                                     "the official position limits")
         dt = self.cfg.sample_period_s
-        if np.abs(q1 - q0).max() < 1e-9 and not minimum_duration:
-            z = np.zeros((2, 7))
-            return JointTrajectory(np.array([0.0, dt]), np.stack([q0, q0]), z, z.copy(),
+        if np.abs(q1 - q0).max() < 1e-9:  # no joint moves: hold, for the minimum duration
+            times = np.arange(0.0, max(dt, minimum_duration or 0.0) + dt / 2, dt)
+            times = times if len(times) >= 2 else np.array([0.0, dt])
+            z = np.zeros((len(times), 7))
+            return JointTrajectory(times, np.tile(q0, (len(times), 1)), z, z.copy(),
                                    [(0.0, label)])
         # A straight joint-space line, time-optimal under every joint's limits: Ruckig on
         # the path parameter s in [0, 1], whose limits are the tightest joint's, scaled by

@@ -32,6 +32,7 @@ import multiprocessing as mp
 import subprocess
 import sys
 import time
+import traceback
 from collections.abc import Iterable
 from dataclasses import asdict
 from pathlib import Path
@@ -115,7 +116,8 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
             rec["extra"]["choices"] = policy.history
     except Exception as err:  # a crashed episode is a failed episode, recorded as such
         rec = {"success": False, "message": f"error: {err!r}", "steps": 0,
-               "planning_cost": 0.0, "wall_s": round(time.perf_counter() - t0, 2)}
+               "planning_cost": 0.0, "wall_s": round(time.perf_counter() - t0, 2),
+               "traceback": traceback.format_exc(limit=-8)}
     return {"scene": scene_key, "method": method, "trial": trial, "seed": seed, **rec}
 
 
