@@ -1,8 +1,8 @@
-"""free_spot: a spot aside that keeps clear of every object and goal, within the cell."""
+"""free_spots: the spots aside that keep clear of every object and goal, within the cell."""
 
 import numpy as np
 
-from coordinator_node.free_space import free_spot, free_spots
+from coordinator_node.free_space import free_spots
 from rearrange_common import config
 
 SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
@@ -13,8 +13,10 @@ X, Y, REACH = (0.25, 0.80), (-0.40, 0.40), 0.65
 def test_the_spot_keeps_clear_and_keeps_the_height():
     me = np.array([0.5, 0.0, 0.07])
     others = [np.array([0.6, 0.0, 0.02]), np.array([0.5, 0.1, 0.02]), me]  # its own goal too
-    spot = free_spot(me, others, SETTINGS, X, Y, REACH)
-    assert spot is not None and spot[2] == me[2]
+    spots = free_spots(me, others, SETTINGS, X, Y, REACH)
+    assert spots
+    spot = spots[0]
+    assert spot[2] == me[2]
     assert min(np.linalg.norm(spot[:2] - o[:2]) for o in others) >= 0.12
     # its goal is where it stands, so the 10 cm ring is too close to it: the 20 cm ring
     assert np.isclose(np.linalg.norm(spot[:2] - me[:2]), 0.20)
@@ -24,9 +26,9 @@ def test_no_spot_outside_the_workspace_or_reach_or_in_a_crowd():
     me = np.array([0.5, 0.0, 0.02])
     ring = [me + r * np.array([np.cos(a), np.sin(a), 0.0])
             for r in (0.1, 0.2) for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)]
-    assert free_spot(me, ring, SETTINGS, X, Y, REACH) is None
+    assert free_spots(me, ring, SETTINGS, X, Y, REACH) == []
     corner = np.array([0.78, 0.38, 0.02])  # every spot around it is out of reach or bounds
-    assert free_spot(corner, [], SETTINGS, X, Y, REACH) is None
+    assert free_spots(corner, [], SETTINGS, X, Y, REACH) == []
 
 
 def test_the_spots_come_nearest_ring_first_and_every_one_keeps_clear():
@@ -34,7 +36,6 @@ def test_the_spots_come_nearest_ring_first_and_every_one_keeps_clear():
     others = [np.array([0.6, 0.0, 0.02])]
     spots = free_spots(me, others, SETTINGS, X, Y, REACH)
     assert len(spots) > 3
-    assert np.allclose(spots[0], free_spot(me, others, SETTINGS, X, Y, REACH))
     radii = [np.linalg.norm(s[:2] - me[:2]) for s in spots]
     assert np.all(np.diff(radii) > -1e-9)
     assert all(np.linalg.norm(s[:2] - others[0][:2]) >= 0.12 for s in spots)

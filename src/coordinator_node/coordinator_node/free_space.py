@@ -52,15 +52,6 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
     return settings.clearance_m + max(0.0, float(width) - settings.typical_width_m)
 
 
-def free_spot(me: np.ndarray, others: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
-              x_range: Sequence[float], y_range: Sequence[float], reach: float
-              ) -> np.ndarray | None:
-    """The first of ``free_spots``: the nearest ring's spot with the most clearance; None if
-    there is none."""
-    spots = free_spots(me, others, settings, x_range, y_range, reach)
-    return spots[0] if spots else None
-
-
 def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     """``free_spots`` for object ``index`` of a perceived scene, with the cell's settings:
     at most ``free_space.tries`` of them, a spot a ring apart from the one before where
