@@ -261,15 +261,21 @@ def test_a_swap_is_undone_by_moving_an_occupant_aside():
     assert result.steps == 3 and result.refused == 3
 
 
-def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
-    # o1 stands on o0's goal and, from where it stands, cannot reach its own goal (no pusher
-    # pose between it and a neighbour, no grasp that clears its goal's neighbours): the
-    # goal o0 waits for frees up only if o1 goes somewhere else first.
+def _o1_on_o0s_goal():
+    """(goal, start objects, o1's start): o1 stands on o0's goal, its own goal elsewhere."""
     goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
                   SceneObject("o1", np.zeros(12), np.array([0.60, -0.20, 0.02]), np.eye(10)[1])])
     o1_start = np.array([0.45, 0.10, 0.02])
     start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0]),
              SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1])]
+    return goal, start, o1_start
+
+
+def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
+    # o1 stands on o0's goal and, from where it stands, cannot reach its own goal (no pusher
+    # pose between it and a neighbour, no grasp that clears its goal's neighbours): the
+    # goal o0 waits for frees up only if o1 goes somewhere else first.
+    goal, start, o1_start = _o1_on_o0s_goal()
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
@@ -307,14 +313,11 @@ def test_an_object_seen_just_inside_tau_is_still_placed():
 
 
 def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
-    # As the last test, but the actor, which checks footprints where the loop sees only
+    # As test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside, but the actor,
+    # which checks footprints where the loop sees only
     # centroids, finds the first spot aside taken too (a wide object's footprint): the next
     # spot is offered in the same step.
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
-                  SceneObject("o1", np.zeros(12), np.array([0.60, -0.20, 0.02]), np.eye(10)[1])])
-    o1_start = np.array([0.45, 0.10, 0.02])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0]),
-             SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1])]
+    goal, start, o1_start = _o1_on_o0s_goal()
     refused_spots = []
 
     def refuse(d, done):
@@ -338,4 +341,5 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
                          (0, "o1", "pick_place"), (0, "o1", "pick_place")]
     first, second = result.decisions[3].target, result.decisions[4].target
     assert np.allclose(first, refused_spots[0]) and not np.allclose(first, second)
-    assert np.allclose(cell.objects["o1"].z, goal.objects[1].z) or result.steps <= 4
+    assert np.allclose(cell.objects["o1"].z, goal.objects[1].z)
+    assert result.refused == 4  # o0's push and pick-place, o1's own goal, its first spot

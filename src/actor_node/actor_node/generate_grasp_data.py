@@ -189,15 +189,13 @@ def run_shard(shard: int, seed: int, observations: int, per_observation: int, ou
 def _sampler_settings() -> dict:
     """The candidate sampler's settings these trials were drawn with: a GSP scores well only
     on candidates drawn the way its training trials were (the model card quotes them)."""
-    import dataclasses
-
     from actor_node import grasping
     from rearrange_common import config
 
     g = config.actors().grasp
     keys = ("candidates", "max_tilt_deg", "depth", "random_yaw_fraction", "yaw_jitter_deg",
             "top_face_share")
-    settings = {k: getattr(g, k) for k in keys if k in {f.name for f in dataclasses.fields(g)}}
+    settings = {k: getattr(g, k) for k in keys}
     settings["tries_per_candidate"] = grasping.TRIES_PER_CANDIDATE
     return settings
 

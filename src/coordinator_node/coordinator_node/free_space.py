@@ -31,6 +31,7 @@ def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
     pts = np.asarray(others, dtype=float).reshape(-1, 3)[:, :2]
     angles = np.linspace(0.0, 2.0 * np.pi, settings.directions, endpoint=False)
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    keep = clearance(settings, width)
     out: list[np.ndarray] = []
     for radius in sorted(settings.radii_m):
         spots = me[:2] + radius * ring
@@ -39,7 +40,7 @@ def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
             & (np.hypot(spots[:, 0], spots[:, 1]) <= reach)
         gap = (np.linalg.norm(spots[:, None, :] - pts[None], axis=2).min(axis=1)
                if len(pts) else np.full(len(spots), np.inf))
-        ok &= gap >= clearance(settings, width)
+        ok &= gap >= keep
         for k in sorted(np.flatnonzero(ok), key=lambda k: -gap[k]):
             out.append(np.array([spots[k, 0], spots[k, 1], me[2]]))
     return out
@@ -63,9 +64,10 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     me = scene.objects[index]
     spots = free_spots(me.z, others, settings, ws.x, ws.y,
                        config.actors().push.max_distance_from_base, me.width)
+    step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if all(np.linalg.norm(spot[:2] - c[:2]) >= _ring_step(settings) for c in chosen):
+        if all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen):
             chosen.append(spot)
         if len(chosen) == settings.tries:
             break
