@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 MAX_POINTS = 6000
+TRAINING_SETS = ("train", "train_full")  # never the test objects
 
 
 def _trial_label(world, body: int, z0: float, rel0: np.ndarray, lift: float, min_width: float,
@@ -64,8 +65,9 @@ def _relative(world, body: int) -> np.ndarray:
 
 
 def run_shard(shard: int, seed: int, observations: int, per_observation: int, out: str,
-              max_shift: float) -> tuple[int, int, int]:
-    """Make one shard; returns (shard, trials, positives)."""
+              max_shift: float, object_set: str = "train") -> tuple[int, int, int]:
+    """Make one shard of ``object_set``'s graspable objects; returns (shard, trials,
+    positives)."""
     import pybullet as p
     from scipy.spatial.transform import Rotation
 
@@ -95,9 +97,9 @@ def run_shard(shard: int, seed: int, observations: int, per_observation: int, ou
                                             "rise", "shift", "turn_deg", "held_width")}
     obs_points, obs_centre, obs_bottom, obs_spec = [], [], [], []
     for _ in range(observations):
-        spec = ob.train_object(rng)
+        spec = ob.choose_objects(object_set, 1, rng)[0]
         while not ob.is_graspable(spec):
-            spec = ob.train_object(rng)
+            spec = ob.choose_objects(object_set, 1, rng)[0]
         yaw = rng.uniform(-math.pi, math.pi)
         quat = Rotation.from_euler("z", yaw).as_quat()
         xy = rng.uniform([0.35, -0.25], [0.65, 0.25])
@@ -211,6 +213,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shard-size", type=int, default=20, help="observations per shard")
     ap.add_argument("--max-shift", type=float, default=0.02,
                     help="in-hand slide (m) beyond which a lifted object counts as not held")
+    ap.add_argument("--object-set", choices=TRAINING_SETS, default="train",
+                    help="random training blocks and cylinders: train (objects.yaml train, "
+                    "3-12 cm tall) or train_full (coordinator_train's sizes, up to 20 cm "
+                    "tall, as heavy and top-heavy as the everyday objects)")
     args = ap.parse_args(argv)
     if args.trials < 1 or args.workers < 1 or args.per_observation < 1 or args.shard_size < 1:
         ap.error("--trials, --workers, --per-observation and --shard-size must be >= 1")
@@ -235,7 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         bar.update(per_shard)
         bar.set_postfix(success=f"{done['positives'] / max(1, done['trials']):.2f}")
 
-    job = (args.seed, args.shard_size, args.per_observation, str(out), args.max_shift)
+    job = (args.seed, args.shard_size, args.per_observation, str(out), args.max_shift,
+           args.object_set)
     if args.workers == 1:
         for k in todo:
             record(run_shard(k, *job))
@@ -247,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"shards": shards, "new_trials": done["trials"],
                "new_positive_rate": done["positives"] / max(1, done["trials"]),
                "seconds": round(time.time() - t0, 1), "seed": args.seed,
+               "object_set": args.object_set,
                "command": " ".join(["generate_grasp_data", *(argv or sys.argv[1:])]),
                "sampler": _sampler_settings()}
     (out / "generation.json").write_text(json.dumps(summary, indent=2) + "\n")

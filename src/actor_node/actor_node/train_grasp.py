@@ -236,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _object_set_text(generation: dict) -> str:
+    """Which training objects the trials used (data made before the option: ``train``)."""
+    return f" (object set `{generation.get('object_set', 'train')}`)" if generation else ""
+
+
 def _settings_text(settings: dict) -> str:
     return ", ".join(f"`{k}` {v}" for k, v in settings.items())
 
@@ -248,7 +253,8 @@ def model_card(meta: dict) -> str:
         f"{meta['model']}, {meta['parameters']} parameters, input {meta['input']}, "
         f"shape completion `{meta['completion']}`.", "",
         "## Data",
-        f"- {d['trials']} simulated grasp trials on random training objects "
+        f"- {d['trials']} simulated grasp trials on random training objects"
+        f"{_object_set_text(d.get('generation', {}))} "
         f"({d['positive_rate']:.1%} positive), {d['observations']} rendered observations; "
         f"split by observation: {d['train']} train / {d['validation']} validation.",
         f"- Label: {d['label']}.",
