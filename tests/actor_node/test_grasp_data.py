@@ -1,7 +1,7 @@
 """The GSP's data and training pipeline end to end, on a tiny run: simulated grasp trials are
 written in shards that a rerun skips, the data records the candidate sampler and the
-training objects it was drawn with, and the trained model's card quotes it (a GSP is only as good as the match between
-the candidates it scores and those it was trained on)."""
+training objects it was drawn with, and the trained model's card quotes it (a GSP is only
+as good as the match between the candidates it scores and those it was trained on)."""
 
 from __future__ import annotations
 
