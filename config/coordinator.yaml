@@ -18,6 +18,9 @@ model:
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)
+  aux_weight: 0.0             # > 0: + this x BCE of a training-only head on the current nodes that
+  aux_targets: []             # predicts the expert's facts named here (direct, occupant, graspable:
+                              # a free straight push, standing on another's goal, graspable)
 train:
   epochs: 30
   batch_size: 128

@@ -150,3 +150,29 @@ def test_learning_rate_decays_only_after_the_validation_loss_stalls():
                 lr, stale = lr * 0.5, 0
         assert row["lr"] == pytest.approx(lr)  # the rate set after this epoch
     assert history[-1]["lr"] < 1e-2, "the validation loss never stalled in 12 epochs"
+
+
+def test_auxiliary_targets_train_a_head_that_is_not_saved():
+    """loss.aux_targets: a head on the current embeddings learns the expert's facts during
+    training (here a learnable one: the object stands low) and is not part of the network."""
+    rng = np.random.default_rng(6)
+    graphs = [_toy(rng) for _ in range(16)]
+    for g in graphs:
+        low = (g[CURRENT].x[:, 14] < 0.05).float()
+        g[CURRENT].y_aux = torch.stack([low, 1.0 - low, torch.zeros_like(low)], 1)
+    cfg = config.coordinator()
+    cfg = dataclasses.replace(
+        cfg, loss=dataclasses.replace(cfg.loss, aux_weight=0.5, aux_targets=("direct",
+                                                                           "occupant")),
+        train=dataclasses.replace(cfg.train, epochs=60, patience=100, batch_size=16,
+                                  lr=3e-3, weight_decay=0.0, code_noise=0.0))
+    torch.manual_seed(0)
+    model = make_model("hetgnn", cfg)
+    keys = set(model.state_dict())
+    history = train(model, "hetgnn", graphs, graphs, cfg, progress=False).history
+    assert history[-1]["train_aux_loss"] < 0.2 * history[0]["train_aux_loss"], history
+    assert set(model.state_dict()) == keys  # the head stays outside the saved weights
+    plain = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, aux_weight=0.0))
+    row = train(make_model("hetgnn", plain), "hetgnn", graphs, graphs, dataclasses.replace(
+        plain, train=dataclasses.replace(plain.train, epochs=1)), progress=False).history[0]
+    assert "train_aux_loss" not in row

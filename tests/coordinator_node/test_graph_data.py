@@ -32,6 +32,9 @@ def test_features_are_cached_and_labels_follow_the_group_file(data, monkeypatch)
     for p, g in enumerate(graphs):
         want = torch.as_tensor(grp["select"][p], dtype=torch.float32)
         assert torch.equal(g[CURRENT].y_object, want)
+        a = int(grp["pair"][p][0])  # the expert's facts, in config.AUX_TARGETS order
+        facts = np.stack([grp["direct"][p], grp["occupant"][p], grp["graspable"][a]], 1)
+        assert torch.equal(g[CURRENT].y_aux, torch.as_tensor(facts, dtype=torch.float32))
     cache = data / "features" / gd.features_digest() / (grp.path.stem + ".pt")
     assert cache.is_file()
 

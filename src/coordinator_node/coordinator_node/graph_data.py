@@ -100,6 +100,10 @@ def group_graphs(group, features: dict[str, np.ndarray]) -> list[HeteroData]:
         data = build_graph(GraphInputs(cur, goal, cons, np.arange(len(cur))))
         data[CURRENT].pixels = torch.as_tensor(group["pixels"][a].astype(np.int64))
         attach_labels(data, group["select"][p], group["push"][p])
+        # The expert's per-object facts behind the labels (training.aux_targets)
+        data[CURRENT].y_aux = torch.as_tensor(np.stack(
+            [group["direct"][p], group["occupant"][p], group["graspable"][a]], axis=1
+        ).astype(np.float32))
         data[CURRENT].at_goal = torch.as_tensor(group["at_goal"][p].astype(bool))
         data.group = int(group.meta["group"])
         data.scene = group.meta["scene"]

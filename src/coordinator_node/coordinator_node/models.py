@@ -118,9 +118,18 @@ def edge_attr_dict(pos: dict[str, torch.Tensor], extra: dict | None,
     return out
 
 
-def _mlp(inp: int, hidden: int, dropout: float) -> nn.Sequential:
+def _mlp(inp: int, hidden: int, dropout: float, out: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Linear(inp, hidden), nn.ELU(), nn.Dropout(dropout),
-                         nn.Linear(hidden, 1))
+                         nn.Linear(hidden, out))
+
+
+def auxiliary_head(cfg: config.CoordinatorConfig) -> nn.Module | None:
+    """The training-only head that predicts ``loss.aux_targets`` on the current nodes'
+    final embeddings (None when there are none): it is not part of the saved network."""
+    n = len(cfg.loss.aux_targets)
+    if n == 0 or cfg.loss.aux_weight <= 0:
+        return None
+    return _mlp(cfg.model.hidden, cfg.model.head_hidden, cfg.model.dropout, out=n)
 
 
 class HetGNN(nn.Module):
@@ -157,6 +166,14 @@ class HetGNN(nn.Module):
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.heads(self.current_embeddings(data))
+
+    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(p_o, push logit) of the current nodes' final embeddings."""
+        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+
+    def current_embeddings(self, data: HeteroData) -> torch.Tensor:
+        """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
         all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
         sizes = {t: v.size(0) for t, v in x.items()}
@@ -178,8 +195,7 @@ class HetGNN(nn.Module):
             else:
                 out = conv(x, edges)
             x = {t: x[t] + nn.functional.elu(out[t]) if t in out else x[t] for t in NODE_TYPES}
-        cur = x[CURRENT]
-        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+        return x[CURRENT]
 
 
 class HomogeneousGNN(nn.Module):
@@ -202,6 +218,12 @@ class HomogeneousGNN(nn.Module):
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.heads(self.current_embeddings(data))
+
+    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+
+    def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         # Types are erased, but each node is scaled by its own kind's statistics first.
         normed = HeteroData()
         pos = scaled_locations(data, self.location_dim, self.edge_scale)
@@ -224,8 +246,7 @@ class HomogeneousGNN(nn.Module):
         x = nn.functional.elu(self.embed(homo.x))
         for conv in self.convs:
             x = x + nn.functional.elu(conv(x, homo.edge_index, edge_attr=edge_attr))
-        cur = x[homo.node_type == NODE_TYPES.index(CURRENT)]
-        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+        return x[homo.node_type == NODE_TYPES.index(CURRENT)]
 
 
 class NerpPush(nn.Module):

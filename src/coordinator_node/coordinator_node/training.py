@@ -24,6 +24,7 @@ from torch_geometric.utils import scatter
 from tqdm import tqdm
 
 from coordinator_node.graph import CURRENT, GOAL
+from coordinator_node.models import auxiliary_head
 from rearrange_common import config
 
 
@@ -38,13 +39,32 @@ class TrainResult:
 
 
 def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
-               cfg: config.CoordinatorLoss) -> torch.Tensor:
+               cfg: config.CoordinatorLoss, aux: torch.Tensor | None = None) -> torch.Tensor:
+    """The paper's loss; with ``aux`` (logits of ``cfg.aux_targets``), plus ``aux_weight`` x
+    their BCE against the expert's facts (graph_data's ``y_aux`` columns, AUX_TARGETS)."""
     cur = batch[CURRENT]
     loss = nn.functional.huber_loss(p_o, cur.y_object, delta=cfg.huber_delta)
     if arch != "nerp":
         loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
             p_a, cur.y_action)
+    if aux is not None:
+        loss = loss + cfg.aux_weight * aux_loss(aux, batch, cfg)
     return loss
+
+
+def aux_loss(aux: torch.Tensor, batch, cfg: config.CoordinatorLoss) -> torch.Tensor:
+    """Mean BCE of the auxiliary logits against their targets' columns of ``y_aux``."""
+    cols = [config.AUX_TARGETS.index(t) for t in cfg.aux_targets]
+    return nn.functional.binary_cross_entropy_with_logits(aux, batch[CURRENT].y_aux[:, cols])
+
+
+def _forward(model: nn.Module, aux_head: nn.Module | None, batch):
+    """(p_o, p_a, aux logits or None): the auxiliary head reads the same embeddings as the
+    model's own heads."""
+    if aux_head is None:
+        return (*model(batch), None)
+    cur = model.current_embeddings(batch)
+    return (*model.heads(cur), aux_head(cur))
 
 
 def raise_batch(batch, max_shift: float, generator: torch.Generator):
@@ -144,7 +164,12 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
         model.fit_push_threshold(train_graphs)
     code_std = (model.norm.obj_std[:cfg.graph.shape_code_dim].clone()
                 if hasattr(model, "norm") else None)
-    optimiser = torch.optim.Adam(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+    # Auxiliary targets (loss.aux_targets) train a head that is dropped afterwards: they
+    # supervise the embeddings with the facts an expert's choice rests on (a free straight
+    # path, standing on another's goal, graspable), not only with the choice.
+    aux_head = auxiliary_head(cfg) if hasattr(model, "current_embeddings") else None
+    params = list(model.parameters()) + (list(aux_head.parameters()) if aux_head else [])
+    optimiser = torch.optim.Adam(params, lr=t.lr, weight_decay=t.weight_decay)
     # lr_decay 1.0 keeps the rate constant; below 1, the rate shrinks by that factor whenever
     # the validation loss has not improved for lr_decay_patience epochs.
     scheduler = (torch.optim.lr_scheduler.ReduceLROnPlateau(
@@ -166,7 +191,9 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     bar = tqdm(range(1, t.epochs + 1), desc=f"train {arch}", disable=not progress)
     for epoch in bar:
         model.train()
-        total, seen = 0.0, 0
+        if aux_head is not None:
+            aux_head.train()
+        total, aux_total, seen = 0.0, 0.0, 0
         for i in order_rng.permutation(len(batches)):
             batch = batches[i]
             if t.height_shift_m > 0:
@@ -174,10 +201,12 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             if t.code_noise > 0 and code_std is not None:
                 batch = jitter_codes(batch, t.code_noise, code_std, shift_rng)
             optimiser.zero_grad()
-            p_o, p_a = model(batch)
-            loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
+            p_o, p_a, aux = _forward(model, aux_head, batch)
+            loss = loss_terms(arch, p_o, p_a, batch, cfg.loss, aux)
             loss.backward()
             optimiser.step()
+            if aux is not None:
+                aux_total += float(aux_loss(aux.detach(), batch, cfg.loss)) * batch.num_graphs
             total += float(loss.detach()) * batch.num_graphs
             seen += batch.num_graphs
         val = evaluate(model, arch, val_batches, cfg, batched=True)
@@ -186,6 +215,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
         row = {"epoch": epoch, "lr": optimiser.param_groups[0]["lr"],
                "train_loss": total / max(1, seen), **{
             f"val_{k}": v for k, v in val.items() if k != "graphs"}}
+        if aux_head is not None:
+            row["train_aux_loss"] = aux_total / max(1, seen)
         result.history.append(row)
         bar.set_postfix(loss=f"{row['train_loss']:.4f}", val=f"{val['loss']:.4f}",
                         obj=f"{val['object_selection_accuracy']:.3f}")

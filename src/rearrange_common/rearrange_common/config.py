@@ -811,10 +811,17 @@ class CoordinatorModel:
                               "(the features are distances in units of that scale)")
 
 
+# The expert's per-object facts a graph network may also be trained to predict (training
+# only; sim_bridge.dataset group arrays of the same names).
+AUX_TARGETS = ("direct", "occupant", "graspable")
+
+
 @dataclass(frozen=True)
 class CoordinatorLoss:
     huber_delta: float = bounded(0.0, 100.0, lo_open=True)
     action_weight: float = bounded(0.0, 100.0)
+    aux_weight: float = bounded(0.0, 100.0, default=0.0)
+    aux_targets: tuple[str, ...] = bounded(choices=AUX_TARGETS, default=())
 
 
 @dataclass(frozen=True)
