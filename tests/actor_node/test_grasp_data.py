@@ -44,5 +44,20 @@ def test_grasp_trials_record_their_sampler_resume_and_train(tmp_path, capsys):
                              "--threads", "1"]) == 0
     assert out.is_file()
     card = out.with_suffix(".md").read_text()
-    assert "Candidate sampler" in card and f"`max_tilt_deg` {grasp.max_tilt_deg}" in card
+    assert "candidate sampler" in card and f"`max_tilt_deg` {grasp.max_tilt_deg}" in card
     assert "object set `train_full`" in card
+
+    # Two folders train together, each named on the card with how it was made.
+    other = tmp_path / "trials_b"
+    assert generate_grasp_data.main(["--trials", "4", "--out", str(other), "--seed", "4",
+                                     "--per-observation", "2", "--shard-size", "2"]) == 0
+    both = tmp_path / "gsp_both.pt"
+    capsys.readouterr()
+    assert train_grasp.main(["--data", str(data), str(other), "--out", str(both),
+                             "--max-epochs", "1", "--threads", "1"]) == 0
+    n_other = sum(len(np.load(s)["label"]) for s in other.glob("shard_*.npz"))
+    meta = json.loads(both.with_suffix(".json").read_text())
+    assert meta["data"]["trials"] == n + sum(
+        len(np.load(s)["label"]) for s in shards[1:]) + n_other
+    card = both.with_suffix(".md").read_text()
+    assert str(other) in card and "object set `train`" in card

@@ -1,5 +1,5 @@
 """Train the Grasp Stability Predictor on simulated grasp trials:
-``train_grasp --data DIR --out src/actor_node/models/gsp.pt``.
+``train_grasp --data DIR [DIR ...] --out src/actor_node/models/gsp.pt``.
 
 The trials of ``generate_grasp_data`` are voxelised once into the GSP's input (observed and
 completed points in each candidate's grasp frame), bit-packed and cached in DIR, then split
@@ -73,6 +73,20 @@ def load_trials(data: Path, grid: int, extent: float, completion: str) -> dict:
     return out
 
 
+def load_folders(folders: list[Path], grid: int, extent: float, completion: str) -> dict:
+    """The trials of several data folders together; observation groups stay distinct."""
+    parts = [load_trials(f, grid, extent, completion) for f in folders]
+    out = {k: np.concatenate([p[k] for p in parts]) for k in ("packed", "label", "depth",
+                                                               "tilt")}
+    offset, groups = 0, []
+    for p in parts:
+        groups.append(p["group"] + offset)
+        offset += int(p["group"].max()) + 1 if len(p["group"]) else 0
+    out["group"] = np.concatenate(groups)
+    out["shards"] = np.array(sum(int(p["shards"]) for p in parts))
+    return out
+
+
 def unpack(packed: np.ndarray, grid: int) -> torch.Tensor:
     bits = np.unpackbits(packed, axis=1)[:, : 2 * grid ** 3]
     return torch.from_numpy(bits.reshape(-1, 2, grid, grid, grid).astype(np.float32))
@@ -119,7 +133,8 @@ def ranking(labels: np.ndarray, scores: np.ndarray, groups: np.ndarray) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="train_grasp", description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True, help="folder of generate_grasp_data shards")
+    ap.add_argument("--data", required=True, nargs="+",
+                    help="folder(s) of generate_grasp_data shards, trained on together")
     ap.add_argument("--out", required=True, help="weights file, e.g. "
                     "src/actor_node/models/gsp.pt")
     ap.add_argument("--seed", type=int, default=0)
@@ -131,10 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
-    data, out = Path(args.data), Path(args.out)
+    folders, out = [Path(d) for d in args.data], Path(args.out)
+    data = folders[0]  # holds the checkpoint
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    trials = load_trials(data, gcfg.grid, gcfg.extent, cfg_all.grasp.completion)
+    trials = load_folders(folders, gcfg.grid, gcfg.extent, cfg_all.grasp.completion)
     packed, labels, groups = trials["packed"], trials["label"], trials["group"]
     uniq = np.unique(groups)
     val_groups = set(rng.choice(uniq, max(1, int(len(uniq) * tcfg.val_fraction)),
@@ -147,7 +163,9 @@ def main(argv: list[str] | None = None) -> int:
     net = gsp_mod.build(gcfg)
     opt = torch.optim.Adam(net.parameters(), lr=tcfg.learning_rate,
                            weight_decay=tcfg.weight_decay)
-    ckpt_path = data / f"{out.stem}_train.ckpt"  # with the data: models/* get installed
+    # With the (first) data folder, since models/* get installed; one per set of folders.
+    others = "".join(f"+{f.name}" for f in folders[1:])
+    ckpt_path = data / f"{out.stem}{others}_train.ckpt"
     state = {"epoch": 0, "best_auc": -math.inf, "best_state": None, "stale": 0, "history": []}
     if ckpt_path.is_file():
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
@@ -216,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
             "input": f"2 x {gcfg.grid}^3 occupancy (observed, completed) over "
                      f"{gcfg.extent} m around the grasp frame",
             "completion": cfg_all.grasp.completion,
-            "data": {"folder": str(data), "trials": int(len(labels)),
+            "data": {"folders": [str(f) for f in folders], "trials": int(len(labels)),
                      "positive_rate": float(labels.mean()),
                      "observations": int(len(uniq)), "train": int(len(tr)),
                      "validation": int(len(va)),
@@ -225,9 +243,9 @@ def main(argv: list[str] | None = None) -> int:
             "seed": args.seed, "metrics": metrics, "history": state["history"],
             "train_seconds": round(time.time() - t0, 1),
             "command": " ".join(["train_grasp", *(argv if argv is not None else sys.argv[1:])])}
-    gen = data / "generation.json"
-    if gen.is_file():
-        meta["data"]["generation"] = json.loads(gen.read_text())
+    meta["data"]["generations"] = [
+        json.loads((f / "generation.json").read_text()) if (f / "generation.json").is_file()
+        else {} for f in folders]
     gsp_mod.save(net, gcfg, out, meta)
     meta["weights_bytes"] = out.stat().st_size
     out.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -236,9 +254,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _object_set_text(generation: dict) -> str:
-    """Which training objects the trials used (data made before the option: ``train``)."""
-    return f" (object set `{generation.get('object_set', 'train')}`)" if generation else ""
+def _generation_lines(folder: str, generation: dict) -> list[str]:
+    """How one data folder was made: command, training objects (data made before the
+    option: ``train``) and candidate sampler."""
+    lines = [f"- `{folder}`: `{generation.get('command', 'generate_grasp_data')}`"]
+    if generation:
+        lines.append(f"  - object set `{generation.get('object_set', 'train')}`, "
+                     f"{generation.get('new_trials', '?')} trials")
+    if "sampler" in generation:
+        lines.append(f"  - candidate sampler: {_settings_text(generation['sampler'])}")
+    return lines
 
 
 def _settings_text(settings: dict) -> str:
@@ -253,14 +278,13 @@ def model_card(meta: dict) -> str:
         f"{meta['model']}, {meta['parameters']} parameters, input {meta['input']}, "
         f"shape completion `{meta['completion']}`.", "",
         "## Data",
-        f"- {d['trials']} simulated grasp trials on random training objects"
-        f"{_object_set_text(d.get('generation', {}))} "
+        f"- {d['trials']} simulated grasp trials on random training objects "
         f"({d['positive_rate']:.1%} positive), {d['observations']} rendered observations; "
         f"split by observation: {d['train']} train / {d['validation']} validation.",
         f"- Label: {d['label']}.",
-        f"- Generated by: `{d.get('generation', {}).get('command', 'generate_grasp_data')}`",
-        *([f"- Candidate sampler: {_settings_text(d['generation']['sampler'])}"]
-          if "sampler" in d.get("generation", {}) else []), "",
+        "- Generated by:",
+        *(line for folder, gen in zip(d["folders"], d["generations"], strict=True)
+          for line in _generation_lines(folder, gen)), "",
         "## Training",
         f"- Command: `{meta['command']}` (seed {meta['seed']}), {m['epochs']} epochs, best "
         f"epoch {m['best_epoch']}, {meta['train_seconds']} s.", "",
