@@ -132,7 +132,25 @@ def auxiliary_head(cfg: config.CoordinatorConfig) -> nn.Module | None:
     return _mlp(cfg.model.hidden, cfg.model.head_hidden, cfg.model.dropout, out=n)
 
 
-class HetGNN(nn.Module):
+class _CurrentHeads(nn.Module):
+    """The object and action heads on the current nodes' final embeddings, which a
+    subclass's ``current_embeddings`` computes (a training-only head can read them too)."""
+
+    object_head: nn.Module
+    action_head: nn.Module
+
+    def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.heads(self.current_embeddings(data))
+
+    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(p_o, push logit) of the current nodes' final embeddings."""
+        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+
+    def current_embeddings(self, data: HeteroData) -> torch.Tensor:
+        raise NotImplementedError
+
+
+class HetGNN(_CurrentHeads):
     """Heterogeneous graph attention network with object and action heads on current nodes."""
 
     def __init__(self, in_dim: int, cfg: config.CoordinatorModel,
@@ -165,13 +183,6 @@ class HetGNN(nn.Module):
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
 
-    def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.heads(self.current_embeddings(data))
-
-    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(p_o, push logit) of the current nodes' final embeddings."""
-        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
-
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
@@ -198,7 +209,7 @@ class HetGNN(nn.Module):
         return x[CURRENT]
 
 
-class HomogeneousGNN(nn.Module):
+class HomogeneousGNN(_CurrentHeads):
     """The GNN baseline: the same nodes and edges, one GAT for all, no node or edge types."""
 
     def __init__(self, in_dim: int, cfg: config.CoordinatorModel,
@@ -216,12 +227,6 @@ class HomogeneousGNN(nn.Module):
                                    for _ in range(cfg.layers))
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
-
-    def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.heads(self.current_embeddings(data))
-
-    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
 
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         # Types are erased, but each node is scaled by its own kind's statistics first.

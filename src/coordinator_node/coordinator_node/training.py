@@ -39,21 +39,19 @@ class TrainResult:
 
 
 def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
-               cfg: config.CoordinatorLoss, aux: torch.Tensor | None = None) -> torch.Tensor:
-    """The paper's loss; with ``aux`` (logits of ``cfg.aux_targets``), plus ``aux_weight`` x
-    their BCE against the expert's facts (graph_data's ``y_aux`` columns, AUX_TARGETS)."""
+               cfg: config.CoordinatorLoss) -> torch.Tensor:
     cur = batch[CURRENT]
     loss = nn.functional.huber_loss(p_o, cur.y_object, delta=cfg.huber_delta)
     if arch != "nerp":
         loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
             p_a, cur.y_action)
-    if aux is not None:
-        loss = loss + cfg.aux_weight * aux_loss(aux, batch, cfg)
     return loss
 
 
 def aux_loss(aux: torch.Tensor, batch, cfg: config.CoordinatorLoss) -> torch.Tensor:
-    """Mean BCE of the auxiliary logits against their targets' columns of ``y_aux``."""
+    """Mean BCE of the auxiliary logits (of ``cfg.aux_targets``) against the expert's facts
+    (graph_data's ``y_aux`` columns, in config.AUX_TARGETS order); training adds
+    ``aux_weight`` x this to the paper's loss."""
     cols = [config.AUX_TARGETS.index(t) for t in cfg.aux_targets]
     return nn.functional.binary_cross_entropy_with_logits(aux, batch[CURRENT].y_aux[:, cols])
 
@@ -202,11 +200,13 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
                 batch = jitter_codes(batch, t.code_noise, code_std, shift_rng)
             optimiser.zero_grad()
             p_o, p_a, aux = _forward(model, aux_head, batch)
-            loss = loss_terms(arch, p_o, p_a, batch, cfg.loss, aux)
+            loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
+            if aux is not None:
+                extra = aux_loss(aux, batch, cfg.loss)
+                loss = loss + cfg.loss.aux_weight * extra
+                aux_total += float(extra.detach()) * batch.num_graphs
             loss.backward()
             optimiser.step()
-            if aux is not None:
-                aux_total += float(aux_loss(aux.detach(), batch, cfg.loss)) * batch.num_graphs
             total += float(loss.detach()) * batch.num_graphs
             seen += batch.num_graphs
         val = evaluate(model, arch, val_batches, cfg, batched=True)
