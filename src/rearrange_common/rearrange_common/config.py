@@ -866,7 +866,6 @@ class CoordinatorFreeSpace:
     clearance_m: float = bounded(0.0, 0.5)
     tries: int = bounded(1, 20)
     typical_width_m: float = bounded(0.0, 0.5)
-    fallback_clearance_m: float = bounded(0.0, 0.5)
 
 
 @dataclass(frozen=True)
