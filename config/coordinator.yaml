@@ -55,6 +55,8 @@ free_space:
   directions: 16
   clearance_m: 0.12           # between centroids, for objects up to typical_width_m across; a wider mover
   typical_width_m: 0.10       # keeps what it is wider by on top (its least footprint width, as perceived)
+  fallback_clearance_m: 0.06  # where no ring spot keeps clearance_m (a crowded table), the roomiest
+                              # spots that keep at least this are offered instead
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

@@ -2,11 +2,12 @@
 
 import numpy as np
 
-from coordinator_node.free_space import free_spots
+from coordinator_node.free_space import free_spots, roomiest_spots
 from rearrange_common import config
 
 SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
-                                       tries=3, typical_width_m=0.10)
+                                       tries=3, typical_width_m=0.10,
+                                       fallback_clearance_m=0.06)
 X, Y, REACH = (0.25, 0.80), (-0.40, 0.40), 0.65
 
 
@@ -48,3 +49,19 @@ def test_a_wide_object_keeps_more_clearance():
     wide = free_spots(me, others, SETTINGS, X, Y, REACH, width=0.16)
     assert len(wide) < len(narrow)
     assert all(np.linalg.norm(s[:2] - others[0][:2]) >= 0.18 - 1e-9 for s in wide)
+
+
+def test_a_crowd_leaves_the_roomiest_spots_and_none_too_close():
+    me = np.array([0.5, 0.0, 0.02])
+    # centroids on a 14 cm grid: no ring spot is 12 cm from all, the best ones 8-10 cm
+    grid = [np.array([x, y, 0.02]) for x in np.arange(0.25, 0.81, 0.14)
+            for y in np.arange(-0.4, 0.41, 0.14)]
+    assert free_spots(me, grid, SETTINGS, X, Y, REACH) == []
+    spots = roomiest_spots(me, grid, SETTINGS, X, Y, REACH)
+    assert spots
+    gaps = [min(np.linalg.norm(s[:2] - g[:2]) for g in grid) for s in spots]
+    assert min(gaps) >= 0.06 and np.all(np.diff(gaps) <= 1e-9)  # the most room first
+    assert all(s[2] == me[2] for s in spots)
+    packed = [np.array([x, y, 0.02]) for x in np.arange(0.25, 0.81, 0.05)
+              for y in np.arange(-0.4, 0.41, 0.05)]
+    assert roomiest_spots(me, packed, SETTINGS, X, Y, REACH) == []  # 5 cm apart: none

@@ -4,8 +4,9 @@ The learned coordinators choose an object and send it to its goal. When goals fo
 (each taken by the next object), no such move is possible; the episode loop then moves an
 occupant aside, as the paper's Model baseline does ("push the occupying object to an arbitrary
 free space"). Only the perceived centroids are used: the spot keeps a clearance from every
-other object and every goal, stays inside the workspace and within the pusher's reach, and
-keeps the object's height (the same support).
+other object and every goal (on a table too crowded for that, the most clearance there is),
+stays inside the workspace and within the pusher's reach, and keeps the object's height (the
+same support).
 """
 
 from __future__ import annotations
@@ -15,6 +16,29 @@ from collections.abc import Sequence
 import numpy as np
 
 from rearrange_common import config
+
+
+def _ring_spots(me: np.ndarray, others: Sequence[np.ndarray],
+                settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
+                y_range: Sequence[float], reach: float
+                ) -> list[tuple[float, float, np.ndarray]]:
+    """(radius, gap, spot) of every ring spot inside the x/y ranges and ``reach``: gap is
+    its distance to the nearest point of ``others``; each spot keeps ``me``'s height."""
+    me = np.asarray(me, dtype=float)
+    pts = np.asarray(others, dtype=float).reshape(-1, 3)[:, :2]
+    angles = np.linspace(0.0, 2.0 * np.pi, settings.directions, endpoint=False)
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    out = []
+    for radius in sorted(settings.radii_m):
+        spots = me[:2] + radius * ring
+        ok = (spots[:, 0] >= x_range[0]) & (spots[:, 0] <= x_range[1]) \
+            & (spots[:, 1] >= y_range[0]) & (spots[:, 1] <= y_range[1]) \
+            & (np.hypot(spots[:, 0], spots[:, 1]) <= reach)
+        gap = (np.linalg.norm(spots[:, None, :] - pts[None], axis=2).min(axis=1)
+               if len(pts) else np.full(len(spots), np.inf))
+        out += [(radius, float(gap[k]), np.array([spots[k, 0], spots[k, 1], me[2]]))
+                for k in np.flatnonzero(ok)]
+    return out
 
 
 def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
@@ -27,23 +51,21 @@ def free_spots(me: np.ndarray, others: Sequence[np.ndarray],
     the x/y ranges and within ``reach`` of the base, nearest ring first and, within a ring,
     the most clearance first; each keeps ``me``'s height. Centroids only: the actor, which
     sees the footprints, may still find one taken, and the next is the fallback."""
-    me = np.asarray(me, dtype=float)
-    pts = np.asarray(others, dtype=float).reshape(-1, 3)[:, :2]
-    angles = np.linspace(0.0, 2.0 * np.pi, settings.directions, endpoint=False)
-    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     keep = clearance(settings, width)
-    out: list[np.ndarray] = []
-    for radius in sorted(settings.radii_m):
-        spots = me[:2] + radius * ring
-        ok = (spots[:, 0] >= x_range[0]) & (spots[:, 0] <= x_range[1]) \
-            & (spots[:, 1] >= y_range[0]) & (spots[:, 1] <= y_range[1]) \
-            & (np.hypot(spots[:, 0], spots[:, 1]) <= reach)
-        gap = (np.linalg.norm(spots[:, None, :] - pts[None], axis=2).min(axis=1)
-               if len(pts) else np.full(len(spots), np.inf))
-        ok &= gap >= keep
-        for k in sorted(np.flatnonzero(ok), key=lambda k: -gap[k]):
-            out.append(np.array([spots[k, 0], spots[k, 1], me[2]]))
-    return out
+    spots = _ring_spots(me, others, settings, x_range, y_range, reach)
+    return [s for _, gap, s in sorted(spots, key=lambda r: (r[0], -r[1])) if gap >= keep]
+
+
+def roomiest_spots(me: np.ndarray, others: Sequence[np.ndarray],
+                   settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
+                   y_range: Sequence[float], reach: float) -> list[np.ndarray]:
+    """Where no spot keeps the clearance (a crowded table: seven objects and their seven
+    goals leave no point 12 cm from all fourteen centroids), the ring spots that keep at
+    least ``fallback_clearance_m``, the most clearance first: the actor checks the
+    footprints and refuses one that is taken, which moves nothing."""
+    spots = _ring_spots(me, others, settings, x_range, y_range, reach)
+    return [s for _, gap, s in sorted(spots, key=lambda r: -r[1])
+            if gap >= settings.fallback_clearance_m]
 
 
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
@@ -54,16 +76,18 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
 
 
 def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
-    """``free_spots`` for object ``index`` of a perceived scene, with the cell's settings:
-    at most ``free_space.tries`` of them, a spot a ring apart from the one before where
-    there is one (a spot next to a taken one is likely taken too)."""
+    """``free_spots`` for object ``index`` of a perceived scene, with the cell's
+    settings (``roomiest_spots`` where there are none): at most ``free_space.tries`` of
+    them, a spot a ring apart from the one before where there is one (a spot next to a
+    taken one is likely taken too)."""
     others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
         [g.z for g in goal.objects]
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
-    spots = free_spots(me.z, others, settings, ws.x, ws.y,
-                       config.actors().push.max_distance_from_base, me.width)
+    reach = config.actors().push.max_distance_from_base
+    spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
+        roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen

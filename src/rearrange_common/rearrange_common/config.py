@@ -866,6 +866,7 @@ class CoordinatorFreeSpace:
     clearance_m: float = bounded(0.0, 0.5)
     tries: int = bounded(1, 20)
     typical_width_m: float = bounded(0.0, 0.5)
+    fallback_clearance_m: float = bounded(0.0, 0.5)
 
 
 @dataclass(frozen=True)
