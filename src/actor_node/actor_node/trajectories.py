@@ -171,8 +171,7 @@ class TrajectoryGenerator:
                                     "the official position limits")
         dt = self.cfg.sample_period_s
         if np.abs(q1 - q0).max() < 1e-9:  # no joint moves: hold, for the minimum duration
-            times = np.arange(0.0, max(dt, minimum_duration or 0.0) + dt / 2, dt)
-            times = times if len(times) >= 2 else np.array([0.0, dt])
+            times = np.arange(0.0, max(dt, minimum_duration or 0.0) + dt / 2, dt)  # >= 2
             z = np.zeros((len(times), 7))
             return JointTrajectory(times, np.tile(q0, (len(times), 1)), z, z.copy(),
                                    [(0.0, label)])
