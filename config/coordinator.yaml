@@ -40,6 +40,10 @@ decision:
   stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as
                               # perceived: perception's centroid of a bowl or a mug moves by up to
                               # ~5 mm with the view, and episodes ended 3.4 cm off in truth, 2.x as seen
+  min_progress_m: 0.01        # an action the actor calls done that brought its object less than this
+                              # closer, still not placed as perceived, counts as failed for the offer
+                              # (not offered again until another action succeeds): a push "done within
+                              # 26 mm" of a goal the loop wants within 25 was repeated 11 times (shelf)
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);

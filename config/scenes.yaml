@@ -73,7 +73,8 @@ sampler:                    # sim_bridge.sampler: random tasks the way the paper
   object_clearance: 0.01    # least gap between objects when they are placed
   drop_height: 0.005        # objects are released this far above their surface, then settle
   placement_tries: 300      # random poses tried per object before the configuration is dropped
-  configuration_tries: 40   # goal configurations tried before giving up
+  configuration_tries: 300  # goal configurations tried before giving up (the bins need
+                            # up to ~80 when unachievable draws are re-initialised)
   start_tries: 10           # start configurations tried per goal configuration
   redraw_objects_after: 5   # failed goal configurations before the object set is redrawn
   max_shift: 0.02           # settling may move an object this far, else it was not stable

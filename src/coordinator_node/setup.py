@@ -25,6 +25,7 @@ setup(
             'coordinator = coordinator_node.coordinator_node:main',
             'bringup = coordinator_node.bringup:main',
             'benchmark = coordinator_node.benchmark:main',
+            'benchmark_failures = coordinator_node.benchmark_failures:main',
             'goal_occupancy = coordinator_node.goal_occupancy:main',
             'results_doc = coordinator_node.results_doc:main',
             'demo = coordinator_node.demo:main',

@@ -7,6 +7,7 @@ the boxes' surfaces. Each test checks one decision (or a short run of them), not
 """
 
 import dataclasses
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -410,3 +411,29 @@ def test_a_resumed_benchmark_names_the_commits_its_episodes_ran_at(tmp_path):
                              "--workers", "1", "--json", str(out)])
     assert report["commit"] == "abc1234"
     assert report["results"][0]["trials"] == 1
+
+
+def test_benchmark_failures_groups_the_reasons_per_object_left_away(tmp_path, capsys):
+    from coordinator_node import benchmark_failures as bf
+
+    assert bf.reason_kind("refused: path blocked: swept footprint hits column_77_67 at "
+                          "[0.41, -0.2]; no two-leg detour") == \
+        "refused: path blocked: swept footprint hits column_# at [...]"
+    rec = {"scene": "bins", "method": "hetgnn", "trial": 0, "success": False,
+           "message": "step limit reached", "errors": {"mug": 0.2, "can": 0.01},
+           "actions": [{"truth_object": "mug", "action": "push", "success": False,
+                        "message": "refused: goal occupied by another object: the footprint "
+                                   "at the goal hits object_3"}] * 2
+           + [{"truth_object": "can", "action": "push", "success": False, "message": "x"},
+              {"truth_object": "mug", "action": "pick_place", "success": True,
+               "message": "placed"}]}
+    log = tmp_path / "b.episodes.jsonl"
+    log.write_text("\n".join(json.dumps(r) for r in (rec, {**rec, "success": True})) + "\n")
+    out = bf.main([str(log), "--json", str(tmp_path / "f.json")])
+    assert out["failed"] == 1 and out["episodes"] == 2
+    (ep,) = out["episodes_failed"]
+    assert ep["away_cm"] == {"mug": 20.0}  # the can is within tau, and not listed
+    assert ep["answers"]["mug"] == [("push: refused: goal occupied by another object: the "
+                                     "footprint at the goal hits object_#", 2)]
+    assert "mug 20.0 cm: 2x push" in capsys.readouterr().out
+    assert json.loads((tmp_path / "f.json").read_text())["failed"] == 1

@@ -343,3 +343,48 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
     assert np.allclose(first, refused_spots[0]) and not np.allclose(first, second)
     assert np.allclose(cell.objects["o1"].z, goal.objects[1].z)
     assert result.refused == 4  # o0's push and pick-place, o1's own goal, its first spot
+
+
+class StuckCell(DirectMoveCell):
+    """Test double: the actor calls every action done, but ``stuck`` never moves (a push
+    that ends "within 26 mm" of a goal the loop wants within 25)."""
+
+    def __init__(self, objects, stuck):
+        super().__init__(objects)
+        self.stuck = stuck
+
+    def execute(self, decision, scene, goal):
+        if decision.object_id == self.stuck:
+            self.executed.append(decision)
+            return ActResult(True, "pushed to within 26 mm")
+        return super().execute(decision, scene, goal)
+
+
+def test_an_action_done_without_progress_lets_the_others_go_first():
+    rng = np.random.default_rng(8)
+    goal = Scene(_objects(rng, 3, 0.0))
+    cell = StuckCell(_away(goal), "o0")
+    result = run_episode(goal, cell, FirstMovable())
+    chosen = [d.object_id for d in result.decisions]
+    # o0 comes first (the policy's choice), then waits for another success each time
+    assert chosen[:4] == ["o0", "o1", "o0", "o2"] and set(chosen[4:]) == {"o0"}
+    assert not result.success and result.steps == 6
+    errors = dict(zip(result.object_ids, result.final_errors, strict=True))
+    assert errors["o1"] < 0.03 and errors["o2"] < 0.03
+
+
+def test_after_a_push_done_short_of_its_goal_the_pick_place_comes_first():
+    rng = np.random.default_rng(9)
+    goal = Scene(_objects(rng, 2, 0.0))
+
+    class ShortPushes(DirectMoveCell):  # a push of o0 ends short; its pick-place does not
+        def execute(self, decision, scene, goal):
+            if decision.object_id == "o0" and decision.action == PUSH:
+                self.executed.append(decision)
+                return ActResult(True, "pushed to within 26 mm")
+            return super().execute(decision, scene, goal)
+
+    result = run_episode(goal, ShortPushes(_away(goal)), FirstMovable())
+    chosen = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert chosen == [(0, "o0", PUSH), (1, "o1", PICK_PLACE), (2, "o0", PICK_PLACE)]
+    assert result.success and result.planning_cost == 1 + 3 + 3

@@ -14,11 +14,12 @@ gnn, nerp_push and hetgnn are the learned coordinators (shipped weights); model,
 expert are the baselines of coordinator_node.baselines (model and expert read the
 simulator's true state, as the paper grants them; plan sees only perception's masks).
 
-Tasks: trial i of a scene is sample_task(scene, N, "test", seed S + i), the same for every
-method; or ``--tasks FILE`` (a task file, a JSON list of tasks or a folder of task files,
-docs/tasks.md), one trial per task, its scene named by the task (``tabletop-5``, ``shelf``,
-...). ``--objects DIR`` resolves relative mesh/URDF paths of those tasks (default: the
-folder of FILE).
+Tasks: trial i of a scene is sample_task(scene, N, "test", seed S + i), re-initialised where
+the actors could not achieve it (coordinator_node.benchmark_tasks), drawn once into
+OUT.tasks/ and the same for every method; or ``--tasks FILE`` (a task file, a JSON list of
+tasks or a folder of task files, docs/tasks.md), run as given, one trial per task, its scene
+named by the task (``tabletop-5``, ``shelf``, ...). ``--objects DIR`` resolves relative
+mesh/URDF paths of those tasks (default: the folder of FILE).
 
 Writes OUT (JSON summary), OUT with .md (the paper's two tables) and .png (success rate and
 planning cost per scene and method, matplotlib).
@@ -41,6 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
+from coordinator_node.benchmark_tasks import fill_tasks, redraws, sample_achievable_task
 from rearrange_common import config
 
 if TYPE_CHECKING:  # the workers import the heavy packages themselves, lazily
@@ -92,7 +94,6 @@ def _policy(method: str, task: Task, seed: int) -> Policy:
 
 def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
     from coordinator_node.sim_episode import run_sim_episode
-    from sim_bridge.sampler import sample_task
     from sim_bridge.tasks import Task
 
     scene_key, method, trial, seed, task_dict = job
@@ -107,8 +108,7 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
         if task_dict is not None:
             task = Task.from_dict(task_dict)
         else:
-            scene, n = SCENES[scene_key]
-            task = sample_task(scene, n, "test", seed=seed)
+            task = sample_achievable_task(*SCENES[scene_key], seed)  # its draw failed
         policy = _policy(method, task, seed)
         rec = asdict(run_sim_episode(_worker["cell"], task, policy,
                                      config.task().success.tau_m, seed=seed))
@@ -307,9 +307,12 @@ def main(argv: list[str] | None = None) -> dict:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     done = [json.loads(line) for line in log.read_text().splitlines()] if log.is_file() else []
     have = {(r["scene"], r["method"], r["trial"], r["seed"]) for r in done}
-    jobs = [(s, m, i, seed, task) for s, i, seed, task in items for m in methods
-            if (s, m, i, seed) not in have]
     t0 = time.monotonic()
+    pending = [it for it in items if any((it[0], m, it[1], it[2]) not in have for m in methods)]
+    if args.tasks is None and pending:  # drawn once, shared by every method's episode
+        pending, _ = fill_tasks(pending, SCENES, args.json.with_suffix(".tasks"), args.workers)
+    jobs = [(s, m, i, seed, task) for s, i, seed, task in pending for m in methods
+            if (s, m, i, seed) not in have]
     commit = git_commit()  # the code the workers load now (a commit made mid-run is not it)
     if jobs:
         with log.open("a") as sink, mp.get_context("spawn").Pool(
@@ -332,7 +335,10 @@ def main(argv: list[str] | None = None) -> dict:
               "workers": args.workers, "commit": ",".join(commits),
               "command": "python -m coordinator_node.benchmark " + " ".join(
                   sys.argv[1:] if argv is None else argv),
-              "wall_s_this_run": round(time.monotonic() - t0, 1), "results": rows}
+              "wall_s_this_run": round(time.monotonic() - t0, 1),
+              "unachievable_redraws": None if args.tasks else redraws(
+                  items, args.json.with_suffix(".tasks")),
+              "results": rows}
     args.json.write_text(json.dumps(report, indent=2) + "\n")
     args.json.with_suffix(".md").write_text(markdown(rows) + "\n")
     n_trials = sorted({r["trials"] for r in rows})

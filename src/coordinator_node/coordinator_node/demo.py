@@ -122,11 +122,11 @@ def save_pngs(out: Path, name: str, color: np.ndarray, depth: np.ndarray) -> Pat
 
 
 def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict:
-    from sim_bridge.sampler import sample_task
+    from coordinator_node.benchmark_tasks import sample_achievable_task
 
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
-    task = sample_task(scene, objects, "test", seed=seed)
+    task = sample_achievable_task(scene, objects, seed)  # as the benchmark poses them
     task_file = out / "task.json"
     task.save(task_file)
     print(f"[demo] task: {scene}, {objects} test objects, seed {seed} -> {task_file}")

@@ -6,23 +6,25 @@ have passed: observe, match current to goal objects, build the graph,
 decide (object = argmax p_o, push if p_a > 0.5), send the decision to the actor, re-observe.
 Where the observations come from and where decisions go is a ``Cell``: the in-process
 simulator for the benchmark, the ROS graph (perception topics, actor action) for the node.
-Objects already within that tolerance are not offered to the policy: they never block another goal
-(goals do not overlap), so moving them can only cost. An object whose action the actor
-refused or failed is not offered again until another action succeeds (the policy is
-deterministic: it would repeat the same decision); objects are known across frames by their
-matched goal, since perception's ids are per frame. A push the actor refuses (its path is
-blocked by another object or a constraint, or no pusher pose fits) is followed at once by a
-pick-place of the same object, within the same planning step (the coordinator chose the object;
-the actor found the action that can move it), also where the push found the goal occupied by
-another object (a pick-place may set the object down turned, and fit). An object whose goal
-the actor finds occupied for the action it tried last is withheld until the object the actor
-named as the occupant has been moved (the policy would otherwise choose it
-again after any other success, for another refused step). An occupant the actor refuses for
-its own goal, for whatever reason, is moved aside to a free spot in the same step
-(``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
-up. A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
-again in the same step among the objects not yet refused in it (its next-best object), until
-the arm acts or every object has been refused.
+Objects already within that tolerance are not offered to the policy: they never block
+another goal (goals do not overlap), so moving them can only cost. An object whose action
+the actor refused or failed is not offered again until another action succeeds (the policy
+is deterministic: it would repeat the same decision), nor one whose action the actor called
+done that left it unplaced and less than ``decision.min_progress_m`` closer (after such a
+push, its next push decision tries the pick-place first); objects are
+known across frames by their matched goal, since perception's ids are per frame. A push the
+actor refuses (its path is blocked by another object or a constraint, or no pusher pose
+fits) is followed at once by a pick-place of the same object, within the same planning step
+(the coordinator chose the object; the actor found the action that can move it), also where
+the push found the goal occupied by another object (a pick-place may set the object down
+turned, and fit). An object whose goal the actor finds occupied for the action it tried last
+is withheld until the object the actor named as the occupant has been moved (the policy
+would otherwise choose it again after any other success, for another refused step). An
+occupant the actor refuses for its own goal, for whatever reason, is moved aside to a free
+spot in the same step (``free_space``; the next spot if the actor refuses one), so that the
+goals it blocks free up. A refusal moves nothing, so the scene the policy saw still holds:
+the policy chooses again in the same step among the objects not yet refused in it (its
+next-best object), until the arm acts or every object has been refused.
 Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
 actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
 planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
@@ -168,14 +170,18 @@ def infeasible_moves(scene: Scene, goal: Scene, corr: np.ndarray, max_grasp_widt
 
 
 def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
-         log: tuple[list, list, Callable | None], costs) -> tuple[ActResult, float]:
+         log: tuple[list, list, Callable | None], costs, pick_first: bool = False
+         ) -> tuple[ActResult, float]:
     """Execute one choice: the actor sees what the policy cannot (a push path blocked by
     another object or a wall, a goal its footprint does not fit unturned), so a refused push
-    is followed by a pick-place of the same object, in the same step. Returns the last
-    answer and the cost of what the arm did."""
+    is followed by a pick-place of the same object, in the same step; ``pick_first`` (a
+    push of this object already ended short of its goal) tries the pick-place first and
+    the push if that is refused. Returns the last answer and the cost of what the arm did."""
     decisions, outcomes, on_decision = log
     cost = 0.0
-    for action in (PUSH, PICK_PLACE) if chosen.action == PUSH else (PICK_PLACE,):
+    order = ((PICK_PLACE, PUSH) if pick_first else (PUSH, PICK_PLACE)) \
+        if chosen.action == PUSH else (PICK_PLACE,)
+    for action in order:
         decision = replace(chosen, action=action)
         decisions.append(decision)
         if on_decision is not None:
@@ -203,6 +209,14 @@ def _offer(candidates: np.ndarray, corr: np.ndarray, waiting: dict[int, int],
     return retry if retry.any() else candidates
 
 
+def _no_progress(acted: tuple[int, float], errors: np.ndarray, corr: np.ndarray,
+                 placed: float, min_progress: float) -> bool:
+    """Whether the object of the last action (its goal index, its error before) is still
+    not placed and came less than ``min_progress`` closer (False where it is not seen)."""
+    k = np.flatnonzero(corr == acted[0])
+    return bool(len(k)) and errors[k[0]] >= placed and errors[k[0]] > acted[1] - min_progress
+
+
 def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | None:
     """The goal index of the object a goal-occupied refusal names, or None."""
     if result.success or not refusals.goal_occupied(result.message):
@@ -214,8 +228,8 @@ def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | N
 
 def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
           index: int, push: bool, p_o: float, p_a: float, step: int,
-          log: tuple[list, list, Callable | None], costs, waiting: dict[int, int]
-          ) -> tuple[ActResult, float]:
+          log: tuple[list, list, Callable | None], costs, waiting: dict[int, int],
+          short_pushes: set[int]) -> tuple[ActResult, float]:
     """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
     ``policy.target_for`` sends it), and aside to a free spot in the same step where it
     stands on a goal another object waits for and cannot reach its own."""
@@ -228,7 +242,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         if spot is not None:
             aim = np.asarray(spot, dtype=float)
     chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
-    result, cost = _act(cell, chosen, scene, target, log, costs)
+    result, cost = _act(cell, chosen, scene, target, log, costs,
+                        int(corr[index]) in short_pushes)
     if not result.success and refusals.is_refusal(result.message) \
             and int(corr[index]) in waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
@@ -265,6 +280,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     outcomes: list[ActResult] = []
     cost = 0.0
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
+    acted: tuple[int, float] | None = None  # the last action's goal index and error before it
+    short_pushes: set[int] = set()  # goal indices a push "done" left unplaced, no closer
+    min_progress = config.coordinator().decision.min_progress_m
     waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
 
     steps = 0  # planning steps: each ends when the arm acts or every object was refused
@@ -291,6 +309,11 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         if len(scene.objects) != n and steps == 0:
             return finish(False, disagree, scene, corr)
         errors = perceived_errors(scene, goal, corr)
+        if acted is not None and _no_progress(acted, errors, corr, placed, min_progress):
+            failed_goals.add(acted[0])  # "done" but not placed: it would be chosen again
+            if decisions[-1].action == PUSH:
+                short_pushes.add(acted[0])  # next time, the pick-place first
+        acted = None
         if len(scene.objects) == n and (errors < placed).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
                           f"{steps} steps", scene, corr)
@@ -312,7 +335,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             times.append(time.perf_counter() - t0)
             result, spent = _step(cell, policy, scene, goal, corr, index, push, p_o, p_a,
                                   steps - 1, (decisions, outcomes, on_decision), costs,
-                                  waiting)
+                                  waiting, short_pushes)
             cost += spent
             if not result.success and result.message.startswith("fatal:"):
                 return finish(False, result.message, scene, corr)
@@ -326,6 +349,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if occupant is not None:
                 waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):
+                if np.allclose(decisions[-1].target, goal.objects[me].z):  # not aside
+                    acted = (me, float(errors[index]))
                 break  # the arm acted: the scene changed, observe it again
             tried[index] = True  # nothing moved: the policy's next choice, same step
             if should_stop is not None and should_stop():

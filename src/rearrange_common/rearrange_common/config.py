@@ -843,6 +843,7 @@ class CoordinatorTrain:
 class CoordinatorDecision:
     push_threshold: float = bounded(0.0, 1.0)
     stop_margin_m: float = bounded(0.0, 0.02)
+    min_progress_m: float = bounded(0.0, 0.1, default=0.0)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,13 +40,17 @@ class SamplerStats:
     goal_tried: int = 0
     start_tried: int = 0
     objects_redrawn: int = 0
+    unachievable: Counter = field(default_factory=Counter)  # rejections by object name
 
     def to_dict(self) -> dict:
-        return {"goal_configurations_tried": self.goal_tried,
-                "start_configurations_tried": self.start_tried,
-                "objects_redrawn": self.objects_redrawn,
-                "configuration_rejections": dict(sorted(self.configurations.items())),
-                "draw_rejections": dict(sorted(self.draws.items()))}
+        out = {"goal_configurations_tried": self.goal_tried,
+               "start_configurations_tried": self.start_tried,
+               "objects_redrawn": self.objects_redrawn,
+               "configuration_rejections": dict(sorted(self.configurations.items())),
+               "draw_rejections": dict(sorted(self.draws.items()))}
+        if self.unachievable:
+            out["unachievable_objects"] = dict(sorted(self.unachievable.items()))
+        return out
 
 
 @dataclass(frozen=True)
@@ -203,11 +208,15 @@ def _pose(placed: _Placed) -> tuple[float, ...]:
 
 
 def sample_task(scene: str, n_objects: int, object_set: str = "test", seed: int = 0, *,
-                scene_params: dict | None = None, random_scene: bool = False) -> Task:
+                scene_params: dict | None = None, random_scene: bool = False,
+                accept: Callable[[Task], str | None] | None = None) -> Task:
     """A feasible task with ``n_objects`` objects of ``object_set`` in ``scene``.
 
     random_scene draws the scene's dimensions from their ranges (training); otherwise the
-    fixed instance is used. ``scene_params`` override either. The returned task's
+    fixed instance is used. ``scene_params`` override either. ``accept``: a further test of
+    a drawn task, the reason it is not achievable or None (the benchmark's is the actors',
+    ``actor_node.achievability``, which this package cannot import); a rejected draw is
+    re-initialised with a new start, then a new goal configuration. The returned task's
     meta["sampler"] holds the rejection counts. Raises SamplingError when no feasible task
     is found within the configured tries.
     """
@@ -240,16 +249,21 @@ def sample_task(scene: str, n_objects: int, object_set: str = "test", seed: int 
             for _ in range(cfg.start_tries):
                 stats.start_tried += 1
                 start = sampler.configuration(goal)
-                if start is not None:
-                    break
-            else:
-                continue
-            objs = [TaskObject(oid, spec, _pose(s), _pose(g), s.surface, g.surface)
-                    for oid, spec, s, g in zip(_ids(specs), specs, start, goal, strict=True)]
-            meta = {"object_set": object_set, "random_scene": random_scene,
-                    "sampler": stats.to_dict()}
-            return Task(scene, instance.params, objs, config.task().success.tau_m, seed,
-                        meta=meta)
+                if start is None:
+                    continue
+                objs = [TaskObject(oid, spec, _pose(s), _pose(g), s.surface, g.surface)
+                        for oid, spec, s, g in zip(_ids(specs), specs, start, goal,
+                                                   strict=True)]
+                task = Task(scene, instance.params, objs, config.task().success.tau_m, seed,
+                            meta={"object_set": object_set, "random_scene": random_scene})
+                why = accept(task) if accept is not None else None
+                if why is not None:  # re-initialised, as the paper does (Sec. V-A)
+                    stats.configurations["unachievable"] += 1
+                    names = {o.id: o.spec.name for o in objs}
+                    stats.unachievable[names.get(why.split(":")[0], "other")] += 1
+                    continue
+                task.meta["sampler"] = stats.to_dict()
+                return task
     finally:
         p.disconnect(client)
     raise SamplingError(f"scene {scene}: no feasible {n_objects}-object task within "

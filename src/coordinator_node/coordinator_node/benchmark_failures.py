@@ -1,0 +1,81 @@
+"""benchmark_failures OUT.episodes.jsonl [--method M] [--json FILE]: why episodes failed.
+
+For every failed episode of a benchmark log: the objects left away from their goals (true
+error), and for each of them what the actors answered when it was chosen (the most frequent
+refusals and failures, with counts), so a person can see which capability the failures
+point at (a goal that stays occupied, a push with no pusher pose, a drop in the carry).
+Ends with the reasons over all failed episodes, most frequent first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from collections import Counter
+from pathlib import Path
+
+from rearrange_common import config
+
+_NUMBERS = re.compile(r"-?\d+(\.\d+)?")
+
+
+def reason_kind(message: str) -> str:
+    """A message with its numbers and names of points blanked, so that like reasons count
+    together ("path blocked: the footprint meets a constraint # cm above ...")."""
+    text = message.split(";")[0]
+    text = re.sub(r"\[[^\]]*\]", "[...]", text)
+    text = re.sub(r"(column|object)_[\d_]+", r"\1_#", text)
+    return _NUMBERS.sub("#", text)[:110]
+
+
+def episode_failures(rec: dict, tau: float, top: int = 3) -> dict:
+    """The objects an episode left away (id -> true error in cm) and, per object, the
+    ``top`` most frequent actor answers to decisions about it that did not succeed."""
+    away = {k: round(100 * v, 1) for k, v in rec.get("errors", {}).items() if v > tau}
+    answers: dict[str, Counter] = {k: Counter() for k in away}
+    for act in rec.get("actions", []):
+        name = act.get("truth_object")
+        if name in answers and not act.get("success", False):
+            answers[name][f"{act.get('action')}: {reason_kind(act.get('message', ''))}"] += 1
+    return {"scene": rec["scene"], "method": rec["method"], "trial": rec["trial"],
+            "message": rec.get("message", ""), "away_cm": away,
+            "answers": {k: c.most_common(top) for k, c in answers.items()}}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("log", type=Path, help="a benchmark's OUT.episodes.jsonl")
+    ap.add_argument("--method", default=None, help="only this method's episodes")
+    ap.add_argument("--json", type=Path, default=None, help="also write the report here")
+    args = ap.parse_args(argv)
+    if not args.log.is_file():
+        ap.error(f"{args.log}: no such file (a benchmark writes OUT.episodes.jsonl)")
+    tau = config.task().success.tau_m
+    records = [json.loads(line) for line in args.log.read_text().splitlines() if line.strip()]
+    failed = [r for r in records if not r.get("success")
+              and (args.method is None or r["method"] == args.method)]
+    report, totals = [], Counter()
+    for rec in sorted(failed, key=lambda r: (r["scene"], r["method"], r["trial"])):
+        f = episode_failures(rec, tau)
+        report.append(f)
+        print(f"{f['scene']} {f['method']} trial {f['trial']}: {f['message']}")
+        if not f["away_cm"]:
+            print("    (no object away by ground truth)")
+        for name, cm in sorted(f["away_cm"].items(), key=lambda kv: -kv[1]):
+            said = "; ".join(f"{n}x {why}" for why, n in f["answers"][name]) or "never chosen"
+            print(f"    {name} {cm} cm: {said}")
+            totals.update({why: n for why, n in f["answers"][name]})
+    print(f"\n{len(failed)} failed episodes of {len(records)}; answers about the objects left "
+          "away, most frequent first:")
+    for why, n in totals.most_common(15):
+        print(f"  {n:4d}  {why}")
+    out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
+           "episodes_failed": report, "answers": totals.most_common()}
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""The benchmark's sampled tasks: drawn once per scene and trial, kept, and shared by methods.
+
+Trial i of a scene is ``sample_task(scene, N, "test", seed S + i)`` with the actors'
+achievability test (``actor_node.achievability.unpushable``): a draw in which a push-only
+object could not be pushed to its goal even alone among the constraints (a plate in a bin) is
+re-initialised, as the paper re-initialises a rearrangement that is not achievable
+(Sec. V-A). The test reads the true geometry, as the sampler does; it decides which tasks are
+posed, never how one is solved. Such a draw takes up to a minute in the bins, so each task is
+drawn once, in parallel, and kept in ``OUT.tasks/`` (a rerun reuses the files: delete the
+folder with the episodes log when the sampler or its config changes).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+from pathlib import Path
+
+from tqdm import tqdm
+
+Item = tuple[str, int, int, dict | None]  # (scene key, trial, seed, task dict or None)
+
+
+def sample_achievable_task(scene: str, n_objects: int, seed: int):
+    """The achievable task of a scene, N objects and seed (identical for every caller)."""
+    from actor_node.achievability import unpushable
+    from sim_bridge.sampler import sample_task
+
+    return sample_task(scene, n_objects, "test", seed=seed, accept=unpushable)
+
+
+def _sample(job: tuple[str, str, int, int, str]) -> tuple[str, int, int, dict | str]:
+    """Worker: draw one task and write it to its file; the task dict, or the error."""
+    from sim_bridge.sampler import SamplingError
+
+    key, scene, n, seed, path = job
+    try:
+        task = sample_achievable_task(scene, n, seed).to_dict()
+    except SamplingError as err:
+        return key, n, seed, f"sampling failed: {err}"
+    tmp = Path(path).with_suffix(".tmp")
+    tmp.write_text(json.dumps(task))
+    tmp.replace(path)  # atomic: a killed run leaves whole task files or none
+    return key, n, seed, task
+
+
+def task_file(folder: Path, key: str, trial: int, seed: int) -> Path:
+    return folder / f"{key}-{trial:03d}-seed{seed}.json"
+
+
+def fill_tasks(items: list[Item], scenes: dict[str, tuple[str, int]], folder: Path,
+               workers: int) -> tuple[list[Item], dict[tuple[str, int], str]]:
+    """``items`` with every missing task dict drawn (or read from ``folder``), and the
+    (scene key, trial) whose draw failed, with the reason (those items keep None)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict[tuple[str, int], dict | None] = {}
+    jobs = []
+    for key, trial, seed, task in items:
+        path = task_file(folder, key, trial, seed)
+        if task is None and path.is_file():
+            task = json.loads(path.read_text())
+        out[(key, trial)] = task
+        if task is None:
+            jobs.append((key, *scenes[key], seed, str(path)))
+    failed: dict[tuple[str, int], str] = {}
+    if jobs:
+        trial_of = {(k, s): t for k, t, s, _ in items}
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for key, _, seed, task in tqdm(pool.imap_unordered(_sample, jobs),
+                                           total=len(jobs), desc="tasks"):
+                if isinstance(task, str):
+                    failed[(key, trial_of[(key, seed)])] = task
+                else:
+                    out[(key, trial_of[(key, seed)])] = task
+    return [(k, t, s, out[(k, t)]) for k, t, s, _ in items], failed
+
+
+def redraws(items: list[Item], folder: Path) -> dict[str, dict]:
+    """Per scene: the draws re-initialised as unachievable, over the tasks of ``items``
+    kept in ``folder``, and the objects that made them so."""
+    out: dict[str, dict] = {}
+    for key, trial, seed, _ in items:
+        path = task_file(folder, key, trial, seed)
+        if not path.is_file():
+            continue
+        stats = json.loads(path.read_text()).get("meta", {}).get("sampler", {})
+        row = out.setdefault(key, {"tasks": 0, "redraws": 0, "objects": {}})
+        row["tasks"] += 1
+        row["redraws"] += stats.get("configuration_rejections", {}).get("unachievable", 0)
+        for name, n in stats.get("unachievable_objects", {}).items():
+            row["objects"][name] = row["objects"].get(name, 0) + n
+    return out
