@@ -61,6 +61,10 @@ free_space:
   typical_width_m: 0.10       # keeps what it is wider by on top (its least footprint width, as perceived)
   fallback_clearance_m: 0.06  # where no ring spot keeps clearance_m (a crowded table), the roomiest
                               # spots that keep at least this are offered instead
+  footprint_clearance_m: 0.03 # with the perceived outlines (the loops have them): the gap a spot keeps
+                              # between the mover's outline and every other object's and goal's ...
+  footprint_fallback_m: 0.01  # ... or, where none keeps it, the roomiest spots keeping at least this
+                              # (clearance_m and fallback_clearance_m: centroids, without outlines)
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

@@ -65,3 +65,55 @@ def test_a_crowd_leaves_the_roomiest_spots_and_none_too_close():
     packed = [np.array([x, y, 0.02]) for x in np.arange(0.25, 0.81, 0.05)
               for y in np.arange(-0.4, 0.41, 0.05)]
     assert roomiest_spots(me, packed, SETTINGS, X, Y, REACH) == []  # 5 cm apart: none
+
+
+def _rect(cx, cy, w, h):
+    return np.array([[cx - w / 2, cy - h / 2], [cx + w / 2, cy - h / 2],
+                     [cx + w / 2, cy + h / 2], [cx - w / 2, cy + h / 2]])
+
+
+FOOTPRINT = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
+                                        tries=3, typical_width_m=0.10,
+                                        fallback_clearance_m=0.06, footprint_clearance_m=0.03,
+                                        footprint_fallback_m=0.01)
+
+
+def test_footprint_spots_keep_the_outlines_apart():
+    from coordinator_node.free_space import footprint_gaps, footprint_spots
+
+    me = np.array([0.5, 0.0, 0.03])
+    box = _rect(0.5, 0.0, 0.21, 0.16)  # a flat cracker box
+    others = [_rect(0.5, 0.20, 0.10, 0.10), _rect(0.65, -0.05, 0.06, 0.06), box]  # box: its goal
+    spots = footprint_spots(me, box, others, FOOTPRINT, X, Y, REACH)
+    assert spots and all(s[2] == me[2] for s in spots)
+    gaps = footprint_gaps(box, me, np.array([s[:2] for s in spots]), others)
+    assert (gaps >= 0.03).all()
+    # centroid distances alone would not tell: the 10 cm ring overlaps its own goal's outline
+    assert all(np.linalg.norm(s[:2] - me[:2]) > 0.15 for s in spots)
+
+
+def test_a_spot_inside_a_large_outline_is_not_free():
+    from coordinator_node.free_space import footprint_gaps
+
+    can = _rect(0.0, 0.0, 0.03, 0.03)
+    tray_goal = _rect(0.3, 0.0, 0.30, 0.30)  # the spot at its middle is 12 cm from its edges
+    gaps = footprint_gaps(can, np.zeros(2), np.array([[0.3, 0.0], [0.6, 0.0]]), [tray_goal])
+    assert gaps[0] == 0.0 and np.isclose(gaps[1], 0.15 - 0.015, atol=0.005)
+    big = _rect(0.0, 0.0, 0.30, 0.30)  # and a small goal inside the mover's outline
+    gaps = footprint_gaps(big, np.zeros(2), np.array([[0.3, 0.0]]), [_rect(0.3, 0.0, 0.02, 0.02)])
+    assert gaps[0] == 0.0
+
+
+def test_a_crowded_table_falls_back_to_the_roomiest_footprint_spots():
+    from coordinator_node.free_space import footprint_gaps, footprint_spots
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.06, 0.06)
+    # 6 cm squares on a 16 cm grid everywhere: a 6 cm mover keeps at most 2.8 cm from them
+    # (its own goal where it stands)
+    crowd = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
+             for j in range(-3, 4)]
+    spots = footprint_spots(me, mine, crowd, FOOTPRINT, X, Y, REACH)
+    gaps = footprint_gaps(mine, me, np.array([s[:2] for s in spots]), crowd)
+    assert spots and (gaps >= 0.01).all() and (gaps < 0.03).all()
+    assert np.all(np.diff(gaps) <= 1e-9)  # the most room first

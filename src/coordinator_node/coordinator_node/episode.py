@@ -61,6 +61,7 @@ class SceneObject:
     match: np.ndarray  # (10,) Siamese embedding
     pixels: int = 0
     width: float = 0.0  # least horizontal width of the visible footprint (m); 0 = unknown
+    outline: np.ndarray | None = None  # (K, 2) convex outline seen from above; None = unknown
 
 
 @dataclass(frozen=True)

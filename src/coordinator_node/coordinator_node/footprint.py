@@ -23,3 +23,13 @@ def footprint_width(points) -> float:
         return 0.0
     _, (w, h), _ = cv2.minAreaRect(np.ascontiguousarray(top[:, :2]))
     return float(min(w, h))
+
+
+def footprint_outline(points) -> np.ndarray:
+    """The object's outline seen from above: the convex hull (cv2.convexHull) of its
+    points' x, y, (K, 2) in the base frame; empty if there are too few points. Smeared
+    depth-edge points can only make it larger, which keeps spots chosen from it clear."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    if len(pts) < 3:
+        return np.zeros((0, 2))
+    return cv2.convexHull(np.ascontiguousarray(pts[:, :2])).reshape(-1, 2).astype(float)

@@ -3,10 +3,11 @@
 The learned coordinators choose an object and send it to its goal. When goals form a cycle
 (each taken by the next object), no such move is possible; the episode loop then moves an
 occupant aside, as the paper's Model baseline does ("push the occupying object to an arbitrary
-free space"). Only the perceived centroids are used: the spot keeps a clearance from every
-other object and every goal (on a table too crowded for that, the most clearance there is),
-stays inside the workspace and within the pusher's reach, and keeps the object's height (the
-same support).
+free space"). The spot keeps a clearance from every other object and every goal, measured
+between the perceived outlines seen from above (between centroids where an observation has
+no points); on a table too crowded for that, the most clearance there is. It stays inside
+the workspace and within the pusher's reach, and keeps the object's height (the same
+support).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from matplotlib.path import Path
+from scipy.spatial import cKDTree
 
 from rearrange_common import config
 
@@ -68,6 +71,61 @@ def roomiest_spots(me: np.ndarray, others: Sequence[np.ndarray],
             if gap >= settings.fallback_clearance_m]
 
 
+def _boundary(outline: np.ndarray, step: float = 0.01) -> np.ndarray:
+    """Points along a closed outline at most ``step`` apart (its corners included)."""
+    nxt = np.roll(outline, -1, axis=0)
+    pieces = [a + np.linspace(0.0, 1.0, max(1, int(np.ceil(np.linalg.norm(b - a) / step))),
+                              endpoint=False)[:, None] * (b - a)
+              for a, b in zip(outline, nxt, strict=True)]
+    return np.concatenate(pieces) if pieces else outline
+
+
+def footprint_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
+                   others: Sequence[np.ndarray]) -> np.ndarray:
+    """For each spot (n, 2), the least distance from ``outline`` (K, 2, the mover's, about
+    ``centre``) moved to it to any of the ``others`` outlines; 0 where they overlap (the
+    boundaries within a centimetre, or one inside the other)."""
+    spots = np.asarray(spots, dtype=float).reshape(-1, 2)
+    others = [np.asarray(o, dtype=float) for o in others if len(o) >= 3]
+    if not others or len(outline) < 3:
+        return np.full(len(spots), np.inf)
+    local = np.asarray(outline, dtype=float) - np.asarray(centre, dtype=float)[:2]
+    mine = _boundary(local)
+    tree = cKDTree(np.concatenate([_boundary(o) for o in others]))
+    dist, _ = tree.query((spots[:, None, :] + mine[None]).reshape(-1, 2))
+    gaps = dist.reshape(len(spots), len(mine)).min(axis=1)
+    inside = np.zeros(len(spots), dtype=bool)
+    mine_path = Path(local)
+    for o in others:
+        inside |= Path(o).contains_points(spots + local[0])  # my corner in it
+        inside |= mine_path.contains_points(o[0] - spots)  # its corner in me
+    gaps[inside] = 0.0
+    return gaps
+
+
+def footprint_spots(me: np.ndarray, outline: np.ndarray, others: Sequence[np.ndarray],
+                    settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
+                    y_range: Sequence[float], reach: float) -> list[np.ndarray]:
+    """The ring spots around ``me`` where the mover's ``outline`` keeps
+    ``footprint_clearance_m`` from every one of the ``others`` outlines (the other objects
+    and all goals, as perceived), nearest ring first and the most room first within one;
+    where none does (a crowded table), those that keep ``footprint_fallback_m``, the most
+    room first. Footprints, not centroids: a flat cracker box and a tray set aside by their
+    centroids' distance still covered two goals, and small objects fit gaps that a
+    centroid clearance for the largest rules out."""
+    spots = _ring_spots(me, [], settings, x_range, y_range, reach)
+    if not spots:
+        return []
+    gaps = footprint_gaps(outline, me, np.array([s[:2] for _, _, s in spots]), others)
+    rows = [(r, g, s) for (r, _, s), g in zip(spots, gaps, strict=True)]
+    keep = [(r, -g, k) for k, (r, g, _) in enumerate(rows)
+            if g >= settings.footprint_clearance_m]
+    if not keep:
+        keep = [(0.0, -g, k) for k, (_, g, _) in enumerate(rows)
+                if g >= settings.footprint_fallback_m]
+    return [rows[k][2] for *_, k in sorted(keep)]
+
+
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
     """Centroid distance a spot keeps from the others: ``clearance_m`` for an object up to
     ``typical_width_m`` across, and what it is wider by on top (a flat cracker box set aside
@@ -86,8 +144,13 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     settings = config.coordinator().free_space
     me = scene.objects[index]
     reach = config.actors().push.max_distance_from_base
-    spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
-        roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+    outlines = [o.outline for k, o in enumerate(scene.objects) if k != index] + \
+        [g.outline for g in goal.objects]
+    if me.outline is not None and all(o is not None for o in outlines):
+        spots = footprint_spots(me.z, me.outline, outlines, settings, ws.x, ws.y, reach)
+    else:  # centroids only (an observation without points)
+        spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
+            roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen

@@ -22,13 +22,14 @@ from coordinator_node.episode import (
     StepDecision,
     run_episode,
 )
-from coordinator_node.footprint import footprint_width
+from coordinator_node.footprint import footprint_outline, footprint_width
 
 
 def scene_from_observation(obs) -> Scene:
     """perception_node.pipeline.Observation -> the loop's Scene."""
     objects = [SceneObject(o.id, o.shape_code, np.asarray(o.centroid, dtype=float),
-                           o.match_features, o.pixel_count, footprint_width(o.points))
+                           o.match_features, o.pixel_count, footprint_width(o.points),
+                           footprint_outline(o.points))
                for o in obs.objects]
     constraints = [(c.shape_code, np.asarray(c.centroid, dtype=float)) for c in obs.constraints]
     return Scene(objects, constraints)

@@ -868,6 +868,8 @@ class CoordinatorFreeSpace:
     tries: int = bounded(1, 20)
     typical_width_m: float = bounded(0.0, 0.5)
     fallback_clearance_m: float = bounded(0.0, 0.5)
+    footprint_clearance_m: float = bounded(0.0, 0.5, default=0.03)
+    footprint_fallback_m: float = bounded(0.0, 0.5, default=0.01)
 
 
 @dataclass(frozen=True)
