@@ -84,7 +84,7 @@ def test_footprint_spots_keep_the_outlines_apart():
     me = np.array([0.5, 0.0, 0.03])
     box = _rect(0.5, 0.0, 0.21, 0.16)  # a flat cracker box
     others = [_rect(0.5, 0.20, 0.10, 0.10), _rect(0.65, -0.05, 0.06, 0.06), box]  # box: its goal
-    spots = footprint_spots(me, box, others, FOOTPRINT, X, Y, REACH)
+    spots = footprint_spots(me, box, others[:1], others[1:], FOOTPRINT, X, Y, REACH)
     assert spots and all(s[2] == me[2] for s in spots)
     gaps = footprint_gaps(box, me, np.array([s[:2] for s in spots]), others)
     assert (gaps >= 0.03).all()
@@ -113,7 +113,23 @@ def test_a_crowded_table_falls_back_to_the_roomiest_footprint_spots():
     # (its own goal where it stands)
     crowd = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
              for j in range(-3, 4)]
-    spots = footprint_spots(me, mine, crowd, FOOTPRINT, X, Y, REACH)
+    spots = footprint_spots(me, mine, crowd, [], FOOTPRINT, X, Y, REACH)
     gaps = footprint_gaps(mine, me, np.array([s[:2] for s in spots]), crowd)
     assert spots and (gaps >= 0.01).all() and (gaps < 0.03).all()
     assert np.all(np.diff(gaps) <= 1e-9)  # the most room first
+
+
+def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
+    from coordinator_node.free_space import footprint_gaps, footprint_spots, outline_gaps
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.06, 0.06)
+    objects = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
+               for j in range(-3, 4) if (i + j) % 2 == 0 and (i, j) != (0, 0)]
+    goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
+             for j in range(-3, 3)]  # goals everywhere between them: none is clear of all
+    spots = footprint_spots(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
+    xy = np.array([s[:2] for s in spots])
+    assert spots and (footprint_gaps(mine, me, xy, objects) >= 0.01).all()
+    covered = (outline_gaps(mine, me, xy, goals) <= 0.0).sum(axis=1)
+    assert np.all(np.diff(covered) >= 0)  # the fewest goals covered first

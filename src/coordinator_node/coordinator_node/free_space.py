@@ -80,50 +80,69 @@ def _boundary(outline: np.ndarray, step: float = 0.01) -> np.ndarray:
     return np.concatenate(pieces) if pieces else outline
 
 
+def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
+                 others: Sequence[np.ndarray]) -> np.ndarray:
+    """(n spots, n others): the least distance from ``outline`` (K, 2, the mover's, about
+    ``centre``) moved to each spot to each of the ``others`` outlines; 0 where they overlap
+    (the boundaries within a centimetre, or one inside the other), inf for an other with
+    fewer than three points."""
+    spots = np.asarray(spots, dtype=float).reshape(-1, 2)
+    out = np.full((len(spots), len(others)), np.inf)
+    if len(outline) < 3:
+        return out
+    local = np.asarray(outline, dtype=float) - np.asarray(centre, dtype=float)[:2]
+    moved = (spots[:, None, :] + _boundary(local)[None]).reshape(-1, 2)
+    mine_path = Path(local)
+    for j, o in enumerate(others):
+        o = np.asarray(o, dtype=float)
+        if len(o) < 3:
+            continue
+        dist, _ = cKDTree(_boundary(o)).query(moved)
+        gaps = dist.reshape(len(spots), -1).min(axis=1)
+        inside = Path(o).contains_points(spots + local[0])  # my corner in it
+        inside |= mine_path.contains_points(o[0] - spots)  # its corner in me
+        gaps[inside] = 0.0
+        out[:, j] = gaps
+    return out
+
+
 def footprint_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
                    others: Sequence[np.ndarray]) -> np.ndarray:
-    """For each spot (n, 2), the least distance from ``outline`` (K, 2, the mover's, about
-    ``centre``) moved to it to any of the ``others`` outlines; 0 where they overlap (the
-    boundaries within a centimetre, or one inside the other)."""
-    spots = np.asarray(spots, dtype=float).reshape(-1, 2)
-    others = [np.asarray(o, dtype=float) for o in others if len(o) >= 3]
-    if not others or len(outline) < 3:
-        return np.full(len(spots), np.inf)
-    local = np.asarray(outline, dtype=float) - np.asarray(centre, dtype=float)[:2]
-    mine = _boundary(local)
-    tree = cKDTree(np.concatenate([_boundary(o) for o in others]))
-    dist, _ = tree.query((spots[:, None, :] + mine[None]).reshape(-1, 2))
-    gaps = dist.reshape(len(spots), len(mine)).min(axis=1)
-    inside = np.zeros(len(spots), dtype=bool)
-    mine_path = Path(local)
-    for o in others:
-        inside |= Path(o).contains_points(spots + local[0])  # my corner in it
-        inside |= mine_path.contains_points(o[0] - spots)  # its corner in me
-    gaps[inside] = 0.0
-    return gaps
+    """For each spot, the least of ``outline_gaps`` over the ``others`` (inf if none)."""
+    gaps = outline_gaps(outline, centre, spots, others)
+    return gaps.min(axis=1) if gaps.shape[1] else np.full(len(gaps), np.inf)
 
 
-def footprint_spots(me: np.ndarray, outline: np.ndarray, others: Sequence[np.ndarray],
-                    settings: config.CoordinatorFreeSpace, x_range: Sequence[float],
-                    y_range: Sequence[float], reach: float) -> list[np.ndarray]:
+def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
+                    goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
+                    x_range: Sequence[float], y_range: Sequence[float], reach: float
+                    ) -> list[np.ndarray]:
     """The ring spots around ``me`` where the mover's ``outline`` keeps
-    ``footprint_clearance_m`` from every one of the ``others`` outlines (the other objects
-    and all goals, as perceived), nearest ring first and the most room first within one;
-    where none does (a crowded table), those that keep ``footprint_fallback_m``, the most
-    room first. Footprints, not centroids: a flat cracker box and a tray set aside by their
+    ``footprint_clearance_m`` from every other object's and every goal's outline (as
+    perceived), nearest ring first and the most room first within one. Where none does (a
+    crowded table), the spots that keep ``footprint_fallback_m`` from the other objects,
+    covering the fewest goals first, then the most room from them: the actor refuses a spot
+    on another object, but a goal covered for a while only waits, where no spot at all
+    leaves every object refused (seven objects and seven goals on a table left none clear
+    of both). Footprints, not centroids: a flat cracker box and a tray set aside by their
     centroids' distance still covered two goals, and small objects fit gaps that a
     centroid clearance for the largest rules out."""
-    spots = _ring_spots(me, [], settings, x_range, y_range, reach)
-    if not spots:
+    ring = _ring_spots(me, [], settings, x_range, y_range, reach)
+    if not ring:
         return []
-    gaps = footprint_gaps(outline, me, np.array([s[:2] for _, _, s in spots]), others)
-    rows = [(r, g, s) for (r, _, s), g in zip(spots, gaps, strict=True)]
-    keep = [(r, -g, k) for k, (r, g, _) in enumerate(rows)
-            if g >= settings.footprint_clearance_m]
-    if not keep:
-        keep = [(0.0, -g, k) for k, (_, g, _) in enumerate(rows)
-                if g >= settings.footprint_fallback_m]
-    return [rows[k][2] for *_, k in sorted(keep)]
+    xy = np.array([s[:2] for _, _, s in ring])
+    gaps = outline_gaps(outline, me, xy, [*objects, *goals])
+    to_obj = gaps[:, :len(objects)].min(axis=1) if len(objects) else np.full(len(xy), np.inf)
+    to_goal = gaps[:, len(objects):].min(axis=1) if len(goals) else np.full(len(xy), np.inf)
+    covered = (gaps[:, len(objects):] <= 0.0).sum(axis=1)
+    clr, least = settings.footprint_clearance_m, settings.footprint_fallback_m
+    clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in range(len(ring))
+             if to_obj[k] >= clr and to_goal[k] >= clr]
+    if clear:
+        return [ring[k][2] for *_, k in sorted(clear)]
+    crowded = [(covered[k], -to_goal[k], -to_obj[k], k) for k in range(len(ring))
+               if to_obj[k] >= least]
+    return [ring[k][2] for *_, k in sorted(crowded)]
 
 
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
@@ -144,10 +163,10 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     settings = config.coordinator().free_space
     me = scene.objects[index]
     reach = config.actors().push.max_distance_from_base
-    outlines = [o.outline for k, o in enumerate(scene.objects) if k != index] + \
-        [g.outline for g in goal.objects]
-    if me.outline is not None and all(o is not None for o in outlines):
-        spots = footprint_spots(me.z, me.outline, outlines, settings, ws.x, ws.y, reach)
+    objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
+    goals = [g.outline for g in goal.objects]
+    if me.outline is not None and all(o is not None for o in objects + goals):
+        spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach)
     else:  # centroids only (an observation without points)
         spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
             roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
