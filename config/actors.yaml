@@ -37,6 +37,9 @@ points:                      # an object's points before grasping or pushing est
   stray_min_neighbours: 3    # ... silhouette pixel: one 7 cm off the demo's mustard bottle moved its centre 2.4 cm);
                              # a surface thinned to 3 mm has 15-30 neighbours within 1 cm, a corner 6 or more
   stray_max_fraction: 0.02   # more isolated points than this share: a sparse cloud, not noise, nothing dropped (demo: 1-4 of ~2,000)
+  detached_gap: 0.015        # points closer than this are one piece (DBSCAN); pieces with less than
+  detached_max_fraction: 0.05  # ... this share of the points are dropped, the largest kept (0: off): wall points
+                               # a mask bled onto (15 of 2,353, 6 cm behind a box) moved its centre 5.7 cm
 
 grasp:
   candidates: 96             # sampled per object before scoring

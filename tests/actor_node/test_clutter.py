@@ -59,6 +59,20 @@ def test_a_stray_point_does_not_stretch_the_footprint():
     assert np.allclose(est.xy, [0.5, 0.3], atol=0.003)
 
 
+def test_a_piece_of_wall_in_the_mask_does_not_move_the_footprint():
+    box = _dense_box((0.38, -0.31), (0.16, 0.06, 0.21))
+    wall = _dense_box((0.20, -0.42), (0.04, 0.01, 0.06))[:40]  # 6 cm behind it, 2 % of it
+    est = pc.estimate(np.concatenate([box, wall]))
+    assert np.allclose(est.xy, [0.38, -0.31], atol=0.003)
+    kept, detached = pc.split_detached(np.concatenate([box, wall]))
+    assert len(detached) == 40 and len(kept) == len(box)
+    # an object seen in two halves around an occluder keeps both
+    left = _dense_box((0.5, 0.25), (0.04, 0.06, 0.1))
+    right = _dense_box((0.5, 0.35), (0.04, 0.06, 0.1))
+    kept, detached = pc.split_detached(np.concatenate([left, right]))
+    assert len(detached) == 0
+
+
 def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
     arm, support, others = _scenes({"bottle": _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))})
     est = push.estimate(_dense_box((0.45, 0.10), (0.05, 0.05, 0.08)), support)

@@ -67,6 +67,11 @@ def scenes_for(constraint_points: np.ndarray,
         {f"object {k}": o for k, o in enumerate(object_points)}
     named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
     scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
+    # A piece detached from an object's points is what its mask bled onto (a wall): it
+    # counts as a constraint, not as that object (which would "occupy" goals by the wall).
+    split = {k: pc.split_detached(o) for k, o in named.items()}
+    named = {k: kept for k, (kept, _) in split.items()}
+    constraints = np.concatenate([constraints, *(d for _, d in split.values())])
     others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
                               for b in ConstraintScene.from_points(o, slab=False).boxes])
     return scene, ConstraintScene.from_points(constraints), others

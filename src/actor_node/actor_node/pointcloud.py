@@ -127,12 +127,42 @@ def drop_strays(points: np.ndarray, settings: config.ActorPoints | None = None) 
     return pts[np.asarray(keep, dtype=int)]
 
 
+def drop_detached(points: np.ndarray, settings: config.ActorPoints | None = None
+                  ) -> np.ndarray:
+    """``split_detached``'s first part: the object's points without detached pieces."""
+    return split_detached(points, settings)[0]
+
+
+def split_detached(points: np.ndarray, settings: config.ActorPoints | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """An object's points split from small detached pieces: clusters (Open3D DBSCAN, neighbours
+    within ``points.detached_gap``) holding less than ``points.detached_max_fraction``
+    of the points are split off; the largest stays. A mask that bled onto a wall brings
+    a piece of it along: 15 wall points 6 cm behind a cracker box on the pantry's high
+    level (of 2,353) moved its footprint centre 5.7 cm and every push of it met the back
+    wall. An object seen in two parts around an occluder keeps both, each well above the
+    fraction. Returns (the object's points, the detached ones)."""
+    cfg = settings or config.actors().points
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if cfg.detached_max_fraction <= 0.0 or len(pts) < 10:
+        return pts, pts[:0]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    labels = np.asarray(cloud.cluster_dbscan(eps=cfg.detached_gap, min_points=1))
+    sizes = np.bincount(labels[labels >= 0])
+    if len(sizes) <= 1:
+        return pts, pts[:0]
+    keep = (sizes >= cfg.detached_max_fraction * len(pts)) | (sizes == sizes.max())
+    mask = keep[np.maximum(labels, 0)] & (labels >= 0)
+    return pts[mask], pts[~mask]
+
+
 def estimate(points: np.ndarray, bottom: float | None = None,
              settings: config.ActorPoints | None = None) -> ObjectEstimate:
     """Summarise an object's points; ``bottom`` (the support height, when known) replaces
-    the lowest observed point, which the camera may not see. Stray points are dropped
-    first (``drop_strays`` with ``settings``, default the ``points`` section)."""
-    pts = drop_strays(clean(points), settings)
+    the lowest observed point, which the camera may not see. Stray points and small
+    detached pieces are dropped first (``drop_strays``, ``drop_detached`` with
+    ``settings``, default the ``points`` section)."""
+    pts = drop_detached(drop_strays(clean(points), settings), settings)
     if len(pts) < 5:
         raise ValueError(f"only {len(pts)} valid object points: cannot locate the object")
     centre_xy, axes, half = min_area_rect(pts[:, :2])

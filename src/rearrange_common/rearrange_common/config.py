@@ -476,6 +476,8 @@ class ActorPoints:
     stray_radius: float = bounded(0.0, 0.1, lo_open=True)
     stray_min_neighbours: int = bounded(1, 100)
     stray_max_fraction: float = bounded(0.0, 1.0)
+    detached_gap: float = bounded(0.001, 0.1, default=0.015)
+    detached_max_fraction: float = bounded(0.0, 1.0, default=0.0)
 
 
 @dataclass(frozen=True)
