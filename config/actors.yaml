@@ -40,6 +40,8 @@ points:                      # an object's points before grasping or pushing est
   detached_gap: 0.015        # points closer than this are one piece (DBSCAN); pieces with less than
   detached_max_fraction: 0.05  # ... this share of the points are dropped, the largest kept (0: off): wall points
                                # a mask bled onto (15 of 2,353, 6 cm behind a box) moved its centre 5.7 cm
+  detached_max_total: 0.10    # pieces holding more than this in all: a sparse cloud (a mesh's vertices:
+                               # a plate's rim apart from its base, 48 of 144), nothing split off
 
 grasp:
   candidates: 96             # sampled per object before scoring

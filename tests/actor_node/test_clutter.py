@@ -233,3 +233,13 @@ def test_a_round_objects_goal_beside_a_diagonal_neighbour_is_free():
     # moved 2 cm closer, the outline meets it too
     closer = goal[:2] + 0.02 / np.sqrt(2.0)
     assert pp.goal_problem(est, np.array([*closer, 0.0]), 0.0, others) is not None
+
+
+def test_a_sparse_cloud_keeps_its_pieces():
+    from sim_bridge import objects as ob
+
+    plate = next(s for s in ob.choose_objects("test", 12, np.random.default_rng(0))
+                 if s.name == "plate")
+    pts = ob.world_points(plate, (0, 0, 0, 1))  # mesh vertices: rim and base 1.5 cm apart
+    kept, detached = pc.split_detached(pts)
+    assert len(detached) == 0 and len(kept) == len(pts)

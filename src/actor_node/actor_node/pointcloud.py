@@ -141,7 +141,9 @@ def split_detached(points: np.ndarray, settings: config.ActorPoints | None = Non
     a piece of it along: 15 wall points 6 cm behind a cracker box on the pantry's high
     level (of 2,353) moved its footprint centre 5.7 cm and every push of it met the back
     wall. An object seen in two parts around an occluder keeps both, each well above the
-    fraction. Returns (the object's points, the detached ones)."""
+    fraction. Where the pieces together hold more than ``points.detached_max_total``, the
+    cloud is sparse (a mesh's vertices: a plate's rim apart from its base), not a mask that
+    bled, and nothing is split off. Returns (the object's points, the detached ones)."""
     cfg = settings or config.actors().points
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     if cfg.detached_max_fraction <= 0.0 or len(pts) < 10:
@@ -153,6 +155,8 @@ def split_detached(points: np.ndarray, settings: config.ActorPoints | None = Non
         return pts, pts[:0]
     keep = (sizes >= cfg.detached_max_fraction * len(pts)) | (sizes == sizes.max())
     mask = keep[np.maximum(labels, 0)] & (labels >= 0)
+    if (~mask).sum() > cfg.detached_max_total * len(pts):
+        return pts, pts[:0]  # a sparse cloud (a mesh's vertices), not a bled mask
     return pts[mask], pts[~mask]
 
 

@@ -478,6 +478,7 @@ class ActorPoints:
     stray_max_fraction: float = bounded(0.0, 1.0)
     detached_gap: float = bounded(0.001, 0.1, default=0.015)
     detached_max_fraction: float = bounded(0.0, 1.0, default=0.0)
+    detached_max_total: float = bounded(0.0, 1.0, default=0.1)
 
 
 @dataclass(frozen=True)
