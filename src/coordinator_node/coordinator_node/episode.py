@@ -11,20 +11,20 @@ another goal (goals do not overlap), so moving them can only cost. An object who
 the actor refused or failed is not offered again until another action succeeds (the policy
 is deterministic: it would repeat the same decision), nor one whose action the actor called
 done that left it unplaced and less than ``decision.min_progress_m`` closer (after such a
-push, its next push decision tries the pick-place first); objects are
-known across frames by their matched goal, since perception's ids are per frame. A push the
-actor refuses (its path is blocked by another object or a constraint, or no pusher pose
-fits) is followed at once by a pick-place of the same object, within the same planning step
-(the coordinator chose the object; the actor found the action that can move it), also where
-the push found the goal occupied by another object (a pick-place may set the object down
-turned, and fit). An object whose goal the actor finds occupied for the action it tried last
-is withheld until the object the actor named as the occupant has been moved (the policy
-would otherwise choose it again after any other success, for another refused step). An
-occupant the actor refuses for its own goal, for whatever reason, is moved aside to a free
-spot in the same step (``free_space``; the next spot if the actor refuses one), so that the
-goals it blocks free up. A refusal moves nothing, so the scene the policy saw still holds:
-the policy chooses again in the same step among the objects not yet refused in it (its
-next-best object), until the arm acts or every object has been refused.
+push, its next push decision tries the pick-place first); objects are known across frames by
+their matched goal, since perception's ids are per frame. A push the actor refuses (its path
+is blocked by another object or a constraint, or no pusher pose fits) is followed at once by
+a pick-place of the same object, within the same planning step (the coordinator chose the
+object; the actor found the action that can move it), also where the push found the goal
+occupied by another object (a pick-place may set the object down turned, and fit). An object
+whose goal the actor finds occupied for the action it tried last is withheld until the
+object the actor named as the occupant has been moved (the policy would otherwise choose it
+again after any other success, for another refused step). An occupant the actor refuses for
+its own goal, for whatever reason, is moved aside to a free spot in the same step
+(``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
+up. A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
+again in the same step among the objects not yet refused in it (its next-best object), until
+the arm acts or every object has been refused.
 Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
 actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
 planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
