@@ -60,7 +60,8 @@ def unpushable(task: Task, rng_seed: int = 0) -> str | None:
             continue
         if obj.start_surface != obj.goal_surface:
             return f"{obj.id}: push-only, and its goal is on another level"
-        constraints = constraints or constraint_scene(task)
+        if constraints is None:
+            constraints = constraint_scene(task)
         legs, why = planner.route(true_estimate(obj), np.asarray(obj.goal[:2]), constraints,
                                   None, constraints, np.random.default_rng(rng_seed))
         if legs is None:
