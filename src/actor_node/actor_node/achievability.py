@@ -27,8 +27,9 @@ from sim_bridge.tasks import Task, TaskObject
 
 
 @functools.cache
-def _push_planner():
-    from actor_node.pushing import Push  # Pinocchio model: built once per process
+def push_planner():
+    """The push actor's planner, for its checks only (its Pinocchio model: once a process)."""
+    from actor_node.pushing import Push
 
     return Push()
 
@@ -53,7 +54,7 @@ def constraint_scene(task: Task) -> ConstraintScene:
 def unpushable(task: Task, rng_seed: int = 0) -> str | None:
     """Why some push-only object of ``task`` cannot be pushed to its goal even with the
     other objects away ("<id>: <reason>"), or None when every one of them can."""
-    planner = _push_planner()
+    planner = push_planner()
     constraints = None
     for obj in task.objects:
         if not push_only(obj):

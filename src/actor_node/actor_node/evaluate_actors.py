@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import hashlib
 import json
 import sys
@@ -84,14 +83,6 @@ class CheckedRobot:
     @property
     def sim_seconds(self) -> float:
         return self.inner.sim_seconds
-
-
-def _true_estimate(spec, pose):
-    """The object's footprint estimate from its true geometry (for the push-trial filter)."""
-    from actor_node import pointcloud as pc
-    from sim_bridge import objects as ob
-
-    return pc.estimate(ob.world_points(spec, pose[3:]) + np.asarray(pose[:3]))
 
 
 def collect_tasks(scene: str, k: int, seed: int, push_filter) -> tuple[list, list, int]:
@@ -324,40 +315,27 @@ def print_table(summary: dict) -> None:
               "wall (medians)")
 
 
-@functools.cache
-def _path_checker():
-    from actor_node.pushing import Push
-
-    return Push()
-
-
 def _pushable(task) -> bool:
     """The expert's criterion on the scene's true geometry: same level, a direct path."""
-    from actor_node.collision import ConstraintScene
-    from sim_bridge import scenes as sc
+    from actor_node import achievability as ach
 
     o = task.objects[0]
     if o.start_surface != o.goal_surface:
         return False
-    layout = sc.scene_layout(task.scene, task.scene_params)
-    gt_scene = ConstraintScene.from_scene_boxes(layout.boxes)
-    return _path_checker().path_problem(_true_estimate(o.spec, o.start), np.asarray(o.goal[:2]),
-                               gt_scene) is None
+    return ach.push_planner().path_problem(ach.true_estimate(o), np.asarray(o.goal[:2]),
+                                           ach.constraint_scene(task)) is None
 
 
 def _pusher_fits(task) -> tuple[bool, str]:
     """On the true geometry: can the closed hand stand behind the object at the path's
     start, middle and end (some pusher mode, IK and no constraint contact)?"""
-    from actor_node.collision import ConstraintScene
+    from actor_node import achievability as ach
     from rearrange_common import config
-    from sim_bridge import scenes as sc
 
     o = task.objects[0]
-    gt_scene = ConstraintScene.from_scene_boxes(sc.scene_layout(task.scene,
-                                                                task.scene_params).boxes)
-    mode, why = _path_checker().choose_mode(_true_estimate(o.spec, o.start),
-                                            np.asarray(o.goal[:2]), gt_scene,
-                                            np.random.default_rng(0), config.sim().arm.park)
+    mode, why = ach.push_planner().choose_mode(ach.true_estimate(o), np.asarray(o.goal[:2]),
+                                               ach.constraint_scene(task),
+                                               np.random.default_rng(0), config.sim().arm.park)
     return mode is not None, why
 
 
