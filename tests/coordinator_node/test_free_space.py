@@ -79,33 +79,34 @@ FOOTPRINT = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, cle
 
 
 def test_footprint_spots_keep_the_outlines_apart():
-    from coordinator_node.free_space import footprint_gaps, footprint_spots
+    from coordinator_node.free_space import footprint_spots, outline_gaps
 
     me = np.array([0.5, 0.0, 0.03])
     box = _rect(0.5, 0.0, 0.21, 0.16)  # a flat cracker box
     others = [_rect(0.5, 0.20, 0.10, 0.10), _rect(0.65, -0.05, 0.06, 0.06), box]  # box: its goal
     spots = footprint_spots(me, box, others[:1], others[1:], FOOTPRINT, X, Y, REACH)
     assert spots and all(s[2] == me[2] for s in spots)
-    gaps = footprint_gaps(box, me, np.array([s[:2] for s in spots]), others)
+    gaps = outline_gaps(box, me, np.array([s[:2] for s in spots]), others).min(axis=1)
     assert (gaps >= 0.03).all()
     # centroid distances alone would not tell: the 10 cm ring overlaps its own goal's outline
     assert all(np.linalg.norm(s[:2] - me[:2]) > 0.15 for s in spots)
 
 
 def test_a_spot_inside_a_large_outline_is_not_free():
-    from coordinator_node.free_space import footprint_gaps
+    from coordinator_node.free_space import outline_gaps
 
     can = _rect(0.0, 0.0, 0.03, 0.03)
     tray_goal = _rect(0.3, 0.0, 0.30, 0.30)  # the spot at its middle is 12 cm from its edges
-    gaps = footprint_gaps(can, np.zeros(2), np.array([[0.3, 0.0], [0.6, 0.0]]), [tray_goal])
+    gaps = outline_gaps(can, np.zeros(2), np.array([[0.3, 0.0], [0.6, 0.0]]), [tray_goal])[:, 0]
     assert gaps[0] == 0.0 and np.isclose(gaps[1], 0.15 - 0.015, atol=0.005)
     big = _rect(0.0, 0.0, 0.30, 0.30)  # and a small goal inside the mover's outline
-    gaps = footprint_gaps(big, np.zeros(2), np.array([[0.3, 0.0]]), [_rect(0.3, 0.0, 0.02, 0.02)])
+    small_goal = _rect(0.3, 0.0, 0.02, 0.02)
+    gaps = outline_gaps(big, np.zeros(2), np.array([[0.3, 0.0]]), [small_goal])[:, 0]
     assert gaps[0] == 0.0
 
 
 def test_a_crowded_table_falls_back_to_the_roomiest_footprint_spots():
-    from coordinator_node.free_space import footprint_gaps, footprint_spots
+    from coordinator_node.free_space import footprint_spots, outline_gaps
 
     me = np.array([0.5, 0.0, 0.02])
     mine = _rect(0.5, 0.0, 0.06, 0.06)
@@ -114,13 +115,13 @@ def test_a_crowded_table_falls_back_to_the_roomiest_footprint_spots():
     crowd = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
              for j in range(-3, 4)]
     spots = footprint_spots(me, mine, crowd, [], FOOTPRINT, X, Y, REACH)
-    gaps = footprint_gaps(mine, me, np.array([s[:2] for s in spots]), crowd)
+    gaps = outline_gaps(mine, me, np.array([s[:2] for s in spots]), crowd).min(axis=1)
     assert spots and (gaps >= 0.01).all() and (gaps < 0.03).all()
     assert np.all(np.diff(gaps) <= 1e-9)  # the most room first
 
 
 def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
-    from coordinator_node.free_space import footprint_gaps, footprint_spots, outline_gaps
+    from coordinator_node.free_space import footprint_spots, outline_gaps
 
     me = np.array([0.5, 0.0, 0.02])
     mine = _rect(0.5, 0.0, 0.06, 0.06)
@@ -130,6 +131,6 @@ def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
              for j in range(-3, 3)]  # goals everywhere between them: none is clear of all
     spots = footprint_spots(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
     xy = np.array([s[:2] for s in spots])
-    assert spots and (footprint_gaps(mine, me, xy, objects) >= 0.01).all()
+    assert spots and (outline_gaps(mine, me, xy, objects).min(axis=1) >= 0.01).all()
     covered = (outline_gaps(mine, me, xy, goals) <= 0.0).sum(axis=1)
     assert np.all(np.diff(covered) >= 0)  # the fewest goals covered first

@@ -106,13 +106,6 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
     return out
 
 
-def footprint_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
-                   others: Sequence[np.ndarray]) -> np.ndarray:
-    """For each spot, the least of ``outline_gaps`` over the ``others`` (inf if none)."""
-    gaps = outline_gaps(outline, centre, spots, others)
-    return gaps.min(axis=1) if gaps.shape[1] else np.full(len(gaps), np.inf)
-
-
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
                     goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
                     x_range: Sequence[float], y_range: Sequence[float], reach: float
@@ -157,8 +150,6 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     settings (``roomiest_spots`` where there are none): at most ``free_space.tries`` of
     them, a spot a ring apart from the one before where there is one (a spot next to a
     taken one is likely taken too)."""
-    others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
-        [g.z for g in goal.objects]
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -168,6 +159,8 @@ def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
     if me.outline is not None and all(o is not None for o in objects + goals):
         spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach)
     else:  # centroids only (an observation without points)
+        others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
+            [g.z for g in goal.objects]
         spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
             roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     step = _ring_step(settings)
