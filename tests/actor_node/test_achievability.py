@@ -49,8 +49,8 @@ def test_the_sampler_redraws_rejected_tasks_and_counts_them():
 def test_benchmark_tasks_are_drawn_once_and_reused(tmp_path):
     scenes = {"bins": ("bins", 6)}
     items = [("bins", 0, BINS_UNPUSHABLE_SEED, None)]
-    filled, failed = benchmark_tasks.fill_tasks(items, scenes, tmp_path, workers=1)
-    assert not failed
+    filled = benchmark_tasks.fill_tasks(items, scenes, tmp_path, workers=1)
+    assert isinstance(filled[0][3], dict)  # drawn, not failed
     path = benchmark_tasks.task_file(tmp_path, "bins", 0, BINS_UNPUSHABLE_SEED)
     stored = json.loads(path.read_text())
     assert filled[0][3] == stored and stored["seed"] == BINS_UNPUSHABLE_SEED
@@ -60,5 +60,5 @@ def test_benchmark_tasks_are_drawn_once_and_reused(tmp_path):
     # a rerun reads the file instead of drawing again (no worker pool: a changed file shows)
     stored["meta"]["marker"] = 1
     path.write_text(json.dumps(stored))
-    again, _ = benchmark_tasks.fill_tasks(items, scenes, tmp_path, workers=1)
+    again = benchmark_tasks.fill_tasks(items, scenes, tmp_path, workers=1)
     assert again[0][3]["meta"]["marker"] == 1

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
-from coordinator_node.benchmark_tasks import fill_tasks, redraws, sample_achievable_task
+from coordinator_node.benchmark_tasks import fill_tasks, redraws
 from rearrange_common import config
 
 if TYPE_CHECKING:  # the workers import the heavy packages themselves, lazily
@@ -92,8 +92,11 @@ def _policy(method: str, task: Task, seed: int) -> Policy:
     return _worker["policies"][method]
 
 
-def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
+def _episode(job: tuple[str, str, int, int, dict | str]) -> dict:
+    """One episode of the task dict, or, where the task's draw failed, a failed episode
+    that carries the sampler's error."""
     from coordinator_node.sim_episode import run_sim_episode
+    from sim_bridge.sampler import SamplingError
     from sim_bridge.tasks import Task
 
     scene_key, method, trial, seed, task_dict = job
@@ -105,10 +108,9 @@ def _episode(job: tuple[str, str, int, int, dict | None]) -> dict:
     _worker["cell"].renew_world()
     t0 = time.perf_counter()
     try:
-        if task_dict is not None:
-            task = Task.from_dict(task_dict)
-        else:
-            task = sample_achievable_task(*SCENES[scene_key], seed)  # its draw failed
+        if isinstance(task_dict, str):
+            raise SamplingError(task_dict)
+        task = Task.from_dict(task_dict)
         policy = _policy(method, task, seed)
         rec = asdict(run_sim_episode(_worker["cell"], task, policy,
                                      config.task().success.tau_m, seed=seed))
@@ -310,7 +312,7 @@ def main(argv: list[str] | None = None) -> dict:
     t0 = time.monotonic()
     pending = [it for it in items if any((it[0], m, it[1], it[2]) not in have for m in methods)]
     if args.tasks is None and pending:  # drawn once, shared by every method's episode
-        pending, _ = fill_tasks(pending, SCENES, args.json.with_suffix(".tasks"), args.workers)
+        pending = fill_tasks(pending, SCENES, args.json.with_suffix(".tasks"), args.workers)
     jobs = [(s, m, i, seed, task) for s, i, seed, task in pending for m in methods
             if (s, m, i, seed) not in have]
     commit = git_commit()  # the code the workers load now (a commit made mid-run is not it)

@@ -29,19 +29,19 @@ def sample_achievable_task(scene: str, n_objects: int, seed: int):
     return sample_task(scene, n_objects, "test", seed=seed, accept=unpushable)
 
 
-def _sample(job: tuple[str, str, int, int, str]) -> tuple[str, int, int, dict | str]:
-    """Worker: draw one task and write it to its file; the task dict, or the error."""
+def _sample(job: tuple[str, int, str, int, int, str]) -> tuple[str, int, dict | str]:
+    """Worker: draw one task and write it to its file; the task dict, or why it failed."""
     from sim_bridge.sampler import SamplingError
 
-    key, scene, n, seed, path = job
+    key, trial, scene, n, seed, path = job
     try:
         task = sample_achievable_task(scene, n, seed).to_dict()
     except SamplingError as err:
-        return key, n, seed, f"sampling failed: {err}"
+        return key, trial, str(err)
     tmp = Path(path).with_suffix(".tmp")
     tmp.write_text(json.dumps(task))
     tmp.replace(path)  # atomic: a killed run leaves whole task files or none
-    return key, n, seed, task
+    return key, trial, task
 
 
 def task_file(folder: Path, key: str, trial: int, seed: int) -> Path:
@@ -49,11 +49,12 @@ def task_file(folder: Path, key: str, trial: int, seed: int) -> Path:
 
 
 def fill_tasks(items: list[Item], scenes: dict[str, tuple[str, int]], folder: Path,
-               workers: int) -> tuple[list[Item], dict[tuple[str, int], str]]:
-    """``items`` with every missing task dict drawn (or read from ``folder``), and the
-    (scene key, trial) whose draw failed, with the reason (those items keep None)."""
+               workers: int) -> list[tuple[str, int, int, dict | str]]:
+    """``items`` with every missing task dict drawn (or read from ``folder``); where a draw
+    failed (``SamplingError``), its message in the task's place, so that no episode draws
+    it again."""
     folder.mkdir(parents=True, exist_ok=True)
-    out: dict[tuple[str, int], dict | None] = {}
+    out: dict[tuple[str, int], dict | str | None] = {}
     jobs = []
     for key, trial, seed, task in items:
         path = task_file(folder, key, trial, seed)
@@ -61,18 +62,13 @@ def fill_tasks(items: list[Item], scenes: dict[str, tuple[str, int]], folder: Pa
             task = json.loads(path.read_text())
         out[(key, trial)] = task
         if task is None:
-            jobs.append((key, *scenes[key], seed, str(path)))
-    failed: dict[tuple[str, int], str] = {}
+            jobs.append((key, trial, *scenes[key], seed, str(path)))
     if jobs:
-        trial_of = {(k, s): t for k, t, s, _ in items}
         with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for key, _, seed, task in tqdm(pool.imap_unordered(_sample, jobs),
-                                           total=len(jobs), desc="tasks"):
-                if isinstance(task, str):
-                    failed[(key, trial_of[(key, seed)])] = task
-                else:
-                    out[(key, trial_of[(key, seed)])] = task
-    return [(k, t, s, out[(k, t)]) for k, t, s, _ in items], failed
+            for key, trial, task in tqdm(pool.imap_unordered(_sample, jobs), total=len(jobs),
+                                         desc="tasks"):
+                out[(key, trial)] = task
+    return [(k, t, s, out[(k, t)]) for k, t, s, _ in items]
 
 
 def redraws(items: list[Item], folder: Path) -> dict[str, dict]:
