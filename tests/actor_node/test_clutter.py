@@ -73,6 +73,18 @@ def test_a_piece_of_wall_in_the_mask_does_not_move_the_footprint():
     assert len(detached) == 0
 
 
+def test_mixed_depth_pixels_of_another_object_are_no_obstacle(push):
+    # Three silhouette pixels 3 cm up, 8 cm off a bottle (tabletop-7): neither an object
+    # nor a constraint column in the push's way.
+    bottle = _dense_box((0.58, 0.12), (0.06, 0.06, 0.20))
+    flying = np.array([[0.523, 0.174, 0.032], [0.526, 0.171, 0.030], [0.520, 0.176, 0.031]])
+    arm, support, others = _scenes({"bottle": np.concatenate([bottle, flying])})
+    est = push.estimate(_dense_box((0.45, 0.17), (0.05, 0.05, 0.04)), support)
+    assert push.path_problem(est, np.array([0.60, 0.20]), support, others) is None
+    assert np.isnan(support.heights(flying[:, :2])).all() or \
+        (support.heights(flying[:, :2]) < 0.005).all()
+
+
 def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
     arm, support, others = _scenes({"bottle": _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))})
     est = push.estimate(_dense_box((0.45, 0.10), (0.05, 0.05, 0.08)), support)

@@ -388,3 +388,100 @@ def test_after_a_push_done_short_of_its_goal_the_pick_place_comes_first():
     chosen = [(d.step, d.object_id, d.action) for d in result.decisions]
     assert chosen == [(0, "o0", PUSH), (1, "o1", PICK_PLACE), (2, "o0", PICK_PLACE)]
     assert result.success and result.planning_cost == 1 + 3 + 3
+
+
+def _square(centre, half=0.02):
+    c = np.asarray(centre, dtype=float)[:2]
+    return c + half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+
+
+class OutlineCell(RefusingCell):
+    """RefusingCell whose objects keep a 4 cm square outline where they are moved."""
+
+    def execute(self, decision, scene, goal):
+        result = super().execute(decision, scene, goal)
+        o = self.objects[decision.object_id]
+        self.objects[o.id] = SceneObject(o.id, o.code, o.z, o.match, 0, 0.04, _square(o.z))
+        return result
+
+
+def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_returns():
+    # o0 can only be pushed (no grasp fits it); o1 already stands on its goal, on o0's
+    # straight path, and no detour exists. The policy, which sees no paths, would offer o0
+    # over and over: the loop sets o1 aside off o0's corridor, pushes o0, brings o1 back.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
+                              0, 0.04, _square([0.45, 0.15])),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1],
+                              0, 0.04, _square([0.45, 0.0]))])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
+                         0, 0.04, _square([0.45, -0.15])), goal.objects[1]]
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
+            return ("refused: path blocked by another object: swept footprint hits o1; no "
+                    "two-leg detour around it either")
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "push"),
+                     (1, "o0", "push"), (2, "o1", "pick_place")]
+    aside = result.decisions[2].target[:2]
+    assert abs(aside[0] - 0.45) >= 0.06 or abs(aside[1]) >= 0.15  # off o0's corridor
+    assert result.steps == 3 and result.planning_cost == 1 + 1 + 3 and result.refused == 2
+
+
+def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
+    # As above, but o1 is not placed yet, and from where it stands it cannot reach its own
+    # goal either: it is treated as an occupant of o0's path and goes aside, off o0's
+    # corridor, in the same step; then o0 is pushed and o1 goes to its goal.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
+                              0, 0.04, _square([0.45, 0.15])),
+                  SceneObject("o1", np.zeros(12), np.array([0.65, 0.0, 0.02]), np.eye(10)[1],
+                              0, 0.04, _square([0.65, 0.0]))])
+    o1_start = np.array([0.45, 0.0, 0.02])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
+                         0, 0.04, _square([0.45, -0.15])),
+             SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1], 0, 0.04,
+                         _square(o1_start))]
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
+            return "refused: path blocked by another object: swept footprint hits o1"
+        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+            return "refused: no reachable collision-free grasp (test double)"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
+    aside = result.decisions[3].target[:2]
+    assert abs(aside[0] - 0.45) >= 0.06 or abs(aside[1]) >= 0.15  # off o0's corridor
+
+
+def test_the_objects_a_refusal_names_as_hit_are_read_from_it():
+    from rearrange_common import refusals
+
+    ids = ["object_0", "object_1", "object_2"]
+    msg = ("refused: no pusher pose fits: panda_hand hits object_2 at the path's start; "
+           "panda_link5 hits column_3_4 at the path's end; panda_hand hits object_2 at the "
+           "path's end; no two-leg detour around it either")
+    assert refusals.named_objects(msg, ids) == ["object_2"]
+    assert refusals.named_objects(
+        "refused: path blocked by another object: swept footprint hits object_1", ids) == \
+        ["object_1"]
+    assert refusals.named_objects("refused: goal occupied by another object: the footprint "
+                                  "at the goal hits object_1", ids) == []
+    assert refusals.named_objects("placed", ids) == []

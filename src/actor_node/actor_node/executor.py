@@ -65,7 +65,11 @@ def scenes_for(constraint_points: np.ndarray,
         return ConstraintScene.from_points(constraints), None, None
     named = dict(object_points) if isinstance(object_points, Mapping) else \
         {f"object {k}": o for k, o in enumerate(object_points)}
-    named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
+    # Strays are mixed-depth pixels at a silhouette, nothing solid: three of them 3 cm up
+    # between a bottle and a tray became a "constraint" column that refused every push of
+    # the tray (tabletop-7). They are dropped, not turned into obstacles.
+    named = {k: pc.drop_strays(np.asarray(o, dtype=float).reshape(-1, 3))
+             for k, o in named.items()}
     scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
     # A piece detached from an object's points is what its mask bled onto (a wall): it
     # counts as a constraint, not as that object (which would "occupy" goals by the wall).

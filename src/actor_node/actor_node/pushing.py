@@ -44,7 +44,7 @@ from actor_node.pick_place import ActionResult, footprint_grid, goal_aims, suppo
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config, rotations
-from rearrange_common.refusals import GOAL_OCCUPIED
+from rearrange_common.refusals import GOAL_OCCUPIED, PATH_BLOCKED_BY_OBJECT
 
 MODES = ((False, False), (True, False), (False, True), (True, True))
 """Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
@@ -139,7 +139,7 @@ class Push:
             hit = others.collide_prism("swept footprint", swept, z0 + self.step_tol,
                                        est.top + 0.01)
             if hit:
-                return f"path blocked by another object: {hit}"
+                return f"{PATH_BLOCKED_BY_OBJECT}: {hit}"
         return None
 
     def goal_footprint_hit(self, est: pc.ObjectEstimate, target: np.ndarray,

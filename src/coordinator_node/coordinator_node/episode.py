@@ -41,6 +41,7 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from coordinator_node.footprint import swept_outline
 from coordinator_node.free_space import aside_spots
 from rearrange_common import config, refusals
 
@@ -227,13 +228,47 @@ def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | N
     return int(corr[k]) if k is not None and corr[k] >= 0 else None
 
 
+def _corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
+               waiting: dict[int, int]) -> list[np.ndarray]:
+    """The straight corridors from each object waiting for object ``index`` to its goal:
+    where ``index`` must not be set aside."""
+    out = []
+    for k, o in enumerate(scene.objects):
+        if corr[k] >= 0 and waiting.get(int(corr[k])) == int(corr[index]) \
+                and o.outline is not None:
+            out.append(swept_outline(o.outline, goal.objects[corr[k]].z - o.z))
+    return out
+
+
+def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
+               corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray]
+               ) -> tuple[ActResult | None, float]:
+    """Move object ``index`` to the first free spot the actor accepts (a refusal moves
+    nothing, so the next is tried in the same step): (the last answer, or None where there
+    was no spot, and the cost)."""
+    result, cost = None, 0.0
+    target = goal.objects[corr[index]]
+    for spot in aside_spots(scene, goal, index, keep_clear):
+        result, spent = _act(cell, replace(chosen, object_id=scene.objects[index].id,
+                                           target=spot), scene, target, log, costs)
+        cost += spent
+        if result.success or not refusals.is_refusal(result.message):
+            break
+    return result, cost
+
+
 def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
           index: int, push: bool, p_o: float, p_a: float, step: int,
           log: tuple[list, list, Callable | None], costs, waiting: dict[int, int],
-          short_pushes: set[int]) -> tuple[ActResult, float]:
+          short_pushes: set[int], movable: np.ndarray, yielding: dict[int, int]
+          ) -> tuple[ActResult, float, int]:
     """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
-    ``policy.target_for`` sends it), and aside to a free spot in the same step where it
-    stands on a goal another object waits for and cannot reach its own."""
+    ``policy.target_for`` sends it), and, in the same step, aside to a free spot where it
+    stands on a goal another object waits for and cannot reach its own, or, where it can
+    reach its goal by no action because a placed object stands in its push's way, that
+    object aside, off its corridor (``yielding`` records it: its goal -> the goal of the
+    object it made way for). Returns (the last answer, the cost, the index of the object
+    that answer is about)."""
     obj = scene.objects[index]
     target = goal.objects[corr[index]]
     aim = np.asarray(target.z, dtype=float)
@@ -243,23 +278,41 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         if spot is not None:
             aim = np.asarray(spot, dtype=float)
     chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
+    first = len(log[1])
     result, cost = _act(cell, chosen, scene, target, log, costs,
                         int(corr[index]) in short_pushes)
-    if not result.success and refusals.is_refusal(result.message) \
-            and int(corr[index]) in waiting.values():
+    if result.success or not refusals.is_refusal(result.message):
+        return result, cost, index
+    if int(corr[index]) in waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
         # taken (a cycle that moves to the goals never undo), or out of the actor's
         # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
-        # Either way the goals it blocks free up only if it moves aside, in this step.
-        # The spots are chosen from centroids; the actor, which checks footprints, may
-        # refuse one as taken: the next is tried, in the same step (a refusal moves nothing).
-        for spot in aside_spots(scene, goal, index):
-            result, spent = _act(cell, replace(chosen, target=spot), scene, target, log,
-                                 costs)
-            cost += spent
-            if result.success or not refusals.is_refusal(result.message):
-                break
-    return result, cost
+        # Either way the goals it blocks free up only if it moves aside, in this step,
+        # off the corridors of the pushes that wait for it.
+        moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
+                                  _corridors(scene, goal, corr, index, waiting))
+        return (moved or result), cost + spent, index
+    ids = [o.id for o in scene.objects]
+    named = [n for r in log[1][first:] for n in refusals.named_objects(r.message, ids)]
+    blocker = next((ids.index(n) for n in named if n != obj.id and corr[ids.index(n)] >= 0),
+                   None)
+    if blocker is None or not np.allclose(aim, target.z):
+        return result, cost, index
+    mine, theirs = int(corr[index]), int(corr[blocker])
+    if movable[blocker]:  # it has a goal to go to first: this object waits for it
+        waiting[mine] = theirs
+        return result, cost, index
+    # Placed, in the way of every action on this object (no grasp fits, no detour): a
+    # deadlock the policy, which sees no paths, cannot break. Set it aside off this
+    # object's corridor; it waits for this object, then goes back to its goal.
+    corridor = [swept_outline(obj.outline, target.z - obj.z)] if obj.outline is not None \
+        else []
+    moved, spent = _set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
+                              blocker, log, costs, corridor)
+    if moved is None or not moved.success and refusals.is_refusal(moved.message):
+        return result, cost + spent, index
+    yielding[theirs] = mine
+    return moved, cost + spent, blocker
 
 
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
@@ -285,6 +338,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     short_pushes: set[int] = set()  # goal indices a push "done" left unplaced, no closer
     min_progress = config.coordinator().decision.min_progress_m
     waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
+    yielding: dict[int, int] = {}  # goal index of an object set aside -> whose push it cleared
 
     steps = 0  # planning steps: each ends when the arm acts or every object was refused
 
@@ -328,22 +382,23 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         steps += 1
         tried = np.zeros(len(scene.objects), dtype=bool)  # refused in this step
         while True:
-            offered = _offer(movable & ~tried, corr, waiting, failed_goals)
+            offered = _offer(movable & ~tried, corr, {**waiting, **yielding}, failed_goals)
             if offered is None:  # every object refused in this step: the step is spent
                 break
             t0 = time.perf_counter()
             index, push, p_o, p_a = policy.choose(scene, goal, corr, offered)
             times.append(time.perf_counter() - t0)
-            result, spent = _step(cell, policy, scene, goal, corr, index, push, p_o, p_a,
-                                  steps - 1, (decisions, outcomes, on_decision), costs,
-                                  waiting, short_pushes)
+            result, spent, about = _step(cell, policy, scene, goal, corr, index, push, p_o,
+                                         p_a, steps - 1, (decisions, outcomes, on_decision),
+                                         costs, waiting, short_pushes, movable, yielding)
             cost += spent
             if not result.success and result.message.startswith("fatal:"):
                 return finish(False, result.message, scene, corr)
-            me = int(corr[index])
+            me = int(corr[about])
             if result.success:
                 failed_goals.clear()
                 waiting = {g: o for g, o in waiting.items() if o != me}
+                yielding = {g: o for g, o in yielding.items() if o != me}
             else:
                 failed_goals.add(me)
             occupant = _occupant_goal(result, scene, corr)
@@ -351,7 +406,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):
                 if np.allclose(decisions[-1].target, goal.objects[me].z):  # not aside
-                    acted = (me, float(errors[index]))
+                    acted = (me, float(errors[about]))
                 break  # the arm acted: the scene changed, observe it again
             tried[index] = True  # nothing moved: the policy's next choice, same step
             if should_stop is not None and should_stop():

@@ -33,3 +33,14 @@ def footprint_outline(points) -> np.ndarray:
     if len(pts) < 3:
         return np.zeros((0, 2))
     return cv2.convexHull(np.ascontiguousarray(pts[:, :2])).reshape(-1, 2).astype(float)
+
+
+def swept_outline(outline: np.ndarray, shift) -> np.ndarray:
+    """The convex outline (K, 2) that ``outline`` covers moved straight by ``shift`` (x, y):
+    the corridor a push of it along that line sweeps, which an object set aside must not
+    block; empty where the outline is."""
+    pts = np.asarray(outline, dtype=np.float32).reshape(-1, 2)
+    if len(pts) < 3:
+        return np.zeros((0, 2))
+    both = np.concatenate([pts, pts + np.asarray(shift, dtype=np.float32)[:2]])
+    return cv2.convexHull(np.ascontiguousarray(both)).reshape(-1, 2).astype(float)

@@ -145,17 +145,20 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
     return settings.clearance_m + max(0.0, float(width) - settings.typical_width_m)
 
 
-def aside_spots(scene, goal, index: int) -> list[np.ndarray]:
-    """``free_spots`` for object ``index`` of a perceived scene, with the cell's
-    settings (``roomiest_spots`` where there are none): at most ``free_space.tries`` of
-    them, a spot a ring apart from the one before where there is one (a spot next to a
-    taken one is likely taken too)."""
+def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = ()
+                ) -> list[np.ndarray]:
+    """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
+    settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
+    no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
+    before where there is one (a spot next to a taken one is likely taken too).
+    ``keep_clear``: more outlines to keep clear as goals are kept clear (the corridors of the
+    pushes that wait for this object to move)."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
     reach = config.actors().push.max_distance_from_base
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
-    goals = [g.outline for g in goal.objects]
+    goals = [g.outline for g in goal.objects] + [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
         spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach)
     else:  # centroids only (an observation without points)

@@ -10,6 +10,10 @@ GOAL_OCCUPIED = "goal occupied by another object"
 """The goal footprint meets another object: no action on this object can succeed until that
 object moves, so the coordinator does not try the other action on it."""
 
+PATH_BLOCKED_BY_OBJECT = "path blocked by another object"
+"""A push's swept footprint meets another object (straight and around): that object has to
+move before this push can."""
+
 
 def is_refusal(message: str) -> bool:
     return message.startswith(REFUSED)
@@ -26,3 +30,14 @@ def occupant(message: str) -> str | None:
         return None
     found = re.search(r"hits (\S+)", message)
     return found.group(1).rstrip(";,.") if found else None
+
+
+def named_objects(message: str, ids) -> list[str]:
+    """The ids among ``ids`` that a refusal names as hit ("swept footprint hits object_1",
+    "panda_hand hits object_2 at the path's start"), in order, each once; none for a
+    goal-occupied refusal (``occupant`` reads that one) or an answer that is not a refusal."""
+    if not is_refusal(message) or goal_occupied(message):
+        return []
+    known = set(ids)
+    found = [m.rstrip(";,.") for m in re.findall(r"hits (\S+)", message)]
+    return list(dict.fromkeys(m for m in found if m in known))
