@@ -85,6 +85,14 @@ def test_mixed_depth_pixels_of_another_object_are_no_obstacle(push):
         (support.heights(flying[:, :2]) < 0.005).all()
 
 
+def test_the_arm_scene_names_the_object_under_a_column():
+    # the arm's refusals name the object in its way, not an anonymous column
+    arm, _, _ = _scenes({"object_4": _dense_box((0.45, 0.0), (0.06, 0.06, 0.10))})
+    raised = [b.name for b in arm.boxes if b.pose[2, 3] + b.half[2] > 0.005]
+    assert raised and all(n.startswith("object_4 column_") for n in raised)
+    assert len(set(raised)) == len(raised)  # still unique: without() drops by name
+
+
 def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
     arm, support, others = _scenes({"bottle": _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))})
     est = push.estimate(_dense_box((0.45, 0.10), (0.05, 0.05, 0.08)), support)

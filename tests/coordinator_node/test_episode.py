@@ -485,3 +485,40 @@ def test_the_objects_a_refusal_names_as_hit_are_read_from_it():
     assert refusals.named_objects("refused: goal occupied by another object: the footprint "
                                   "at the goal hits object_1", ids) == []
     assert refusals.named_objects("placed", ids) == []
+
+
+class AlwaysPush(FirstMovable):
+    def choose(self, scene, goal, corr, movable):
+        i = int(np.flatnonzero(movable)[0])
+        return i, True, 1.0, 0.9
+
+
+def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
+    # o1 stands on o0's goal and can only be pushed; placed o2 blocks every push of it, to
+    # its goal and to every spot aside: o2 goes aside (step 0), o1 home, o0 home, o2 back.
+    def obj(name, k, xy):
+        return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, 0.04,
+                           _square(xy))
+
+    goal = Scene([obj("o0", 0, (0.45, 0.10)), obj("o1", 1, (0.60, -0.20)),
+                  obj("o2", 2, (0.45, -0.05))])
+    start = [obj("o0", 0, (0.30, 0.25)), obj("o1", 1, (0.45, 0.10)), goal.objects[2]]
+
+    def refuse(d, done):
+        o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if d.object_id == "o1" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o1" and np.linalg.norm(o2[:2] - goal.objects[2].z[:2]) < 0.02:
+            return "refused: path blocked by another object: swept footprint hits o2"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, AlwaysPush())
+    assert result.success, result.message
+    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
+                                                   strict=True) if r.success]
+    assert acted == [(0, "o2"), (1, "o1"), (2, "o0"), (3, "o2")]
+    aside = next(d for d in result.decisions if d.object_id == "o2").target
+    assert np.linalg.norm(aside[:2] - goal.objects[2].z[:2]) > 0.05

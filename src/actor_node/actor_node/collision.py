@@ -24,7 +24,7 @@ import functools
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import fcl
 import numpy as np
@@ -104,6 +104,11 @@ class _Named:
         obj = fcl.CollisionObject(geom, _tf(pose) if pose is not None else fcl.Transform())
         self._keep.append(geom)
         return obj
+
+    @property
+    def geometries(self) -> list:
+        """The geometries in the order they were made."""
+        return self._keep
 
 
 def yaw_box(name: str, centre: Sequence[float], half: Sequence[float], yaw: float = 0.0) -> Box:
@@ -517,6 +522,14 @@ class ConstraintScene:
                                 self.table_height)
         scene._grid, scene._points_scene = self._grid, self._points_scene
         return scene
+
+    def rename(self, names: dict[str, str]) -> None:
+        """Give the solids in ``names`` their new name, in place (the FCL objects stay: a
+        scene of a thousand columns takes 0.1 s to build)."""
+        for k, (box, geom) in enumerate(zip(self.boxes, self.named.geometries, strict=True)):
+            if box.name in names:
+                self.boxes[k] = replace(box, name=names[box.name])
+                self.named.names[id(geom)] = names[box.name]
 
     def collide_prism(self, name: str, polygon: np.ndarray, z0: float, z1: float
                       ) -> str | None:

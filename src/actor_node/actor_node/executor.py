@@ -70,7 +70,8 @@ def scenes_for(constraint_points: np.ndarray,
     # the tray (tabletop-7). They are dropped, not turned into obstacles.
     named = {k: pc.drop_strays(np.asarray(o, dtype=float).reshape(-1, 3))
              for k, o in named.items()}
-    scene = ConstraintScene.from_points(np.concatenate([constraints, *named.values()]))
+    scene = _owned_columns(ConstraintScene.from_points(
+        np.concatenate([constraints, *named.values()])), named)
     # A piece detached from an object's points is what its mask bled onto (a wall): it
     # counts as a constraint, not as that object (which would "occupy" goals by the wall).
     split = {k: pc.split_detached(o) for k, o in named.items()}
@@ -79,6 +80,37 @@ def scenes_for(constraint_points: np.ndarray,
     others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
                               for b in ConstraintScene.from_points(o, slab=False).boxes])
     return scene, ConstraintScene.from_points(constraints), others
+
+
+def _owned_columns(scene: ConstraintScene, named: Mapping[str, np.ndarray],
+                   band: float = 0.01) -> ConstraintScene:
+    """``scene`` with each column whose top an object's points make (points inside its
+    footprint within ``band`` of its top) named "<object> <column>": the arm's refusals
+    then say which object is in the way ("panda_hand hits object_2 column_42_155"), and the
+    coordinator can move it; columns stay unique, as ``without`` drops them by name."""
+    columns = [b for b in scene.boxes if b.name.startswith("column")]
+    if not columns or not named:
+        return scene
+    centre = np.array([b.pose[:3, 3] for b in columns])
+    half = np.array([b.half for b in columns])
+    top = centre[:, 2] + half[:, 2]
+    counts = np.zeros((len(named), len(columns)), dtype=int)
+    for k, pts in enumerate(named.values()):
+        if not len(pts):
+            continue
+        lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+        near = np.flatnonzero(np.all(centre[:, :2] + half[:, :2] >= lo, axis=1)
+                              & np.all(centre[:, :2] - half[:, :2] <= hi, axis=1))
+        c, h = centre[near], half[near]
+        inside = (np.abs(pts[None, :, 0] - c[:, None, 0]) <= h[:, None, 0]) \
+            & (np.abs(pts[None, :, 1] - c[:, None, 1]) <= h[:, None, 1]) \
+            & (pts[None, :, 2] >= top[near, None] - band)
+        counts[k, near] = inside.sum(axis=1)
+    owners = list(named)
+    best = counts.argmax(axis=0)
+    scene.rename({b.name: f"{owners[best[c]]} {b.name}" for c, b in enumerate(columns)
+                  if counts[best[c], c] > 0})
+    return scene
 
 
 def aim_at_goal(decision: Decision, settings: config.ActorPoints | None = None

@@ -22,7 +22,11 @@ object the actor named as the occupant has been moved (the policy would otherwis
 again after any other success, for another refused step). An occupant the actor refuses for
 its own goal, for whatever reason, is moved aside to a free spot in the same step
 (``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
-up. A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
+up. Where every action on an object is refused and a refusal names another object in its
+way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
+placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
+first object's corridor in the same step and waits for it, then returns to its goal.
+A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
 again in the same step among the objects not yet refused in it (its next-best object), until
 the arm acts or every object has been refused.
 Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
@@ -291,7 +295,10 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # off the corridors of the pushes that wait for it.
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
                                   _corridors(scene, goal, corr, index, waiting))
-        return (moved or result), cost + spent, index
+        cost += spent
+        if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
+            return moved, cost, index
+        result = moved or result  # every spot refused too: is an object in the way?
     ids = [o.id for o in scene.objects]
     named = [n for r in log[1][first:] for n in refusals.named_objects(r.message, ids)]
     blocker = next((ids.index(n) for n in named if n != obj.id and corr[ids.index(n)] >= 0),
