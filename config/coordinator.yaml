@@ -65,6 +65,9 @@ free_space:
                               # between the mover's outline and every other object's and goal's ...
   footprint_fallback_m: 0.01  # ... or, where none keeps it, the roomiest spots keeping at least this
                               # (clearance_m and fallback_clearance_m: centroids, without outlines)
+  pusher_room_m: 0.15         # an object set aside for a push keeps clear its corridor and this much
+                              # behind its start: the pusher's hand and forearm come down there (a bottle
+                              # set aside beside a plate's corridor still met the forearm, tabletop-7)
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

@@ -522,3 +522,30 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
     assert acted == [(0, "o2"), (1, "o1"), (2, "o0"), (3, "o2")]
     aside = next(d for d in result.decisions if d.object_id == "o2").target
     assert np.linalg.norm(aside[:2] - goal.objects[2].z[:2]) > 0.05
+
+
+def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
+    # o1, set aside for o0's push, still blocks it (the pusher's arm meets it there): it is
+    # moved aside once more, not waited for (it waits for o0 itself: that would deadlock).
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
+                              0, 0.04, _square([0.45, 0.15])),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1],
+                              0, 0.04, _square([0.45, 0.0]))])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
+                         0, 0.04, _square([0.45, -0.15])), goal.objects[1]]
+
+    def refuse(d, done):
+        o1_moves = sum(e.object_id == "o1" for e in cell.executed)
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o0" and o1_moves < 2:
+            return ("refused: no pusher pose fits: panda_link5 hits o1 column_3_4 at the path's "
+                    "start; no two-leg detour around it either")
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
+                                                   strict=True) if r.success]
+    assert acted == [(0, "o1"), (1, "o1"), (2, "o0"), (3, "o1")]

@@ -232,15 +232,26 @@ def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | N
     return int(corr[k]) if k is not None and corr[k] >= 0 else None
 
 
+def _corridor(obj: SceneObject, target: np.ndarray) -> list[np.ndarray]:
+    """Where an object set aside for ``obj``'s push to ``target`` must not stand: the
+    outline swept from ``free_space.pusher_room_m`` behind its start (where the pusher comes
+    down) to the target; none where the outline is unknown."""
+    if obj.outline is None or len(obj.outline) < 3:
+        return []
+    along = np.asarray(target, dtype=float)[:2] - obj.z[:2]
+    length = float(np.linalg.norm(along))
+    back = config.coordinator().free_space.pusher_room_m * along / max(length, 1e-9)
+    return [swept_outline(obj.outline - back, along + back)]
+
+
 def _corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
                waiting: dict[int, int]) -> list[np.ndarray]:
-    """The straight corridors from each object waiting for object ``index`` to its goal:
-    where ``index`` must not be set aside."""
+    """The corridors (``_corridor``) of the objects waiting for object ``index``: where
+    ``index`` must not be set aside."""
     out = []
     for k, o in enumerate(scene.objects):
-        if corr[k] >= 0 and waiting.get(int(corr[k])) == int(corr[index]) \
-                and o.outline is not None:
-            out.append(swept_outline(o.outline, goal.objects[corr[k]].z - o.z))
+        if corr[k] >= 0 and waiting.get(int(corr[k])) == int(corr[index]):
+            out += _corridor(o, goal.objects[corr[k]].z)
     return out
 
 
@@ -306,16 +317,15 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     if blocker is None or not np.allclose(aim, target.z):
         return result, cost, index
     mine, theirs = int(corr[index]), int(corr[blocker])
-    if movable[blocker]:  # it has a goal to go to first: this object waits for it
-        waiting[mine] = theirs
+    if movable[blocker] and yielding.get(theirs) != mine:
+        waiting[mine] = theirs  # it has a goal to go to first: this object waits for it
         return result, cost, index
-    # Placed, in the way of every action on this object (no grasp fits, no detour): a
-    # deadlock the policy, which sees no paths, cannot break. Set it aside off this
-    # object's corridor; it waits for this object, then goes back to its goal.
-    corridor = [swept_outline(obj.outline, target.z - obj.z)] if obj.outline is not None \
-        else []
+    # Placed (or already set aside for this object, and still in the way), in the way of
+    # every action on this object (no grasp fits, no detour): a deadlock the policy, which
+    # sees no paths, cannot break. Set it aside off this object's corridor; it waits for
+    # this object, then goes back to its goal.
     moved, spent = _set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
-                              blocker, log, costs, corridor)
+                              blocker, log, costs, _corridor(obj, target.z))
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     yielding[theirs] = mine

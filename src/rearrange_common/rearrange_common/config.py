@@ -873,6 +873,7 @@ class CoordinatorFreeSpace:
     fallback_clearance_m: float = bounded(0.0, 0.5)
     footprint_clearance_m: float = bounded(0.0, 0.5, default=0.03)
     footprint_fallback_m: float = bounded(0.0, 0.5, default=0.01)
+    pusher_room_m: float = bounded(0.0, 0.5, default=0.15)
 
 
 @dataclass(frozen=True)
