@@ -81,8 +81,7 @@ def test_mixed_depth_pixels_of_another_object_are_no_obstacle(push):
     arm, support, others = _scenes({"bottle": np.concatenate([bottle, flying])})
     est = push.estimate(_dense_box((0.45, 0.17), (0.05, 0.05, 0.04)), support)
     assert push.path_problem(est, np.array([0.60, 0.20]), support, others) is None
-    assert np.isnan(support.heights(flying[:, :2])).all() or \
-        (support.heights(flying[:, :2]) < 0.005).all()
+    assert (np.nan_to_num(support.heights(flying[:, :2]), nan=0.0) < 0.005).all()  # table
 
 
 def test_the_arm_scene_names_the_object_under_a_column():
