@@ -4,7 +4,9 @@
 # spinning friction come from sim.yaml (friction.object_lateral, friction.spinning).
 
 physics:
-  rolling_friction: 0.0
+  rolling_friction: 0.002      # rolling resistance: a soup can knocked over at 0.3 m/s rolls 0.3 m and
+                               # stops (with 0: 1.8 m in 5 s and still rolling; benchmark cans rolled off
+                               # the table and the shelf, 1.6-2.7 m away)
   mesh_decomposition: vhacd    # concave meshes: vhacd (cached next to the file) or hull
   vhacd_resolution: 100000
 
