@@ -549,3 +549,27 @@ def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
                                                    strict=True) if r.success]
     assert acted == [(0, "o1"), (1, "o1"), (2, "o0"), (3, "o1")]
+
+
+def test_a_placed_object_that_covers_another_goal_is_set_down_once_more():
+    # o1 counts as placed (1.5 cm off its goal, inside tau less the margin) but its
+    # footprint covers o0's goal, which is close to its own: it is set down on its own goal
+    # again, as exactly as the actor can, and o0 follows.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.60, 0.25, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, 0.015, 0.02]), np.eye(10)[1])]
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - goal.objects[1].z[:2]) > 0.005:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "push"),
+                     (1, "o0", "push")]
+    assert result.planning_cost == 2

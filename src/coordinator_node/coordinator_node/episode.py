@@ -25,7 +25,9 @@ its own goal, for whatever reason, is moved aside to a free spot in the same ste
 up. Where every action on an object is refused and a refusal names another object in its
 way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
 placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
-first object's corridor in the same step and waits for it, then returns to its goal.
+first object's corridor in the same step and waits for it, then returns to its goal. An
+object that counts as placed but covers the goal of the object refused for it is set down
+on its own goal once more (once), in the same step.
 A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
 again in the same step among the objects not yet refused in it (its next-best object), until
 the arm acts or every object has been refused.
@@ -125,6 +127,26 @@ class EpisodeResult:
     wall_seconds: float = 0.0
     outcomes: list[ActResult] = field(default_factory=list)  # the actor's answer per decision
     refused: int = 0  # decisions the actor refused before moving (no cost)
+
+
+@dataclass
+class _Waits:
+    """What the loop remembers about objects that wait for others, by goal index (objects
+    are known across frames by their matched goal: perception's ids are per frame)."""
+
+    waiting: dict[int, int] = field(default_factory=dict)  # refused as occupied -> occupant
+    yielding: dict[int, int] = field(default_factory=dict)  # set aside -> whose push it cleared
+    short_pushes: set[int] = field(default_factory=set)  # a push "done" left unplaced, no closer
+    replaced: set[int] = field(default_factory=set)  # placed occupants set down once more
+
+    def held(self) -> dict[int, int]:
+        """Every goal index that waits for another (not offered while others are free)."""
+        return {**self.waiting, **self.yielding}
+
+    def moved(self, me: int) -> None:
+        """Object ``me`` acted: those waiting for it go free."""
+        self.waiting = {g: o for g, o in self.waiting.items() if o != me}
+        self.yielding = {g: o for g, o in self.yielding.items() if o != me}
 
 
 def match_objects(current: Sequence[SceneObject], goal: Sequence[SceneObject]) -> np.ndarray:
@@ -274,15 +296,15 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
 
 def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
           index: int, push: bool, p_o: float, p_a: float, step: int,
-          log: tuple[list, list, Callable | None], costs, waiting: dict[int, int],
-          short_pushes: set[int], movable: np.ndarray, yielding: dict[int, int]
-          ) -> tuple[ActResult, float, int]:
+          log: tuple[list, list, Callable | None], costs, waits: _Waits,
+          movable: np.ndarray) -> tuple[ActResult, float, int]:
     """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
     ``policy.target_for`` sends it), and, in the same step, aside to a free spot where it
     stands on a goal another object waits for and cannot reach its own, or, where it can
     reach its goal by no action because a placed object stands in its push's way, that
-    object aside, off its corridor (``yielding`` records it: its goal -> the goal of the
-    object it made way for). Returns (the last answer, the cost, the index of the object
+    object aside, off its corridor (``waits.yielding`` records it). Where a placed object
+    covers its goal, that one is set down on its own goal once more (``waits.replaced``).
+    Returns (the last answer, the cost, the index of the object
     that answer is about)."""
     obj = scene.objects[index]
     target = goal.objects[corr[index]]
@@ -295,30 +317,46 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
     first = len(log[1])
     result, cost = _act(cell, chosen, scene, target, log, costs,
-                        int(corr[index]) in short_pushes)
+                        int(corr[index]) in waits.short_pushes)
     if result.success or not refusals.is_refusal(result.message):
         return result, cost, index
-    if int(corr[index]) in waiting.values():
+    if int(corr[index]) in waits.waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
         # taken (a cycle that moves to the goals never undo), or out of the actor's
         # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
         # Either way the goals it blocks free up only if it moves aside, in this step,
         # off the corridors of the pushes that wait for it.
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
-                                  _corridors(scene, goal, corr, index, waiting))
+                                  _corridors(scene, goal, corr, index, waits.waiting))
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
     ids = [o.id for o in scene.objects]
+    taken = refusals.occupant(result.message)
+    k = ids.index(taken) if taken in ids else -1
+    if k >= 0 and corr[k] >= 0 and not movable[k] and int(corr[k]) not in waits.replaced \
+            and np.allclose(aim, target.z):
+        # The object on this goal counts as placed (within tau, as perceived) and will not
+        # be offered again, yet its footprint covers this goal (placed 1-1.5 cm off, beside
+        # a goal close to its own): set it down on its own goal once more, as exactly as
+        # the actors can.
+        waits.replaced.add(int(corr[k]))
+        home = goal.objects[corr[k]]
+        again, spent = _act(cell, StepDecision(step, scene.objects[k].id, PUSH, p_o, p_a,
+                                               np.asarray(home.z, dtype=float)),
+                            scene, home, log, costs)
+        cost += spent
+        if again.success or not refusals.is_refusal(again.message):
+            return again, cost, k
     named = [n for r in log[1][first:] for n in refusals.named_objects(r.message, ids)]
     blocker = next((ids.index(n) for n in named if n != obj.id and corr[ids.index(n)] >= 0),
                    None)
     if blocker is None or not np.allclose(aim, target.z):
         return result, cost, index
     mine, theirs = int(corr[index]), int(corr[blocker])
-    if movable[blocker] and yielding.get(theirs) != mine:
-        waiting[mine] = theirs  # it has a goal to go to first: this object waits for it
+    if movable[blocker] and waits.yielding.get(theirs) != mine:
+        waits.waiting[mine] = theirs  # it has a goal to go to first: this one waits for it
         return result, cost, index
     # Placed (or already set aside for this object, and still in the way), in the way of
     # every action on this object (no grasp fits, no detour): a deadlock the policy, which
@@ -328,7 +366,7 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
                               blocker, log, costs, _corridor(obj, target.z))
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
-    yielding[theirs] = mine
+    waits.yielding[theirs] = mine
     return moved, cost + spent, blocker
 
 
@@ -352,10 +390,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     cost = 0.0
     failed_goals: set[int] = set()  # goal indices whose last attempt failed
     acted: tuple[int, float] | None = None  # the last action's goal index and error before it
-    short_pushes: set[int] = set()  # goal indices a push "done" left unplaced, no closer
     min_progress = config.coordinator().decision.min_progress_m
-    waiting: dict[int, int] = {}  # goal index refused as occupied -> its occupant's goal index
-    yielding: dict[int, int] = {}  # goal index of an object set aside -> whose push it cleared
+    waits = _Waits()
 
     steps = 0  # planning steps: each ends when the arm acts or every object was refused
 
@@ -384,7 +420,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         if acted is not None and _no_progress(acted, errors, corr, placed, min_progress):
             failed_goals.add(acted[0])  # "done" but not placed: it would be chosen again
             if decisions[-1].action == PUSH:
-                short_pushes.add(acted[0])  # next time, the pick-place first
+                waits.short_pushes.add(acted[0])  # next time, the pick-place first
         acted = None
         if len(scene.objects) == n and (errors < placed).all():
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
@@ -399,7 +435,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         steps += 1
         tried = np.zeros(len(scene.objects), dtype=bool)  # refused in this step
         while True:
-            offered = _offer(movable & ~tried, corr, {**waiting, **yielding}, failed_goals)
+            offered = _offer(movable & ~tried, corr, waits.held(), failed_goals)
             if offered is None:  # every object refused in this step: the step is spent
                 break
             t0 = time.perf_counter()
@@ -407,20 +443,19 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             times.append(time.perf_counter() - t0)
             result, spent, about = _step(cell, policy, scene, goal, corr, index, push, p_o,
                                          p_a, steps - 1, (decisions, outcomes, on_decision),
-                                         costs, waiting, short_pushes, movable, yielding)
+                                         costs, waits, movable)
             cost += spent
             if not result.success and result.message.startswith("fatal:"):
                 return finish(False, result.message, scene, corr)
             me = int(corr[about])
             if result.success:
                 failed_goals.clear()
-                waiting = {g: o for g, o in waiting.items() if o != me}
-                yielding = {g: o for g, o in yielding.items() if o != me}
+                waits.moved(me)
             else:
                 failed_goals.add(me)
             occupant = _occupant_goal(result, scene, corr)
             if occupant is not None:
-                waiting[me] = occupant
+                waits.waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):
                 if np.allclose(decisions[-1].target, goal.objects[me].z):  # not aside
                     acted = (me, float(errors[about]))
