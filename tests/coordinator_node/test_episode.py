@@ -573,3 +573,20 @@ def test_a_placed_object_that_covers_another_goal_is_set_down_once_more():
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "push"),
                      (1, "o0", "push")]
     assert result.planning_cost == 2
+
+
+def test_an_object_inside_tau_that_an_action_gets_no_closer_counts_as_placed():
+    # o0 is seen 2.7 cm from its goal: inside tau, outside the loop's margin. The actor's
+    # action on it changes nothing: it is not chosen again (each retry cost a pick-place
+    # for millimetres), and the episode ends in success once the others are placed.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, -0.10, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.45, 0.127, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.60, -0.25, 0.02]), np.eye(10)[1])]
+    result = run_episode(goal, StuckCell(start, "o0"), FirstMovable())
+    assert result.success and "1 as near as the actors set them" in result.message
+    assert [d.object_id for d in result.decisions] == ["o0", "o1"]
+    # out of tau it is still moved as many times as the steps allow
+    start[0] = SceneObject("o0", np.zeros(12), np.array([0.45, 0.14, 0.02]), np.eye(10)[0])
+    result = run_episode(goal, StuckCell(start, "o0"), FirstMovable())
+    assert not result.success and [d.object_id for d in result.decisions].count("o0") == 3

@@ -27,7 +27,9 @@ way (a push's swept footprint, the pusher's links), that object goes first if it
 placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
 first object's corridor in the same step and waits for it, then returns to its goal. An
 object that counts as placed but covers the goal of the object refused for it is set down
-on its own goal once more (once), in the same step.
+on its own goal once more (once), in the same step. An object seen within tau but not the
+margin, which an action got no closer, counts as placed (as near as the actors set it) until
+something knocks it out of tau.
 A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
 again in the same step among the objects not yet refused in it (its next-best object), until
 the arm acts or every object has been refused.
@@ -138,6 +140,7 @@ class _Waits:
     yielding: dict[int, int] = field(default_factory=dict)  # set aside -> whose push it cleared
     short_pushes: set[int] = field(default_factory=set)  # a push "done" left unplaced, no closer
     replaced: set[int] = field(default_factory=set)  # placed occupants set down once more
+    settled: set[int] = field(default_factory=set)  # within tau; an action got it no closer
 
     def held(self) -> dict[int, int]:
         """Every goal index that waits for another (not offered while others are free)."""
@@ -421,15 +424,23 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             failed_goals.add(acted[0])  # "done" but not placed: it would be chosen again
             if decisions[-1].action == PUSH:
                 waits.short_pushes.add(acted[0])  # next time, the pick-place first
+            waits.settled.add(acted[0])
         acted = None
-        if len(scene.objects) == n and (errors < placed).all():
+        # Within tau but not the margin, and an action got it no closer: as near as the
+        # actors set it (each retry cost a pick-place for a few millimetres). It is not
+        # moved again, and counts as placed, until something knocks it out of tau.
+        settled = np.isin(corr, list(waits.settled)) & (errors < tau)
+        waits.settled = {int(g) for g in corr[settled]}
+        if len(scene.objects) == n and ((errors < placed) | settled).all():
+            near = f"; {int(settled.sum())} as near as the actors set them" \
+                if settled.any() else ""
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
-                          f"{steps} steps", scene, corr)
+                          f"{steps} steps{near}", scene, corr)
         if steps >= limit:
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
-        movable = (errors >= placed) & (corr >= 0)
+        movable = (errors >= placed) & (corr >= 0) & ~settled
         if not movable.any():
             return finish(False, disagree, scene, corr)
         steps += 1
