@@ -6,3 +6,4 @@ costs:
 success:
   tau_m: 0.03                       # every object within 3 cm of its goal
   step_limit_factor: 2              # at most 2N steps for N objects
+  episode_timeout_s: 600.0          # a simulated episode (benchmark, evaluations) running longer fails: a timeout is a failure

@@ -590,3 +590,22 @@ def test_an_object_inside_tau_that_an_action_gets_no_closer_counts_as_placed():
     start[0] = SceneObject("o0", np.zeros(12), np.array([0.45, 0.14, 0.02]), np.eye(10)[0])
     result = run_episode(goal, StuckCell(start, "o0"), FirstMovable())
     assert not result.success and [d.object_id for d in result.decisions].count("o0") == 3
+
+
+class SlowCell(DirectMoveCell):
+    """Test double: every action takes 50 ms and changes nothing."""
+
+    def execute(self, decision, scene, goal):
+        import time
+
+        time.sleep(0.05)
+        self.executed.append(decision)
+        return ActResult(False, "push 1: the object slipped (test double)")
+
+
+def test_an_episode_that_runs_too_long_ends_as_failed():
+    rng = np.random.default_rng(9)
+    goal = Scene(_objects(rng, 3, 0.0))
+    result = run_episode(goal, SlowCell(_away(goal)), FirstMovable(), timeout_s=0.12)
+    assert not result.success and result.message.startswith("timed out")
+    assert 1 <= result.steps < 6  # stopped between two actions, before the 2N limit

@@ -377,8 +377,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision: Callable[[StepDecision], None] | None = None,
                 should_stop: Callable[[], bool] | None = None,
                 task_cfg: config.TaskConfig | None = None,
-                observe_retries: int = 2) -> EpisodeResult:
-    """Rearrange until the perceived scene matches ``goal`` or the step budget runs out."""
+                observe_retries: int = 2, timeout_s: float = 0.0) -> EpisodeResult:
+    """Rearrange until the perceived scene matches ``goal`` or the step budget runs out;
+    ``timeout_s`` (0: none) ends it as failed between two actions once it has run longer."""
     task_cfg = task_cfg or config.task()
     tau, costs = task_cfg.success.tau_m, task_cfg.costs
     placed = tau - config.coordinator().decision.stop_margin_m  # as perceived
@@ -397,6 +398,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     waits = _Waits()
 
     steps = 0  # planning steps: each ends when the arm acts or every object was refused
+    timeout = f"timed out: the episode ran longer than {timeout_s:.0f} s"
+
+    def timed_out() -> bool:
+        return timeout_s > 0.0 and time.monotonic() - start > timeout_s
 
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
@@ -440,6 +445,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             break
         if should_stop is not None and should_stop():
             return finish(False, "episode cancelled", scene, corr)
+        if timed_out():
+            return finish(False, timeout, scene, corr)
         movable = (errors >= placed) & (corr >= 0) & ~settled
         if not movable.any():
             return finish(False, disagree, scene, corr)
@@ -474,6 +481,8 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             tried[index] = True  # nothing moved: the policy's next choice, same step
             if should_stop is not None and should_stop():
                 return finish(False, "episode cancelled", scene, corr)
+            if timed_out():
+                return finish(False, timeout, scene, corr)
     budget = f"{limit} steps = 2N" if max_steps <= 0 else f"{limit} steps, as asked"
     return finish(False, f"step limit reached ({budget}) with objects still away from their "
                   "goals", scene, corr)

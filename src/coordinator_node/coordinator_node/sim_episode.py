@@ -23,6 +23,7 @@ from coordinator_node.episode import (
     run_episode,
 )
 from coordinator_node.footprint import footprint_outline, footprint_width
+from rearrange_common import config
 
 
 def scene_from_observation(obs) -> Scene:
@@ -205,7 +206,8 @@ def run_sim_episode(cell: InProcessCell, task, policy: Policy, tau: float,
     as in ``InProcessCell.load``."""
     t0, sim0 = time.perf_counter(), cell.world.sim_time
     goal = cell.load(task, seed)
-    result = run_episode(goal, cell, policy, max_steps)
+    result = run_episode(goal, cell, policy, max_steps,
+                         timeout_s=config.task().success.episode_timeout_s)
     errors = cell.true_errors()
     return EpisodeRecord(
         success=all(e < tau for e in errors.values()), perceived_success=result.success,

@@ -141,6 +141,7 @@ class Costs:
 class Success:
     tau_m: float = bounded(0.0, 0.5, lo_open=True)
     step_limit_factor: int = bounded(1, 100)
+    episode_timeout_s: float = bounded(1.0, 36000.0, default=600.0)
 
 
 @dataclass(frozen=True)
