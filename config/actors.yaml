@@ -26,10 +26,12 @@ collision:
   link_padding: 0.004        # robot link boxes grown by this (contact margin for the sim)
   check_step_rad: 0.03       # joint-space resolution of trajectory collision checks
   heightmap_cell: 0.005      # constraint point cloud -> columns of this footprint ...
-  heightmap_min_points: 1    # points a cell needs to count: perception's constraint clouds are thinned to
-                             # one point per 8 mm voxel, so with 2 the table, boards and bin floors were
-                             # never seen and every support height fell back on the lowest seen point
-                             # (0.4-0.7 cm up; 2.9 cm behind a bin wall); with 1 they were exact
+  heightmap_min_points: 2    # points a cell needs to become a column (drops isolated noise) ...
+  support_min_points: 1      # ... and to make its height known as a support: perception's constraint clouds
+                             # hold one point per 8 mm voxel, so with 2 the table, boards and bin floors were
+                             # never seen and every support height fell back on the lowest seen point (0.4-0.7
+                             # cm up; 2.9 cm behind a bin wall); with 1 they were exact. (Columns from single
+                             # points tripled a pantry scene's boxes, 735 -> 2,493, and its planning time.)
   heightmap_top_band: 0.006  # ... each column spans only the points this close to its cell's top ...
   heightmap_edge_pad: 0.002  # ... grown by this (about a pixel's footprint), within the cell
   floor_depth: 0.05          # the table slab reaches this far below its top

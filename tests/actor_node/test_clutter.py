@@ -262,3 +262,23 @@ def test_a_sparse_cloud_keeps_its_pieces():
     pts = ob.world_points(plate, (0, 0, 0, 1))  # mesh vertices: rim and base 1.5 cm apart
     kept, detached = pc.split_detached(pts)
     assert len(detached) == 0 and len(kept) == len(pts)
+
+
+def test_a_thinned_constraint_cloud_still_shows_its_supports():
+    # perception thins constraint clouds to one point per 8 mm voxel: the table and a board
+    # must still be known supports (before, every cell of them was unknown and an object's
+    # bottom fell back on its lowest seen point)
+    g = np.arange(0.2, 0.6, 0.008)
+    x, y = np.meshgrid(g, g - 0.2)
+    table = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    board = table[table[:, 0] < 0.3] + [0.0, 0.0, 0.08]
+    scene = ConstraintScene.from_points(np.concatenate([table[table[:, 0] >= 0.3], board]))
+    probe = np.array([[0.25, 0.0], [0.45, 0.0], [0.45, 0.1]])
+    near = np.array([np.nanmax(scene.heights(probe[k] + np.array([[dx, dy] for dx in
+                     (-0.005, 0.0, 0.005) for dy in (-0.005, 0.0, 0.005)])))
+                     for k in range(len(probe))])
+    assert np.allclose(near, [0.08, 0.0, 0.0], atol=1e-6)
+    est = pc.estimate(_dense_box((0.45, 0.0), (0.06, 0.06, 0.10)) + [0, 0, 0.006])
+    from actor_node.pick_place import support_under
+
+    assert abs(support_under(scene, est)) < 0.002  # the table, not the lowest seen point

@@ -374,7 +374,9 @@ class ConstraintScene:
         """From a constraint point cloud (base frame): the table slab plus a height map.
 
         Every cell of ``heightmap_cell`` with at least ``heightmap_min_points`` points is
-        *seen*, at the height of its highest point; seen cells above the table become columns
+        *seen*, at the height of its highest point (``support_min_points`` make a cell's
+        height known to ``heights``: a thinned cloud has one point per voxel on a board or
+        bin floor); seen cells above the table become columns
         from the slab up, neighbouring cells of a row with nearly the same height merged into
         one box to keep FCL fast. Cells without points (under or behind an object, outside
         the view) are *unknown*: no column, and NaN in ``heights``. ``cell``, ``min_points``,
@@ -398,8 +400,10 @@ class ConstraintScene:
             np.add.at(count, (ij[:, 0], ij[:, 1]), 1)
             height = np.full(shape, -np.inf)
             np.maximum.at(height, (ij[:, 0], ij[:, 1]), pts[:, 2])
-            height[count < min_points] = np.nan
-            grid = (height, cell, origin)
+            seen = height.copy()  # support heights: a cell with any point is seen
+            seen[count < min(min_points, cfg.support_min_points)] = np.nan
+            height[count < min_points] = np.nan  # columns: isolated points are not solids
+            grid = (seen, cell, origin)
             lo, hi = _top_bounds(pts, ij, shape, height, cfg.heightmap_top_band,
                                  cfg.heightmap_edge_pad, cell, origin)
             raised = np.isfinite(height) & (height > top + 0.003)

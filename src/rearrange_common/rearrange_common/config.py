@@ -470,6 +470,7 @@ class ActorCollision:
     heightmap_edge_pad: float = bounded(0.0, 0.1)
     floor_depth: float = bounded(0.0, 1.0, lo_open=True)
     support_step: float = bounded(0.0, 0.1, lo_open=True)
+    support_min_points: int = bounded(1, 1000, default=1)
 
 
 @dataclass(frozen=True)
