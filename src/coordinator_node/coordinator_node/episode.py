@@ -437,8 +437,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         settled = np.isin(corr, list(waits.settled)) & (errors < tau)
         waits.settled = {int(g) for g in corr[settled]}
         if len(scene.objects) == n and ((errors < placed) | settled).all():
-            near = f"; {int(settled.sum())} as near as the actors set them" \
-                if settled.any() else ""
+            near_only = settled & (errors >= placed)
+            near = f"; {int(near_only.sum())} as near as the actors set them" \
+                if near_only.any() else ""
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
                           f"{steps} steps{near}", scene, corr)
         if steps >= limit:
