@@ -4,9 +4,7 @@
 # spinning friction come from sim.yaml (friction.object_lateral, friction.spinning).
 
 physics:
-  rolling_friction: 0.002      # rolling resistance: a soup can knocked over at 0.3 m/s rolls 0.3 m and
-                               # stops (with 0: 1.8 m in 5 s and still rolling; benchmark cans rolled off
-                               # the table and the shelf, 1.6-2.7 m away)
+  rolling_friction: 0.0        # the objects' own; the floor's is sim.yaml friction.floor_rolling
   mesh_decomposition: vhacd    # concave meshes: vhacd (cached next to the file) or hull
   vhacd_resolution: 100000
 

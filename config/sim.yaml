@@ -15,6 +15,12 @@ friction:
   object_lateral: 1.0
   floor_lateral: 0.5
   spinning: 0.001
+  floor_rolling: 0.001        # rolling resistance of the table and the scene's boards and bins (Bullet
+                              # combines it with the object's lateral friction): a soup can knocked over
+                              # at 0.3 m/s rolls 0.3 m and stops (with none: 1.8 m in 5 s and on; cans
+                              # rolled off the table and the shelf). On the floor only, not the objects:
+                              # there it resisted rolling at the fingers too, loose grasps held, and the
+                              # GSP's margin over random candidates fell from 15 to 4 points (seed 0)
 gripper:
   gear_erp: 0.1
   gear_max_force: 50.0

@@ -251,8 +251,8 @@ def test_resting_objects_sleep_and_every_teleport_wakes_them(world, monkeypatch)
 
 
 def test_a_can_knocked_over_stops_rolling(world):
-    # Rolling resistance (objects.yaml physics.rolling_friction): with none, a can knocked
-    # over on the table rolled on and off it.
+    # Rolling resistance of the floor (sim.yaml friction.floor_rolling): with none, a can
+    # knocked over on the table rolled on and off it.
     from sim_bridge.objects import spawn_object, test_objects
 
     can = next(s for s in test_objects() if s.name == "soup_can")

@@ -168,6 +168,7 @@ class Friction:
     object_lateral: float = bounded(0.0, 5.0)
     floor_lateral: float = bounded(0.0, 5.0)
     spinning: float = bounded(0.0, 1.0)
+    floor_rolling: float = bounded(0.0, 1.0, default=0.0)
 
 
 @dataclass(frozen=True)

@@ -383,7 +383,7 @@ def build_scene(client: int, name: str, rng: np.random.Generator | None = None,
             rgbaColors=[list(getattr(cfg.common.colors, _COLOR_OF[b.kind])) for b in members])
         body = p.createMultiBody(0, col, vis, list(origin), physicsClientId=client)
         p.changeDynamics(body, -1, lateralFriction=sim.friction.floor_lateral,
-                         physicsClientId=client)
+                         rollingFriction=sim.friction.floor_rolling, physicsClientId=client)
         bodies[group] = body
     return SceneInstance(layout.name, layout.params, layout.boxes, layout.surfaces,
                          client=client, bodies=bodies)

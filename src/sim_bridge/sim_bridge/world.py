@@ -97,7 +97,8 @@ class SimWorld:
         self.plane = p.loadURDF(PLANE_URDF, [0.0, 0.0, self.cell.workspace.table_height],
                                 physicsClientId=c)
         p.changeDynamics(self.plane, -1, lateralFriction=fr.floor_lateral,
-                         spinningFriction=fr.spinning, physicsClientId=c)
+                         spinningFriction=fr.spinning, rollingFriction=fr.floor_rolling,
+                         physicsClientId=c)
         self.robot = p.loadURDF(PANDA_URDF, [0.0, 0.0, 0.0], useFixedBase=True,
                                 flags=p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=c)
         self._index_joints()
