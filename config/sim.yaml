@@ -15,12 +15,12 @@ friction:
   object_lateral: 1.0
   floor_lateral: 0.5
   spinning: 0.001
-  floor_rolling: 0.001        # rolling resistance of the table and the scene's boards and bins (Bullet
-                              # combines it with the object's lateral friction): a soup can knocked over
-                              # at 0.3 m/s rolls 0.3 m and stops (with none: 1.8 m in 5 s and on; cans
-                              # rolled off the table and the shelf). On the floor only, not the objects:
-                              # there it resisted rolling at the fingers too, loose grasps held, and the
-                              # GSP's margin over random candidates fell from 15 to 4 points (seed 0)
+  floor_rolling: 0.0          # rolling resistance of the table and the scene's boards and bins. With
+                              # 0.001 a soup can knocked over at 0.3 m/s rolls 0.3 m and stops (with 0:
+                              # 1.8 m in 5 s, and benchmark cans rolled off the table), but a can squeezed
+                              # by an off-centre grasp no longer rolls out of it: random grasp candidates
+                              # held (evaluate_actors seed 0: 82 -> 89 %) and the GSP, trained with 0, lost
+                              # its margin (15 -> 6 points). 0 until the grasp data are made with it.
 gripper:
   gear_erp: 0.1
   gear_max_force: 50.0

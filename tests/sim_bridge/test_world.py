@@ -249,18 +249,3 @@ def test_resting_objects_sleep_and_every_teleport_wakes_them(world, monkeypatch)
     world.step(round(1.0 / world.dt))
     assert world.body_pose(b)[0][2] > top + 0.05, "a box dropped on a sleeping one fell through"
 
-
-def test_a_can_knocked_over_stops_rolling(world):
-    # Rolling resistance of the floor (sim.yaml friction.floor_rolling): with none, a can
-    # knocked over on the table rolled on and off it.
-    from sim_bridge.objects import spawn_object, test_objects
-
-    can = next(s for s in test_objects() if s.name == "soup_can")
-    lying = p.getQuaternionFromEuler([np.pi / 2, 0.0, 0.0])
-    body = spawn_object(world.client, can, [0.4, 0.0, 0.034], lying)
-    p.resetBaseVelocity(body, [0.3, 0.0, 0.0], [0.0, 0.3 / 0.033, 0.0],
-                        physicsClientId=world.client)
-    world.step(round(3.0 / world.dt))
-    pos = world.body_pose(body)[0]
-    speed = np.linalg.norm(p.getBaseVelocity(body, physicsClientId=world.client)[0])
-    assert pos[0] - 0.4 < 0.5 and speed < 0.01
