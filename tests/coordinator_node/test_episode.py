@@ -405,16 +405,24 @@ class OutlineCell(RefusingCell):
         return result
 
 
+def _boxed(name, k, xy):
+    """Object ``name`` (match feature k) at ``xy`` on the table, 4 cm wide, with its
+    outline."""
+    return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, 0.04,
+                       _square(xy))
+
+
+def _o1_placed_on_o0s_path():
+    """(goal, start): o0 to be pushed 30 cm along y; o1 already on its goal, half way."""
+    goal = Scene([_boxed("o0", 0, (0.45, 0.15)), _boxed("o1", 1, (0.45, 0.0))])
+    return goal, [_boxed("o0", 0, (0.45, -0.15)), goal.objects[1]]
+
+
 def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_returns():
     # o0 can only be pushed (no grasp fits it); o1 already stands on its goal, on o0's
     # straight path, and no detour exists. The policy, which sees no paths, would offer o0
     # over and over: the loop sets o1 aside off o0's corridor, pushes o0, brings o1 back.
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
-                              0, 0.04, _square([0.45, 0.15])),
-                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1],
-                              0, 0.04, _square([0.45, 0.0]))])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
-                         0, 0.04, _square([0.45, -0.15])), goal.objects[1]]
+    goal, start = _o1_placed_on_o0s_path()
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
@@ -440,15 +448,9 @@ def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
     # As above, but o1 is not placed yet, and from where it stands it cannot reach its own
     # goal either: it is treated as an occupant of o0's path and goes aside, off o0's
     # corridor, in the same step; then o0 is pushed and o1 goes to its goal.
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
-                              0, 0.04, _square([0.45, 0.15])),
-                  SceneObject("o1", np.zeros(12), np.array([0.65, 0.0, 0.02]), np.eye(10)[1],
-                              0, 0.04, _square([0.65, 0.0]))])
-    o1_start = np.array([0.45, 0.0, 0.02])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
-                         0, 0.04, _square([0.45, -0.15])),
-             SceneObject("o1", np.zeros(12), o1_start, np.eye(10)[1], 0, 0.04,
-                         _square(o1_start))]
+    goal = Scene([_boxed("o0", 0, (0.45, 0.15)), _boxed("o1", 1, (0.65, 0.0))])
+    start = [_boxed("o0", 0, (0.45, -0.15)), _boxed("o1", 1, (0.45, 0.0))]
+    o1_start = start[1].z
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
@@ -496,13 +498,9 @@ class AlwaysPush(FirstMovable):
 def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
     # o1 stands on o0's goal and can only be pushed; placed o2 blocks every push of it, to
     # its goal and to every spot aside: o2 goes aside (step 0), o1 home, o0 home, o2 back.
-    def obj(name, k, xy):
-        return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, 0.04,
-                           _square(xy))
-
-    goal = Scene([obj("o0", 0, (0.45, 0.10)), obj("o1", 1, (0.60, -0.20)),
-                  obj("o2", 2, (0.45, -0.05))])
-    start = [obj("o0", 0, (0.30, 0.25)), obj("o1", 1, (0.45, 0.10)), goal.objects[2]]
+    goal = Scene([_boxed("o0", 0, (0.45, 0.10)), _boxed("o1", 1, (0.60, -0.20)),
+                  _boxed("o2", 2, (0.45, -0.05))])
+    start = [_boxed("o0", 0, (0.30, 0.25)), _boxed("o1", 1, (0.45, 0.10)), goal.objects[2]]
 
     def refuse(d, done):
         o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
@@ -527,12 +525,7 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
 def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     # o1, set aside for o0's push, still blocks it (the pusher's arm meets it there): it is
     # moved aside once more, not waited for (it waits for o0 itself: that would deadlock).
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.15, 0.02]), np.eye(10)[0],
-                              0, 0.04, _square([0.45, 0.15])),
-                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1],
-                              0, 0.04, _square([0.45, 0.0]))])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0],
-                         0, 0.04, _square([0.45, -0.15])), goal.objects[1]]
+    goal, start = _o1_placed_on_o0s_path()
 
     def refuse(d, done):
         o1_moves = sum(e.object_id == "o1" for e in cell.executed)
