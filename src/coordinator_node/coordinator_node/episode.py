@@ -335,9 +335,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
-    ids = [o.id for o in scene.objects]
-    taken = refusals.occupant(result.message)
-    k = ids.index(taken) if taken in ids else -1
+    where = {o.id: k for k, o in enumerate(scene.objects)}
+    k = where.get(refusals.occupant(result.message), -1)
     if k >= 0 and corr[k] >= 0 and not movable[k] and int(corr[k]) not in waits.replaced \
             and np.allclose(aim, target.z):
         # The object on this goal counts as placed (within tau, as perceived) and will not
@@ -352,9 +351,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         cost += spent
         if again.success or not refusals.is_refusal(again.message):
             return again, cost, k
-    named = [n for r in log[1][first:] for n in refusals.named_objects(r.message, ids)]
-    blocker = next((ids.index(n) for n in named if n != obj.id and corr[ids.index(n)] >= 0),
-                   None)
+    named = [where[n] for r in log[1][first:] for n in refusals.named_objects(r.message, where)]
+    blocker = next((b for b in named if b != index and corr[b] >= 0), None)
     if blocker is None or not np.allclose(aim, target.z):
         return result, cost, index
     mine, theirs = int(corr[index]), int(corr[blocker])

@@ -23,13 +23,17 @@ def goal_occupied(message: str) -> bool:
     return is_refusal(message) and GOAL_OCCUPIED in message
 
 
+def _hit(message: str) -> list[str]:
+    """Every name a message says was hit ("... hits object_3; ..."), in order."""
+    return [m.rstrip(";,.") for m in re.findall(r"hits (\S+)", message)]
+
+
 def occupant(message: str) -> str | None:
     """The id of the object a goal-occupied refusal names ("... the footprint at the goal
     hits object_3"), or None."""
     if not goal_occupied(message):
         return None
-    found = re.search(r"hits (\S+)", message)
-    return found.group(1).rstrip(";,.") if found else None
+    return next(iter(_hit(message)), None)
 
 
 def named_objects(message: str, ids) -> list[str]:
@@ -39,5 +43,4 @@ def named_objects(message: str, ids) -> list[str]:
     if not is_refusal(message) or goal_occupied(message):
         return []
     known = set(ids)
-    found = [m.rstrip(";,.") for m in re.findall(r"hits (\S+)", message)]
-    return list(dict.fromkeys(m for m in found if m in known))
+    return list(dict.fromkeys(m for m in _hit(message) if m in known))
