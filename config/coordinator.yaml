@@ -68,6 +68,14 @@ free_space:
   pusher_room_m: 0.15         # an object set aside for a push keeps clear its corridor and this much
                               # behind its start: the pusher's hand and forearm come down there (a bottle
                               # set aside beside a plate's corridor still met the forearm, tabletop-7)
+  level_tolerance_m: 0.01     # a spot aside stays on the level the object stands on: no constraint point
+                              # (a wall, a bin, a shelf edge's drop) more than this above or below it
+                              # within its outline grown by level_margin_m (the loop offered spots inside a
+                              # bin beside a flat box on the table, which the actor refused three at a time)
+  level_ring_m: 0.03          # the level: the median constraint point around the object's outline (out to
+                              # this) from 3 cm under its lowest point to level_tolerance_m above it
+  level_margin_m: 0.01
+  level_min_points: 2         # points off the level that rule a spot out (one may be a flying pixel)
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

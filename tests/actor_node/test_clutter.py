@@ -10,6 +10,7 @@ import pytest
 
 from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene
+from actor_node.executor import scenes_for
 from actor_node.motion import Motion
 from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push
@@ -41,8 +42,6 @@ def _table() -> np.ndarray:
 
 def _scenes(objects: dict[str, np.ndarray]):
     """(arm scene, support scene, others) as ``Actor.execute`` builds them."""
-    from actor_node.executor import scenes_for
-
     return scenes_for(_table(), objects)
 
 
@@ -84,6 +83,24 @@ def test_mixed_depth_pixels_of_another_object_are_no_obstacle(push):
     assert (np.nan_to_num(support.heights(flying[:, :2]), nan=0.0) < 0.005).all()  # table
 
 
+def test_a_piece_seen_apart_from_its_object_stays_the_objects_unless_it_lies_on_a_wall():
+    # A mug's handle seen 2.5 cm out from its body, 7 cm up (bins): no constraint near it,
+    # so it is the mug's (an object in the way), not a 7 cm wall column on the table.
+    body = _dense_box((0.31, -0.09), (0.08, 0.08, 0.085))
+    handle = np.array([[0.375 + dx, -0.09 + dy, 0.068] for dx in (0.0, 0.002)
+                       for dy in np.arange(-0.01, 0.011, 0.002)])
+    _, support, others = _scenes({"mug": np.concatenate([body, handle])})
+    assert (np.nan_to_num(support.heights(handle[:, :2]), nan=0.0) < 0.005).all()
+    assert (others.heights(handle[:, :2]) > 0.06).all()
+    # The same piece beside a wall's points is what the mask bled onto: a constraint.
+    wall = np.array([[0.385, -0.10 + dy, z] for dy in np.arange(0.0, 0.021, 0.008)
+                     for z in np.arange(0.0, 0.075, 0.008)])
+    _, support, others = scenes_for(np.concatenate([_table(), wall]),
+                                    {"mug": np.concatenate([body, handle])})
+    assert (support.heights(handle[:, :2]) > 0.06).all()
+    assert pc.bled_onto(handle, wall).all() and not pc.bled_onto(body, wall).any()
+
+
 def test_the_arm_scene_names_the_object_under_a_column():
     # the arm's refusals name the object in its way, not an anonymous column
     arm, _, _ = _scenes({"object_4": _dense_box((0.45, 0.0), (0.06, 0.06, 0.10))})
@@ -101,6 +118,21 @@ def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
     legs, why = push.route(est, np.array([0.45, -0.10]), support, others, arm,
                            np.random.default_rng(0))
     assert legs is None and "goal occupied" in why
+
+
+def test_a_goal_squeezed_between_a_wall_and_an_object_names_the_object(push):
+    # novel: a flat box's goal 1 cm from a bin wall; the aims away from the wall meet a
+    # box standing beside the goal. The wall cannot move, the box can: name the box.
+    wall = np.array([[x, y, z] for x in np.arange(0.50, 0.52, 0.004)
+                     for y in np.arange(-0.36, -0.04, 0.004) for z in (0.0, 0.035, 0.07)])
+    arm, support, others = scenes_for(np.concatenate([_table(), wall]), {
+        "cracker_box": _dense_box((0.27, -0.10), (0.06, 0.06, 0.21))})
+    est = push.estimate(_dense_box((0.37, -0.27), (0.20, 0.16, 0.06)), support)
+    target = np.array([0.395, -0.10])
+    assert not push.path_problem(est, target, support, others).startswith("goal occupied")
+    legs, why = push.route(est, target, support, others, arm, np.random.default_rng(0))
+    assert legs is None and why.startswith("goal occupied by another object: ")
+    assert "cracker_box" in why
 
 
 def test_a_push_blocked_by_another_object_goes_around_it(push):

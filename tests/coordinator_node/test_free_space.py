@@ -134,3 +134,57 @@ def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
     assert spots and (outline_gaps(mine, me, xy, objects).min(axis=1) >= 0.01).all()
     covered = (outline_gaps(mine, me, xy, goals) <= 0.0).sum(axis=1)
     assert np.all(np.diff(covered) >= 0)  # the fewest goals covered first
+
+
+def _grid(x0, x1, y0, y1, z, step=0.008):
+    x, y = np.meshgrid(np.arange(x0, x1, step), np.arange(y0, y1, step))
+    return np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z)])
+
+
+def _flat_box_beside_a_bin(with_points: bool):
+    """A 21 x 16 cm flat box on the table 3 cm in front of a bin (walls 7 cm, floor 1 cm),
+    its goal elsewhere (novel)."""
+    from coordinator_node.episode import Scene, SceneObject
+
+    table = _grid(0.25, 0.80, -0.45, 0.45, 0.0)
+    table = table[~((table[:, 0] > 0.52) & (table[:, 0] < 0.74) & (table[:, 1] > -0.36)
+                    & (table[:, 1] < -0.14))]
+    walls = np.concatenate([_grid(x0, x1, y0, y1, z) for z in (0.035, 0.07) for x0, x1, y0, y1
+                            in ((0.52, 0.53, -0.36, -0.14), (0.73, 0.74, -0.36, -0.14),
+                                (0.52, 0.74, -0.36, -0.35), (0.52, 0.74, -0.15, -0.14))])
+    floor = _grid(0.53, 0.73, -0.35, -0.15, 0.01)
+    box = SceneObject("box", np.zeros(12), np.array([0.375, -0.266, 0.03]), np.zeros(10),
+                      outline=_rect(0.375, -0.266, 0.21, 0.16), bottom=0.012)
+    goal_box = SceneObject("box", np.zeros(12), np.array([0.40, 0.10, 0.03]), np.zeros(10),
+                           outline=_rect(0.40, 0.10, 0.21, 0.16), bottom=0.012)
+    points = np.concatenate([table, walls, floor]) if with_points else None
+    return Scene([box], constraint_points=points), Scene([goal_box])
+
+
+def test_a_spot_aside_stays_on_the_level_the_object_stands_on():
+    from coordinator_node.free_space import aside_spots, on_level, support_level
+
+    settings = config.coordinator().free_space
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    box = scene.objects[0]
+    assert abs(support_level(box, scene.constraint_points, settings)) < 0.002  # the table
+    spots = aside_spots(scene, goal, 0)
+    assert spots
+    for spot in spots:  # nothing of the bin under the box set down there
+        outline = box.outline + (spot[:2] - box.z[:2])
+        assert outline[:, 0].max() < 0.52 - settings.level_margin_m or \
+            outline[:, 1].min() > -0.14 + settings.level_margin_m
+    # without the constraints' points the ring's nearest spots reach into the bin
+    blind, goal = _flat_box_beside_a_bin(with_points=False)
+    assert any(not on_level(box.outline + (s[:2] - box.z[:2]), 0.0, scene.constraint_points,
+                            settings) for s in aside_spots(blind, goal, 0))
+
+
+def test_a_spot_past_a_shelf_edge_is_off_the_level():
+    from coordinator_node.free_space import on_level
+
+    settings = config.coordinator().free_space
+    points = np.concatenate([_grid(0.25, 0.45, -0.4, 0.4, 0.10), _grid(0.47, 0.80, -0.4, 0.4,
+                                                                      0.0)])
+    assert on_level(_rect(0.35, 0.0, 0.06, 0.06), 0.10, points, settings)
+    assert not on_level(_rect(0.45, 0.0, 0.06, 0.06), 0.10, points, settings)  # over the edge

@@ -72,11 +72,16 @@ def scenes_for(constraint_points: np.ndarray,
              for k, o in named.items()}
     scene = _owned_columns(ConstraintScene.from_points(
         np.concatenate([constraints, *named.values()])), named)
-    # A piece detached from an object's points is what its mask bled onto (a wall): it
-    # counts as a constraint, not as that object (which would "occupy" goals by the wall).
-    split = {k: pc.split_detached(o) for k, o in named.items()}
-    named = {k: kept for k, (kept, _) in split.items()}
-    constraints = np.concatenate([constraints, *(d for _, d in split.values())])
+    # A piece detached from an object's points that lies on a constraint is what its mask
+    # bled onto (a wall): it counts as a constraint, not as that object (which would
+    # "occupy" goals by the wall). A piece with no constraint near it is the object's own.
+    bled = []
+    for k, o in named.items():
+        kept, detached = pc.split_detached(o)
+        on_wall = pc.bled_onto(detached, constraints)
+        named[k] = np.concatenate([kept, detached[~on_wall]])
+        bled.append(detached[on_wall])
+    constraints = np.concatenate([constraints, *bled])
     others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
                               for b in ConstraintScene.from_points(o, slab=False).boxes])
     return scene, ConstraintScene.from_points(constraints), others

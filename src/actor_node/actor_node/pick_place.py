@@ -276,6 +276,7 @@ class PickPlace:
                                 "too flat)")
         ranked = self.rank(cands, est, completed, policy, rng)
         reasons: dict[str, int] = {}
+        examples: dict[str, str] = {}
         for k, cand in enumerate(ranked[: self.max_plan_tries]):
             try:
                 steps, turn = self.plan_candidate(cand, est, target, place_support, scene,
@@ -283,13 +284,15 @@ class PickPlace:
             except PlanningError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
+                examples.setdefault(key, str(err))
                 continue
             return PickPlacePlan(cand, steps, est, place_support, time.perf_counter() - t0,
                                  k, len(ranked), turn)
-        summary = ", ".join(f"{n} x {r}" for r, n in sorted(reasons.items(), key=lambda x: -x[1]))
+        order = sorted(reasons.items(), key=lambda x: -x[1])
+        summary = ", ".join(f"{n} x {r}" for r, n in order)
         raise PlanningError(f"no reachable collision-free grasp among the "
                             f"{min(len(ranked), self.max_plan_tries)} best candidates "
-                            f"({summary})")
+                            f"({summary}; first {examples[order[0][0]]})")
 
     def place_support(self, scene: ConstraintScene, est: pc.ObjectEstimate,
                       target: np.ndarray) -> float:

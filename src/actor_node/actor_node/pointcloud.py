@@ -160,6 +160,24 @@ def split_detached(points: np.ndarray, settings: config.ActorPoints | None = Non
     return pts[mask], pts[~mask]
 
 
+def bled_onto(detached: np.ndarray, constraints: np.ndarray,
+              settings: config.ActorPoints | None = None) -> np.ndarray:
+    """Which of an object's detached points (``split_detached``) lie on a constraint: within
+    ``points.detached_gap`` of a constraint point. A mask that bled onto a wall took pixels
+    beside the wall's own; a piece of the object seen apart from its body (a mug's handle,
+    2-3 cm out, 7 cm up) has no constraint near it, and as a "constraint" it was a 7 cm
+    column on the table that refused every push past the mug (bins). (M,) bool."""
+    cfg = settings or config.actors().points
+    det = np.asarray(detached, dtype=float).reshape(-1, 3)
+    cons = np.asarray(constraints, dtype=float).reshape(-1, 3)
+    if not len(det) or not len(cons):
+        return np.zeros(len(det), dtype=bool)
+    near = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(det))
+    dist = np.asarray(near.compute_point_cloud_distance(
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cons))))
+    return dist <= cfg.detached_gap
+
+
 def estimate(points: np.ndarray, bottom: float | None = None,
              settings: config.ActorPoints | None = None) -> ObjectEstimate:
     """Summarise an object's points; ``bottom`` (the support height, when known) replaces

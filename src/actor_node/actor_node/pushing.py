@@ -157,11 +157,13 @@ class Push:
         (None, why the straight one is not). ``support`` and ``others`` as in
         ``path_problem``; ``arm``: everything the arm must miss."""
         target = np.asarray(target, dtype=float)[:2]
-        why, searches, occupied = None, 0, True
+        why, searches, occupied, occupant = None, 0, True, None
         # the goal, else a free spot within grasp.goal_slack of it
         for aim in goal_aims(target, self.grasp_cfg.goal_slack):
             problem = self.path_problem(est, aim, support, others)
-            occupied &= problem is not None and problem.startswith(GOAL_OCCUPIED)
+            at_occupant = problem is not None and problem.startswith(GOAL_OCCUPIED)
+            occupied &= at_occupant
+            occupant = occupant or (problem if at_occupant else None)
             if problem is None and searches < self.cfg.max_pose_searches:
                 searches += 1
                 mode, reason = self.choose_mode(est, aim, arm, rng, q_seed)
@@ -169,6 +171,9 @@ class Push:
                     return [aim], ""
                 problem = f"no pusher pose fits: {reason}"
             why = why or problem
+        # A goal squeezed between a wall and another object (the aims towards the wall meet
+        # it, those away from it the object) frees up only when the object moves: name it.
+        why = occupant or why
         if occupied or np.linalg.norm(target) > self.cfg.max_distance_from_base:
             return None, why  # no detour leads to an occupied or too distant goal
         ws = config.cell().workspace

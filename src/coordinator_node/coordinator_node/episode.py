@@ -71,15 +71,18 @@ class SceneObject:
     pixels: int = 0
     width: float = 0.0  # least horizontal width of the visible footprint (m); 0 = unknown
     outline: np.ndarray | None = None  # (K, 2) convex outline seen from above; None = unknown
+    bottom: float | None = None  # height of its lowest visible points; None = unknown
 
 
 @dataclass(frozen=True)
 class Scene:
-    """One perceived frame: objects and constraints (constraint = (code, z))."""
+    """One perceived frame: objects and constraints (constraint = (code, z)), and the
+    constraints' points (N, 3), where given: the levels an object set aside stays on."""
 
     objects: list[SceneObject]
     constraints: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     stamp: float = 0.0
+    constraint_points: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 
 TOP_SLICE_M = 0.015
+BOTTOM_PERCENTILE = 0.5  # the lowest visible points (a flat box shows little side: its 2nd
+#                         percentile was 3.3 cm up, its 0.5th 1.2 cm)
 
 
 def footprint_width(points) -> float:
@@ -44,3 +46,10 @@ def swept_outline(outline: np.ndarray, shift) -> np.ndarray:
         return np.zeros((0, 2))
     both = np.concatenate([pts, pts + np.asarray(shift, dtype=np.float32)[:2]])
     return cv2.convexHull(np.ascontiguousarray(both)).reshape(-1, 2).astype(float)
+
+
+def lowest_points(points) -> float | None:
+    """Height of an object's lowest visible points (the ``BOTTOM_PERCENTILE`` of its z):
+    about its support, which the camera sees the sides reach down to; None if it has none."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    return float(np.percentile(pts[:, 2], BOTTOM_PERCENTILE)) if len(pts) else None

@@ -6,8 +6,9 @@ occupant aside, as the paper's Model baseline does ("push the occupying object t
 free space"). The spot keeps a clearance from every other object and every goal, measured
 between the perceived outlines seen from above (between centroids where an observation has
 no points); on a table too crowded for that, the most clearance there is. It stays inside
-the workspace and within the pusher's reach, and keeps the object's height (the same
-support).
+the workspace and within the pusher's reach, and keeps the object's height and its level:
+where the constraints' points are given, none of them under the spot stands above or drops
+below the support the object stands on now (no spot inside a bin, past a shelf edge).
 """
 
 from __future__ import annotations
@@ -166,14 +167,60 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = ()
             [g.z for g in goal.objects]
         spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
             roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+    level = support_level(me, scene.constraint_points, settings)
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen):
+        if all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen) and (
+                level is None or on_level(me.outline + (spot[:2] - me.z[:2]), level,
+                                          scene.constraint_points, settings)):
             chosen.append(spot)
         if len(chosen) == settings.tries:
             break
     return chosen
+
+
+def _near_outline(xy: np.ndarray, outline: np.ndarray, margin: float) -> np.ndarray:
+    """Which points ``xy`` (N, 2) lie inside the convex ``outline`` or within ``margin`` of
+    it: (N,) bool."""
+    lo, hi = outline.min(axis=0) - margin, outline.max(axis=0) + margin
+    out = np.all((xy >= lo) & (xy <= hi), axis=1)
+    k = np.flatnonzero(out)
+    if len(k):
+        near = Path(outline).contains_points(xy[k])
+        if margin > 0.0:
+            dist, _ = cKDTree(_boundary(outline, margin / 2.0)).query(xy[k])
+            near |= dist <= margin
+        out[k] = near
+    return out
+
+
+def support_level(me, points: np.ndarray | None, settings: config.CoordinatorFreeSpace
+                  ) -> float | None:
+    """The height of the support object ``me`` (a SceneObject) stands on: the median of the
+    constraint ``points`` around its outline (out to ``level_ring_m``; under it the camera
+    sees nothing) from 3 cm below its lowest visible points to ``level_tolerance_m`` above
+    them, so that a wall or board beside it does not count. None where unknown (no points,
+    no outline, too few points there)."""
+    if points is None or me.outline is None or len(me.outline) < 3 or me.bottom is None:
+        return None
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    near = pts[_near_outline(pts[:, :2], me.outline, settings.level_ring_m)]
+    z = near[(near[:, 2] >= me.bottom - 0.03)
+             & (near[:, 2] <= me.bottom + settings.level_tolerance_m), 2]
+    return float(np.median(z)) if len(z) >= settings.level_min_points else None
+
+
+def on_level(outline: np.ndarray, level: float, points: np.ndarray,
+             settings: config.CoordinatorFreeSpace) -> bool:
+    """Whether an object with this ``outline`` (at the spot) would stand on ``level``: fewer
+    than ``level_min_points`` constraint points within ``level_margin_m`` of it lie more
+    than ``level_tolerance_m`` above it (a wall, a bin, a step) or below it (past a shelf
+    edge). Unseen ground counts as level: the actor checks the path it pushes along."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    near = pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
+    off = np.abs(near[:, 2] - level) > settings.level_tolerance_m
+    return int(off.sum()) < settings.level_min_points
 
 
 def _ring_step(settings: config.CoordinatorFreeSpace) -> float:

@@ -877,6 +877,10 @@ class CoordinatorFreeSpace:
     footprint_clearance_m: float = bounded(0.0, 0.5, default=0.03)
     footprint_fallback_m: float = bounded(0.0, 0.5, default=0.01)
     pusher_room_m: float = bounded(0.0, 0.5, default=0.15)
+    level_tolerance_m: float = bounded(0.0, 0.1, default=0.01)
+    level_ring_m: float = bounded(0.0, 0.2, default=0.03)
+    level_margin_m: float = bounded(0.0, 0.1, default=0.01)
+    level_min_points: int = bounded(1, 1000, default=2)
 
 
 @dataclass(frozen=True)
