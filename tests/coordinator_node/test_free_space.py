@@ -188,3 +188,14 @@ def test_a_spot_past_a_shelf_edge_is_off_the_level():
                                                                       0.0)])
     assert on_level(_rect(0.35, 0.0, 0.06, 0.06), 0.10, points, settings)
     assert not on_level(_rect(0.45, 0.0, 0.06, 0.06), 0.10, points, settings)  # over the edge
+
+
+def test_the_top_outline_leaves_out_the_wall_pixels_a_mask_bled_onto():
+    from coordinator_node.footprint import footprint_outline, top_outline
+
+    top = _grid(0.30, 0.46, -0.35, -0.29, 0.33, step=0.005)  # a standing box's top face
+    side = _grid(0.30, 0.46, -0.35, -0.349, 0.2, step=0.005)
+    wall = _grid(0.17, 0.24, -0.43, -0.40, 0.18, step=0.01)  # 6 cm behind it
+    pts = np.concatenate([top, side, wall])
+    assert footprint_outline(pts)[:, 0].min() < 0.18
+    assert top_outline(pts)[:, 0].min() > 0.29

@@ -34,7 +34,12 @@ from coordinator_node.episode import (
     match_objects,
     run_episode,
 )
-from coordinator_node.footprint import footprint_outline, footprint_width, lowest_points
+from coordinator_node.footprint import (
+    footprint_outline,
+    footprint_width,
+    lowest_points,
+    top_outline,
+)
 from coordinator_node.goal_input import (
     GoalInputError,
     goal_outside_workspace,
@@ -57,7 +62,7 @@ def scene_from_msg(msg: Observation) -> Scene:
     objects = [SceneObject(o.id, np.asarray(o.shape_code, dtype=np.float32), vec(o.centroid),
                            np.asarray(o.match_features, dtype=np.float32), int(o.pixel_count),
                            footprint_width(o.points), footprint_outline(o.points),
-                           lowest_points(o.points))
+                           lowest_points(o.points), top_outline(o.points))
                for o in msg.objects]
     constraints = [(np.asarray(c.shape_code, dtype=np.float32), vec(c.centroid))
                    for c in msg.constraints]

@@ -72,6 +72,7 @@ class SceneObject:
     width: float = 0.0  # least horizontal width of the visible footprint (m); 0 = unknown
     outline: np.ndarray | None = None  # (K, 2) convex outline seen from above; None = unknown
     bottom: float | None = None  # height of its lowest visible points; None = unknown
+    top_outline: np.ndarray | None = None  # (K, 2) outline of its top (footprint.top_outline)
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,25 @@ def footprint_width(points) -> float:
     the object and what lies behind it and smear the lower points along the view ray (a 3.8
     cm box on a shelf edge spans 7 cm there); a top narrower than the body (a bottle) gives
     a smaller width, which only ever makes an object count as graspable. 0 if too few."""
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    top = pts[pts[:, 2] >= pts[:, 2].max() - TOP_SLICE_M] if len(pts) else pts
+    top = _top_slice(points)
     if len(top) < 3:
         return 0.0
     _, (w, h), _ = cv2.minAreaRect(np.ascontiguousarray(top[:, :2]))
     return float(min(w, h))
+
+
+def _top_slice(points) -> np.ndarray:
+    """An object's points within TOP_SLICE_M of its highest one, (N, 3) float32."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    return pts[pts[:, 2] >= pts[:, 2].max() - TOP_SLICE_M] if len(pts) else pts
+
+
+def top_outline(points) -> np.ndarray:
+    """The convex outline (K, 2) of an object's top (``footprint_width``'s slice): on a box
+    its footprint, without the smeared depth edges and the wall pixels a mask bled onto
+    (a standing cracker box's full outline reached 12 cm back onto the pantry's back wall);
+    on a bottle only its cap. Empty if too few points."""
+    return footprint_outline(_top_slice(points))
 
 
 def footprint_outline(points) -> np.ndarray:

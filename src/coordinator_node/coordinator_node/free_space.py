@@ -168,11 +168,13 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = ()
         spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
             roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     level = support_level(me, scene.constraint_points, settings)
+    base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
+        else me.outline
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
         if all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen) and (
-                level is None or on_level(me.outline + (spot[:2] - me.z[:2]), level,
+                level is None or on_level(base + (spot[:2] - me.z[:2]), level,
                                           scene.constraint_points, settings)):
             chosen.append(spot)
         if len(chosen) == settings.tries:
@@ -213,7 +215,8 @@ def support_level(me, points: np.ndarray | None, settings: config.CoordinatorFre
 
 def on_level(outline: np.ndarray, level: float, points: np.ndarray,
              settings: config.CoordinatorFreeSpace) -> bool:
-    """Whether an object with this ``outline`` (at the spot) would stand on ``level``: fewer
+    """Whether an object with this ``outline`` (at the spot; its top's, where known, which
+    the wall pixels its mask bled onto do not stretch) would stand on ``level``: fewer
     than ``level_min_points`` constraint points within ``level_margin_m`` of it lie more
     than ``level_tolerance_m`` above it (a wall, a bin, a step) or below it (past a shelf
     edge). Unseen ground counts as level: the actor checks the path it pushes along."""

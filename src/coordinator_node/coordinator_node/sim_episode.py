@@ -22,7 +22,12 @@ from coordinator_node.episode import (
     StepDecision,
     run_episode,
 )
-from coordinator_node.footprint import footprint_outline, footprint_width, lowest_points
+from coordinator_node.footprint import (
+    footprint_outline,
+    footprint_width,
+    lowest_points,
+    top_outline,
+)
 from rearrange_common import config
 
 
@@ -30,7 +35,8 @@ def scene_from_observation(obs) -> Scene:
     """perception_node.pipeline.Observation -> the loop's Scene."""
     objects = [SceneObject(o.id, o.shape_code, np.asarray(o.centroid, dtype=float),
                            o.match_features, o.pixel_count, footprint_width(o.points),
-                           footprint_outline(o.points), lowest_points(o.points))
+                           footprint_outline(o.points), lowest_points(o.points),
+                           top_outline(o.points))
                for o in obs.objects]
     constraints = [(c.shape_code, np.asarray(c.centroid, dtype=float)) for c in obs.constraints]
     points = [np.asarray(c.points, dtype=float).reshape(-1, 3) for c in obs.constraints]
