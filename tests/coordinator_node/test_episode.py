@@ -602,3 +602,57 @@ def test_an_episode_that_runs_too_long_ends_as_failed():
     result = run_episode(goal, SlowCell(_away(goal)), FirstMovable(), timeout_s=0.12)
     assert not result.success and result.message.startswith("timed out")
     assert 1 <= result.steps < 6  # stopped between two actions, before the 2N limit
+
+
+class PedestalCell(RefusingCell):
+    """RefusingCell on a table with an 8 cm pedestal (12 cm square) at (0.45, 0.10), whose
+    objects keep a 4 cm square outline and their bottom where they are moved."""
+
+    def __init__(self, objects, refusal):
+        super().__init__(objects, refusal)
+        x, y = np.meshgrid(np.arange(0.25, 0.80, 0.008), np.arange(-0.45, 0.45, 0.008))
+        xy = np.column_stack([x.ravel(), y.ravel()])
+        up = np.all(np.abs(xy - [0.45, 0.10]) < 0.06, axis=1)
+        self.points = np.column_stack([xy, np.where(up, 0.08, 0.0)])
+
+    def observe(self):
+        return Scene(list(self.objects.values()), constraint_points=self.points)
+
+    def execute(self, decision, scene, goal):
+        result = super().execute(decision, scene, goal)
+        o = self.objects[decision.object_id]
+        self.objects[o.id] = _on_level(o.id, int(np.argmax(o.match)), o.z)
+        return result
+
+
+def _on_level(name, k, z):
+    z = np.asarray(z, dtype=float)
+    return SceneObject(name, np.zeros(12), z, np.eye(10)[k], 0, 0.04, _square(z),
+                       float(z[2]) - 0.015, _square(z))
+
+
+def test_an_occupant_with_no_spot_on_its_level_is_carried_to_another():
+    # o1 stands on the pedestal, on o0's goal, and cannot reach its own goal from there: no
+    # spot aside is on the pedestal (pushed off it, it would fall), so it is carried down
+    # to the table, and o0 takes the pedestal.
+    goal = Scene([_on_level("o0", 0, (0.45, 0.10, 0.10)), _on_level("o1", 1, (0.60, -0.20, 0.02))])
+    o1_start = np.array([0.45, 0.10, 0.10])
+    start = [_on_level("o0", 0, (0.45, -0.15, 0.02)), _on_level("o1", 1, o1_start)]
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+            return "refused: no pusher pose fits (test double)"
+        return None
+
+    cell = PedestalCell(start, refuse)
+    result = run_episode(goal, cell, AlwaysPush())
+    assert result.success, result.message
+    aside = next(d for d in result.decisions if d.object_id == "o1"
+                 and not np.allclose(d.target, goal.objects[1].z))
+    assert aside.action == PICK_PLACE and aside.step == 0
+    assert np.max(np.abs(aside.target[:2] - [0.45, 0.10])) > 0.06 + 0.02  # off the pedestal
+    assert abs(aside.target[2] - 0.02) < 0.005  # at the table's height

@@ -199,3 +199,23 @@ def test_the_top_outline_leaves_out_the_wall_pixels_a_mask_bled_onto():
     pts = np.concatenate([top, side, wall])
     assert footprint_outline(pts)[:, 0].min() < 0.18
     assert top_outline(pts)[:, 0].min() > 0.29
+
+
+def test_a_carried_object_may_be_set_aside_on_another_level_a_pushed_one_not():
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots
+
+    pedestal = _grid(0.34, 0.46, -0.06, 0.06, 0.08)  # 8 cm up, no ring spot fits on it
+    table = _grid(0.25, 0.80, -0.45, 0.45, 0.0)
+    table = table[~((np.abs(table[:, 0] - 0.40) < 0.07) & (np.abs(table[:, 1]) < 0.07))]
+    can = SceneObject("can", np.zeros(12), np.array([0.40, 0.0, 0.13]), np.zeros(10),
+                      outline=_rect(0.40, 0.0, 0.066, 0.066), bottom=0.085,
+                      top_outline=_rect(0.40, 0.0, 0.066, 0.066))
+    goal = Scene([SceneObject("can", np.zeros(12), np.array([0.30, 0.30, 0.13]), np.zeros(10),
+                              outline=_rect(0.30, 0.30, 0.066, 0.066))])
+    scene = Scene([can], constraint_points=np.concatenate([pedestal, table]))
+    assert aside_spots(scene, goal, 0) == []  # pushed off it, it would fall
+    carried = aside_spots(scene, goal, 0, any_level=True)
+    assert carried and all(abs(s[2] - 0.05) < 0.005 for s in carried)  # set down on the table
+    for s in carried:  # clear of the pedestal's edge
+        assert abs(s[0] - 0.40) > 0.06 + 0.033 or abs(s[1]) > 0.06 + 0.033

@@ -288,16 +288,25 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
                corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray]
                ) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
-    nothing, so the next is tried in the same step): (the last answer, or None where there
-    was no spot, and the cost)."""
+    nothing, so the next is tried in the same step): spots on its own level first (pushed,
+    else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
+    pantry's upper board had no free spot there, and the table was free). Returns (the last
+    answer, or None where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
-    for spot in aside_spots(scene, goal, index, keep_clear):
-        result, spent = _act(cell, replace(chosen, object_id=scene.objects[index].id,
-                                           target=spot), scene, target, log, costs)
-        cost += spent
-        if result.success or not refusals.is_refusal(result.message):
-            break
+    tried: list[np.ndarray] = []
+    for action, any_level in ((chosen.action, chosen.action == PICK_PLACE),
+                              (PICK_PLACE, True)):
+        for spot in aside_spots(scene, goal, index, keep_clear, any_level):
+            if any(np.allclose(spot[:2], t[:2]) for t in tried):
+                continue
+            tried.append(spot)
+            result, spent = _act(cell, replace(chosen, object_id=scene.objects[index].id,
+                                               action=action, target=spot),
+                                 scene, target, log, costs)
+            cost += spent
+            if result.success or not refusals.is_refusal(result.message):
+                return result, cost
     return result, cost
 
 

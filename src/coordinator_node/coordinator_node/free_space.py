@@ -146,14 +146,16 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
     return settings.clearance_m + max(0.0, float(width) - settings.typical_width_m)
 
 
-def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = ()
-                ) -> list[np.ndarray]:
+def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
+                any_level: bool = False) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
     before where there is one (a spot next to a taken one is likely taken too).
     ``keep_clear``: more outlines to keep clear as goals are kept clear (the corridors of the
-    pushes that wait for this object to move)."""
+    pushes that wait for this object to move). ``any_level``: the object is carried (a
+    pick-place), so a spot may stand on another level (the table in front of a shelf), as
+    long as it is one level (``flat_spot``); its height then follows that level."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -173,10 +175,18 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = ()
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen) and (
-                level is None or on_level(base + (spot[:2] - me.z[:2]), level,
-                                          scene.constraint_points, settings)):
-            chosen.append(spot)
+        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen):
+            continue
+        there = base + (spot[:2] - me.z[:2]) if level is not None else None
+        if there is not None and any_level:
+            spot_level = flat_spot(there, scene.constraint_points, settings)
+            if spot_level is None:
+                continue
+            spot = np.array([spot[0], spot[1], spot[2] + spot_level - level])
+        elif there is not None and not on_level(there, level, scene.constraint_points,
+                                                settings):
+            continue
+        chosen.append(spot)
         if len(chosen) == settings.tries:
             break
     return chosen
@@ -224,6 +234,20 @@ def on_level(outline: np.ndarray, level: float, points: np.ndarray,
     near = pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
     off = np.abs(near[:, 2] - level) > settings.level_tolerance_m
     return int(off.sum()) < settings.level_min_points
+
+
+def flat_spot(outline: np.ndarray, points: np.ndarray, settings: config.CoordinatorFreeSpace
+              ) -> float | None:
+    """The level an object with this ``outline`` would stand on there (the median constraint
+    point within ``level_margin_m`` of it), or None where the ground there is not one level
+    (``on_level`` fails for that median: an edge, a wall) or was not seen (nothing to set
+    the object down on that the actor could check)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    near = pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
+    if len(near) < settings.level_min_points:
+        return None
+    level = float(np.median(near[:, 2]))
+    return level if on_level(outline, level, pts, settings) else None
 
 
 def _ring_step(settings: config.CoordinatorFreeSpace) -> float:
