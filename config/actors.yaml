@@ -90,6 +90,11 @@ grasp:
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
+  align_min_aspect: 1.8      # with match_goal_yaw off: an object whose footprint rectangle is this many times longer
+                             # than wide (a standing cracker box 2.7, a sugar box 2.4) is turned so that its long side
+                             # lies along the goal's, at most a quarter turn either way; unturned, a cracker box placed
+                             # 77 deg off its goal's yaw covered a bottle's goal beside it (pantry), another a
+                             # mustard bottle's (novel). 0: off
   place_reference: rectangle # the point put on the goal's: rectangle (the footprint rectangle's centre, which a mug's
                              # handle pulls half its reach away) or area (pointcloud.area_centre, near a mug's body);
                              # area, evaluate_actors --trials 20 --seed 0: GSP 98 %, random 92 % (rectangle 98 / 91), median

@@ -314,3 +314,18 @@ def test_a_thinned_constraint_cloud_still_shows_its_supports():
     from actor_node.pick_place import support_under
 
     assert abs(support_under(scene, est)) < 0.002  # the table, not the lowest seen point
+
+
+def test_an_elongated_object_is_placed_along_its_goal_a_squat_one_unturned():
+    # A standing cracker box placed unturned 77 deg off its goal's yaw covered the bottle's
+    # goal beside it (pantry): it is turned to lie along its goal, within a quarter turn.
+    pick = PickPlace(Motion())
+    box = pc.estimate(_dense_box((0.40, -0.30), (0.16, 0.06, 0.21), yaw=np.radians(32)))
+    goal = _dense_box((0.36, -0.10), (0.16, 0.06, 0.21), yaw=np.radians(135))
+    turns = pick.place_turns(box, goal)
+    assert abs(np.degrees(turns[0][0]) - 103 + 180) < 3  # -77 deg, not +103
+    assert abs(abs(np.degrees(turns[0][0] - turns[1][0])) - 180) < 1e-6  # then the half turn
+    assert len({round(float(np.degrees(t)) % 360) for t, _ in turns}) == len(turns)
+    can = pc.estimate(_dense_box((0.40, -0.30), (0.066, 0.066, 0.10)))
+    assert [t for t, _ in pick.place_turns(can, _dense_box((0.3, 0.1), (0.066, 0.066, 0.1)))] \
+        == [0.0, np.pi / 2, -np.pi / 2, np.pi]

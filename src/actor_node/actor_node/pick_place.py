@@ -73,6 +73,17 @@ def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
     return out
 
 
+def _aspect(est: pc.ObjectEstimate) -> float:
+    """How many times longer than wide the footprint rectangle is."""
+    return float(est.half.max() / max(float(est.half.min()), 1e-9))
+
+
+def _long_yaw(est: pc.ObjectEstimate) -> float:
+    """Yaw (rad) of the footprint rectangle's long side."""
+    k = int(np.argmax(est.half))
+    return math.atan2(est.axes[1, k], est.axes[0, k])
+
+
 @dataclass
 class PickPlacePlan:
     candidate: grasping.GraspCandidate
@@ -309,14 +320,39 @@ class PickPlace:
                     ) -> tuple[Turn, ...]:
         """The turns placing tries, in order: with ``grasp.match_goal_yaw``, to the goal's
         yaw first where its points are given (``pointcloud.matching_turns``, shifted onto
-        the goal's footprint), else none, then the quarter turns."""
-        if not self.cfg.match_goal_yaw or goal_points is None or len(goal_points) == 0:
+        the goal's footprint), else none, then the quarter turns; without it, an elongated
+        object's long side along its goal's first (``aligned_turns``)."""
+        if goal_points is None or len(goal_points) == 0:
             return UNMATCHED_TURNS
+        if not self.cfg.match_goal_yaw:
+            return self.aligned_turns(est, goal_points)
         try:
             return pc.matching_turns(est, goal_points, self.cfg.turn_step_deg,
                                      self.cfg.turn_tolerance, self.cfg.turn_max_shift)
         except ValueError:  # too few valid goal points to compare footprints
             return UNMATCHED_TURNS
+
+    def aligned_turns(self, est: pc.ObjectEstimate, goal_points: np.ndarray
+                      ) -> tuple[Turn, ...]:
+        """The turns for an elongated object (``grasp.align_min_aspect``) whose goal is
+        elongated too: the one that lays its footprint rectangle's long side along the
+        goal's (within a quarter turn), then the half turn from it, then the quarter turns;
+        otherwise the quarter turns alone. The rectangles alone, not the points' fit: a
+        banana fitted to its goal's points turned 175 deg and landed 28 cm off."""
+        need = self.cfg.align_min_aspect
+        try:
+            goal = pc.estimate(goal_points, settings=self.motion.cfg.points)
+        except ValueError:
+            return UNMATCHED_TURNS
+        if need <= 0.0 or min(_aspect(est), _aspect(goal)) < need:
+            return UNMATCHED_TURNS
+        turn = (_long_yaw(goal) - _long_yaw(est) + math.pi / 2) % math.pi - math.pi / 2
+        back = turn - math.copysign(math.pi, turn) if abs(turn) > 1e-9 else math.pi
+        firsts = [turn, back]
+        near = math.radians(self.cfg.turn_step_deg)  # the same turn, as placing goes
+        rest = [t for t in PLACE_YAWS if all(abs(math.remainder(t - f, 2 * math.pi)) >= near
+                                             for f in firsts)]
+        return tuple((t, np.zeros(2)) for t in (*firsts, *rest))
 
     def referenced(self, turns: tuple[Turn, ...], est: pc.ObjectEstimate,
                    goal_points: np.ndarray | None) -> tuple[Turn, ...]:

@@ -516,6 +516,7 @@ class ActorGrasp:
     turn_step_deg: float = bounded(0.0, 90.0, lo_open=True)
     turn_tolerance: float = bounded(0.0, 0.05)
     turn_max_shift: float = bounded(0.0, 0.05)
+    align_min_aspect: float = bounded(0.0, 100.0, default=0.0)
 
 
 @dataclass(frozen=True)
