@@ -54,6 +54,10 @@ Where the palm would touch the object (a tall one), the wide-face modes pitched 
 ``push.tall_pitch_deg`` come first (``Push.modes``)."""
 
 
+WALL_PROBLEMS = ("path blocked: ", "path crosses a height discontinuity")
+"""How ``path_problem`` begins where a constraint, not another object, stops a push."""
+
+
 def pusher_pose(xy: np.ndarray, z: float, direction: np.ndarray, flip: bool = False,
                 turn: bool = False, pitch: float = 0.0) -> np.ndarray:
     """Grasp-frame pose pointing down with hand x (``turn``: hand y) along the push;
@@ -173,7 +177,9 @@ class Push:
             why = why or problem
         # A goal squeezed between a wall and another object (the aims towards the wall meet
         # it, those away from it the object) frees up only when the object moves: name it.
-        why = occupant or why
+        # Not over another object in the push's way, which the loop moves aside instead.
+        if occupant and why and why.startswith(WALL_PROBLEMS):
+            why = occupant
         if occupied or np.linalg.norm(target) > self.cfg.max_distance_from_base:
             return None, why  # no detour leads to an occupied or too distant goal
         ws = config.cell().workspace
