@@ -219,3 +219,19 @@ def test_a_carried_object_may_be_set_aside_on_another_level_a_pushed_one_not():
     assert carried and all(abs(s[2] - 0.05) < 0.005 for s in carried)  # set down on the table
     for s in carried:  # clear of the pedestal's edge
         assert abs(s[0] - 0.40) > 0.06 + 0.033 or abs(s[1]) > 0.06 + 0.033
+
+
+def test_a_crowded_table_never_sets_an_object_aside_on_a_corridor():
+    from coordinator_node.free_space import footprint_spots, outline_gaps
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.06, 0.06)
+    goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
+             for j in range(-3, 3)]  # goals everywhere: only the crowded fallback is left
+    corridor = _rect(0.5, -0.20, 0.60, 0.10)  # a push along x, 20 cm off
+    spots = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH)
+    xy = np.array([s[:2] for s in spots])
+    assert (outline_gaps(mine, me, xy, [corridor]) <= 0.0).any()  # some would cover it
+    kept = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH, [corridor])
+    xy = np.array([s[:2] for s in kept])
+    assert kept and (outline_gaps(mine, me, xy, [corridor]) > 0.0).all()

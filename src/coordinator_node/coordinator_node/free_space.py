@@ -109,8 +109,8 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
 
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
                     goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
-                    x_range: Sequence[float], y_range: Sequence[float], reach: float
-                    ) -> list[np.ndarray]:
+                    x_range: Sequence[float], y_range: Sequence[float], reach: float,
+                    forbidden: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
     """The ring spots around ``me`` where the mover's ``outline`` keeps
     ``footprint_clearance_m`` from every other object's and every goal's outline (as
     perceived), nearest ring first and the most room first within one. Where none does (a
@@ -120,8 +120,15 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     leaves every object refused (seven objects and seven goals on a table left none clear
     of both). Footprints, not centroids: a flat cracker box and a tray set aside by their
     centroids' distance still covered two goals, and small objects fit gaps that a
-    centroid clearance for the largest rules out."""
+    centroid clearance for the largest rules out. ``forbidden``: outlines kept clear as the
+    goals are, which no crowded fallback may cover either (the corridor of a push waiting
+    for this object: a bowl set aside on it blocked the flat box it had made way for)."""
     ring = _ring_spots(me, [], settings, x_range, y_range, reach)
+    if forbidden:
+        xy = np.array([s[:2] for _, _, s in ring]).reshape(-1, 2)
+        free = outline_gaps(outline, me, xy, list(forbidden)).min(axis=1) > 0.0
+        ring = [r for r, ok in zip(ring, free, strict=True) if ok]
+        goals = [*goals, *forbidden]
     if not ring:
         return []
     xy = np.array([s[:2] for _, _, s in ring])
@@ -152,8 +159,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
     before where there is one (a spot next to a taken one is likely taken too).
-    ``keep_clear``: more outlines to keep clear as goals are kept clear (the corridors of the
-    pushes that wait for this object to move). ``any_level``: the object is carried (a
+    ``keep_clear``: more outlines to keep clear as goals are kept clear, and never covered
+    even where the table is crowded (the corridors of the pushes that wait for this object
+    to move: ``footprint_spots``' ``forbidden``). ``any_level``: the object is carried (a
     pick-place), so a spot may stand on another level (the table in front of a shelf), as
     long as it is one level (``flat_spot``); its height then follows that level."""
     ws = config.cell().workspace
@@ -161,9 +169,11 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     me = scene.objects[index]
     reach = config.actors().push.max_distance_from_base
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
-    goals = [g.outline for g in goal.objects] + [c for c in keep_clear if len(c) >= 3]
+    goals = [g.outline for g in goal.objects]
+    corridors = [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
-        spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach)
+        spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach,
+                                corridors)
     else:  # centroids only (an observation without points)
         others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
             [g.z for g in goal.objects]
