@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from coordinator_node.free_space import free_spots, roomiest_spots
+from coordinator_node.free_space import BOUNDARY_STEP, free_spots, roomiest_spots
 from rearrange_common import config
 
 SETTINGS = config.CoordinatorFreeSpace(radii_m=(0.10, 0.20), directions=16, clearance_m=0.12,
@@ -132,7 +132,7 @@ def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
     spots = footprint_spots(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
     xy = np.array([s[:2] for s in spots])
     assert spots and (outline_gaps(mine, me, xy, objects).min(axis=1) >= 0.01).all()
-    covered = (outline_gaps(mine, me, xy, goals) <= 0.0).sum(axis=1)
+    covered = (outline_gaps(mine, me, xy, goals) <= BOUNDARY_STEP).sum(axis=1)
     assert np.all(np.diff(covered) >= 0)  # the fewest goals covered first
 
 
@@ -231,7 +231,27 @@ def test_a_crowded_table_never_sets_an_object_aside_on_a_corridor():
     corridor = _rect(0.5, -0.20, 0.60, 0.10)  # a push along x, 20 cm off
     spots = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH)
     xy = np.array([s[:2] for s in spots])
-    assert (outline_gaps(mine, me, xy, [corridor]) <= 0.0).any()  # some would cover it
+    assert (outline_gaps(mine, me, xy, [corridor]) <= BOUNDARY_STEP).any()  # some cover it
     kept = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH, [corridor])
     xy = np.array([s[:2] for s in kept])
-    assert kept and (outline_gaps(mine, me, xy, [corridor]) > 0.0).all()
+    assert kept and (outline_gaps(mine, me, xy, [corridor]) > BOUNDARY_STEP).all()
+
+
+def test_no_spot_aside_reaches_across_a_corridors_edge():
+    # A bowl set aside across a corridor's edge, its outline's first corner outside it: the
+    # boundaries, compared point by point, came 2 mm apart, and the spot was taken (bins)
+    from coordinator_node.free_space import footprint_spots
+
+    a = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    me = np.array([0.50, 0.10, 0.02])
+    bowl = me[:2] + 0.08 * np.column_stack([np.cos(a), np.sin(a)])  # first corner at +x
+    corridor = _rect(0.35, -0.10, 0.20, 0.80)  # x 0.25-0.45
+    spots = footprint_spots(me, bowl, [], [], FOOTPRINT, X, Y, REACH, [corridor])
+    assert spots
+    dense = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
+    for spot in spots:  # not one point of the outline, densely sampled, in the corridor
+        ring = spot[:2] + 0.08 * np.cos(np.pi / 16) / np.cos(
+            (dense % (np.pi / 8)) - np.pi / 16)[:, None] * np.column_stack(
+            [np.cos(dense), np.sin(dense)])
+        inside = (np.abs(ring[:, 0] - 0.35) < 0.10) & (np.abs(ring[:, 1] + 0.10) < 0.40)
+        assert not inside.any(), spot

@@ -72,7 +72,13 @@ def roomiest_spots(me: np.ndarray, others: Sequence[np.ndarray],
             if gap >= settings.fallback_clearance_m]
 
 
-def _boundary(outline: np.ndarray, step: float = 0.01) -> np.ndarray:
+BOUNDARY_STEP = 0.01
+"""Outlines are compared by points this far apart along their boundaries, so two whose
+points come closer than this may cross (a bowl set aside across a corridor's edge measured
+2 mm from it): ``outline_gaps`` at most this counts as overlapping."""
+
+
+def _boundary(outline: np.ndarray, step: float = BOUNDARY_STEP) -> np.ndarray:
     """Points along a closed outline at most ``step`` apart (its corners included)."""
     nxt = np.roll(outline, -1, axis=0)
     pieces = [a + np.linspace(0.0, 1.0, max(1, int(np.ceil(np.linalg.norm(b - a) / step))),
@@ -84,9 +90,9 @@ def _boundary(outline: np.ndarray, step: float = 0.01) -> np.ndarray:
 def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
                  others: Sequence[np.ndarray]) -> np.ndarray:
     """(n spots, n others): the least distance from ``outline`` (K, 2, the mover's, about
-    ``centre``) moved to each spot to each of the ``others`` outlines; 0 where they overlap
-    (the boundaries within a centimetre, or one inside the other), inf for an other with
-    fewer than three points."""
+    ``centre``) moved to each spot to each of the ``others`` outlines; 0 where one has a
+    corner inside the other, at most ``BOUNDARY_STEP`` where the boundaries may cross, inf
+    for an other with fewer than three points."""
     spots = np.asarray(spots, dtype=float).reshape(-1, 2)
     out = np.full((len(spots), len(others)), np.inf)
     if len(outline) < 3:
@@ -126,7 +132,7 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     ring = _ring_spots(me, [], settings, x_range, y_range, reach)
     if forbidden:
         xy = np.array([s[:2] for _, _, s in ring]).reshape(-1, 2)
-        free = outline_gaps(outline, me, xy, list(forbidden)).min(axis=1) > 0.0
+        free = outline_gaps(outline, me, xy, list(forbidden)).min(axis=1) > BOUNDARY_STEP
         ring = [r for r, ok in zip(ring, free, strict=True) if ok]
         goals = [*goals, *forbidden]
     if not ring:
@@ -135,7 +141,7 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     gaps = outline_gaps(outline, me, xy, [*objects, *goals])
     to_obj = gaps[:, :len(objects)].min(axis=1) if len(objects) else np.full(len(xy), np.inf)
     to_goal = gaps[:, len(objects):].min(axis=1) if len(goals) else np.full(len(xy), np.inf)
-    covered = (gaps[:, len(objects):] <= 0.0).sum(axis=1)
+    covered = (gaps[:, len(objects):] <= BOUNDARY_STEP).sum(axis=1)
     clr, least = settings.footprint_clearance_m, settings.footprint_fallback_m
     clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in range(len(ring))
              if to_obj[k] >= clr and to_goal[k] >= clr]
