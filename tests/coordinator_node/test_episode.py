@@ -271,6 +271,20 @@ def _o1_on_o0s_goal():
     return goal, start, o1_start
 
 
+O1_ON_THE_GOAL = "refused: goal occupied by another object: the footprint at the goal hits o1"
+
+
+def _onto_o1(d, o1) -> bool:
+    """Whether decision ``d`` sends o0 to where o1 (at ``o1``) stands."""
+    return d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05
+
+
+def _o1_home_from_start(d, o1, goal, o1_start) -> bool:
+    """Whether decision ``d`` sends o1, still at ``o1_start``, to its own goal."""
+    at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+    return d.object_id == "o1" and at_goal and np.allclose(o1, o1_start)
+
+
 def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     # o1 stands on o0's goal and, from where it stands, cannot reach its own goal (no pusher
     # pose between it and a neighbour, no grasp that clears its goal's neighbours): the
@@ -279,10 +293,9 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
-            return "refused: goal occupied by another object: the footprint at the goal hits o1"
-        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
-        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if _o1_home_from_start(d, o1, goal, o1_start):
             return ("refused: no pusher pose fits (test double)" if d.action == "push"
                     else "refused: no reachable collision-free grasp (test double)")
         return None
@@ -322,8 +335,8 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
-            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
         if d.object_id == "o1" and np.allclose(o1, o1_start):
             at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
             if at_goal:
@@ -458,8 +471,7 @@ def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
             return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
         if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
             return "refused: path blocked by another object: swept footprint hits o1"
-        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
-        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+        if _o1_home_from_start(d, o1, goal, o1_start):
             return "refused: no reachable collision-free grasp (test double)"
         return None
 
@@ -504,8 +516,8 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
 
     def refuse(d, done):
         o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
-        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
-            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
         if d.object_id == "o1" and d.action == PICK_PLACE:
             return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
         if d.object_id == "o1" and np.linalg.norm(o2[:2] - goal.objects[2].z[:2]) < 0.02:
@@ -641,10 +653,9 @@ def test_an_occupant_with_no_spot_on_its_level_is_carried_to_another():
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and np.linalg.norm(o1[:2] - d.target[:2]) < 0.05:
-            return "refused: goal occupied by another object: the footprint at the goal hits o1"
-        at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
-        if d.object_id == "o1" and at_goal and np.allclose(o1, o1_start):
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if _o1_home_from_start(d, o1, goal, o1_start):
             return "refused: no pusher pose fits (test double)"
         return None
 

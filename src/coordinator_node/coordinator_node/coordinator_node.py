@@ -34,12 +34,7 @@ from coordinator_node.episode import (
     match_objects,
     run_episode,
 )
-from coordinator_node.footprint import (
-    footprint_outline,
-    footprint_width,
-    lowest_points,
-    top_outline,
-)
+from coordinator_node.footprint import seen_from_above, stacked_points
 from coordinator_node.goal_input import (
     GoalInputError,
     goal_outside_workspace,
@@ -61,14 +56,13 @@ def scene_from_msg(msg: Observation) -> Scene:
 
     objects = [SceneObject(o.id, np.asarray(o.shape_code, dtype=np.float32), vec(o.centroid),
                            np.asarray(o.match_features, dtype=np.float32), int(o.pixel_count),
-                           footprint_width(o.points), footprint_outline(o.points),
-                           lowest_points(o.points), top_outline(o.points))
+                           **seen_from_above(o.points))
                for o in msg.objects]
     constraints = [(np.asarray(c.shape_code, dtype=np.float32), vec(c.centroid))
                    for c in msg.constraints]
-    points = [np.asarray(c.points, dtype=float).reshape(-1, 3) for c in msg.constraints]
     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    return Scene(objects, constraints, stamp, np.concatenate([np.zeros((0, 3)), *points]))
+    return Scene(objects, constraints, stamp,
+                 stacked_points(c.points for c in msg.constraints))
 
 
 def decision_msg(d: StepDecision, stamp=None) -> Decision:

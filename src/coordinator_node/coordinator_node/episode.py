@@ -295,8 +295,10 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
     tried: list[np.ndarray] = []
-    for action, any_level in ((chosen.action, chosen.action == PICK_PLACE),
-                              (PICK_PLACE, True)):
+    passes = [(chosen.action, chosen.action == PICK_PLACE)]
+    if chosen.action != PICK_PLACE:
+        passes.append((PICK_PLACE, True))
+    for action, any_level in passes:
         for spot in aside_spots(scene, goal, index, keep_clear, any_level):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue

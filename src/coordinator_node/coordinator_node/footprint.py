@@ -66,3 +66,17 @@ def lowest_points(points) -> float | None:
     about its support, which the camera sees the sides reach down to; None if it has none."""
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
     return float(np.percentile(pts[:, 2], BOTTOM_PERCENTILE)) if len(pts) else None
+
+
+def seen_from_above(points) -> dict:
+    """What the loop's SceneObject keeps of an object's points, for both scene builders (the
+    node's, from the message; the in-process cell's, from perception's own): ``width``,
+    ``outline``, ``bottom`` and ``top_outline``, as keyword arguments."""
+    return {"width": footprint_width(points), "outline": footprint_outline(points),
+            "bottom": lowest_points(points), "top_outline": top_outline(points)}
+
+
+def stacked_points(clouds) -> np.ndarray:
+    """The points of several clouds (each flat x y z or (N, 3)) as one (N, 3) array."""
+    return np.concatenate([np.zeros((0, 3)),
+                           *(np.asarray(c, dtype=float).reshape(-1, 3) for c in clouds)])

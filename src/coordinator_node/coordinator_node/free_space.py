@@ -246,8 +246,19 @@ def on_level(outline: np.ndarray, level: float, points: np.ndarray,
     than ``level_min_points`` constraint points within ``level_margin_m`` of it lie more
     than ``level_tolerance_m`` above it (a wall, a bin, a step) or below it (past a shelf
     edge). Unseen ground counts as level: the actor checks the path it pushes along."""
+    return _level_under(_points_under(outline, points, settings), level, settings)
+
+
+def _points_under(outline: np.ndarray, points: np.ndarray,
+                  settings: config.CoordinatorFreeSpace) -> np.ndarray:
+    """The constraint points within ``level_margin_m`` of ``outline`` (M, 3)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    near = pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
+    return pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
+
+
+def _level_under(near: np.ndarray, level: float, settings: config.CoordinatorFreeSpace
+                 ) -> bool:
+    """``on_level`` for the points under the outline."""
     off = np.abs(near[:, 2] - level) > settings.level_tolerance_m
     return int(off.sum()) < settings.level_min_points
 
@@ -258,12 +269,11 @@ def flat_spot(outline: np.ndarray, points: np.ndarray, settings: config.Coordina
     point within ``level_margin_m`` of it), or None where the ground there is not one level
     (``on_level`` fails for that median: an edge, a wall) or was not seen (nothing to set
     the object down on that the actor could check)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    near = pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
+    near = _points_under(outline, points, settings)
     if len(near) < settings.level_min_points:
         return None
     level = float(np.median(near[:, 2]))
-    return level if on_level(outline, level, pts, settings) else None
+    return level if _level_under(near, level, settings) else None
 
 
 def _ring_step(settings: config.CoordinatorFreeSpace) -> float:

@@ -22,26 +22,18 @@ from coordinator_node.episode import (
     StepDecision,
     run_episode,
 )
-from coordinator_node.footprint import (
-    footprint_outline,
-    footprint_width,
-    lowest_points,
-    top_outline,
-)
+from coordinator_node.footprint import seen_from_above, stacked_points
 from rearrange_common import config
 
 
 def scene_from_observation(obs) -> Scene:
     """perception_node.pipeline.Observation -> the loop's Scene."""
     objects = [SceneObject(o.id, o.shape_code, np.asarray(o.centroid, dtype=float),
-                           o.match_features, o.pixel_count, footprint_width(o.points),
-                           footprint_outline(o.points), lowest_points(o.points),
-                           top_outline(o.points))
+                           o.match_features, o.pixel_count, **seen_from_above(o.points))
                for o in obs.objects]
     constraints = [(c.shape_code, np.asarray(c.centroid, dtype=float)) for c in obs.constraints]
-    points = [np.asarray(c.points, dtype=float).reshape(-1, 3) for c in obs.constraints]
-    return Scene(objects, constraints, constraint_points=np.concatenate(
-        [np.zeros((0, 3)), *points]))
+    return Scene(objects, constraints,
+                 constraint_points=stacked_points(c.points for c in obs.constraints))
 
 
 class InProcessCell:
