@@ -76,6 +76,8 @@ free_space:
                               # this) from 3 cm under its lowest point to level_tolerance_m above it
   level_margin_m: 0.01
   level_min_points: 2         # points off the level that rule a spot out (one may be a flying pixel)
+  grid_step_m: 0.02           # with outlines, the spots are this grid over the whole workspace, nearest ring
+                              # (a radii_m step) first: on a crowded table the rings left none
   tries: 3                    # aside spots offered to the actor in turn while it refuses them
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a

@@ -1,5 +1,7 @@
 """free_spots: the spots aside that keep clear of every object and goal, within the cell."""
 
+from dataclasses import replace
+
 import numpy as np
 
 from coordinator_node.free_space import BOUNDARY_STEP, free_spots, roomiest_spots
@@ -87,9 +89,11 @@ def test_footprint_spots_keep_the_outlines_apart():
     spots = footprint_spots(me, box, others[:1], others[1:], FOOTPRINT, X, Y, REACH)
     assert spots and all(s[2] == me[2] for s in spots)
     gaps = outline_gaps(box, me, np.array([s[:2] for s in spots]), others).min(axis=1)
-    assert (gaps >= 0.03).all()
+    clear = gaps >= 0.03
+    assert clear[0] and np.all(np.diff(clear.astype(int)) <= 0)  # the clear ones first
     # centroid distances alone would not tell: the 10 cm ring overlaps its own goal's outline
-    assert all(np.linalg.norm(s[:2] - me[:2]) > 0.15 for s in spots)
+    xy = np.array([s[:2] for s in spots])
+    assert (np.linalg.norm(xy[clear] - me[:2], axis=1) > 0.15).all()
 
 
 def test_a_spot_inside_a_large_outline_is_not_free():
@@ -162,7 +166,7 @@ def _flat_box_beside_a_bin(with_points: bool):
 
 
 def test_a_spot_aside_stays_on_the_level_the_object_stands_on():
-    from coordinator_node.free_space import aside_spots, on_level, support_level
+    from coordinator_node.free_space import aside_spots, footprint_spots, on_level, support_level
 
     settings = config.coordinator().free_space
     scene, goal = _flat_box_beside_a_bin(with_points=True)
@@ -174,10 +178,12 @@ def test_a_spot_aside_stays_on_the_level_the_object_stands_on():
         outline = box.outline + (spot[:2] - box.z[:2])
         assert outline[:, 0].max() < 0.52 - settings.level_margin_m or \
             outline[:, 1].min() > -0.14 + settings.level_margin_m
-    # without the constraints' points the ring's nearest spots reach into the bin
-    blind, goal = _flat_box_beside_a_bin(with_points=False)
+    # without the level test, spots near the box reach into the bin
+    ws, reach = config.cell().workspace, config.actors().push.max_distance_from_base
+    unfiltered = footprint_spots(box.z, box.outline, [], [goal.objects[0].outline], settings,
+                                 ws.x, ws.y, reach)
     assert any(not on_level(box.outline + (s[:2] - box.z[:2]), 0.0, scene.constraint_points,
-                            settings) for s in aside_spots(blind, goal, 0))
+                            settings) for s in unfiltered[:20])
 
 
 def test_a_spot_past_a_shelf_edge_is_off_the_level():
@@ -221,7 +227,7 @@ def test_a_carried_object_may_be_set_aside_on_another_level_a_pushed_one_not():
         assert abs(s[0] - 0.40) > 0.06 + 0.033 or abs(s[1]) > 0.06 + 0.033
 
 
-def test_a_crowded_table_never_sets_an_object_aside_on_a_corridor():
+def test_a_crowded_table_sets_an_object_aside_on_a_corridor_last():
     from coordinator_node.free_space import footprint_spots, outline_gaps
 
     me = np.array([0.5, 0.0, 0.02])
@@ -234,20 +240,24 @@ def test_a_crowded_table_never_sets_an_object_aside_on_a_corridor():
     assert (outline_gaps(mine, me, xy, [corridor]) <= BOUNDARY_STEP).any()  # some cover it
     kept = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH, [corridor])
     xy = np.array([s[:2] for s in kept])
-    assert kept and (outline_gaps(mine, me, xy, [corridor]) > BOUNDARY_STEP).all()
+    on = (outline_gaps(mine, me, xy, [corridor]) <= BOUNDARY_STEP)[:, 0]
+    assert kept and not on[0] and on.any()  # offered, but after every spot off it
+    assert np.all(np.diff(on.astype(int)) >= 0)
 
 
 def test_no_spot_aside_reaches_across_a_corridors_edge():
     # A bowl set aside across a corridor's edge, its outline's first corner outside it: the
     # boundaries, compared point by point, came 2 mm apart, and the spot was taken (bins)
-    from coordinator_node.free_space import footprint_spots
+    from coordinator_node.free_space import footprint_spots, outline_gaps
 
     a = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
     me = np.array([0.50, 0.10, 0.02])
     bowl = me[:2] + 0.08 * np.column_stack([np.cos(a), np.sin(a)])  # first corner at +x
     corridor = _rect(0.35, -0.10, 0.20, 0.80)  # x 0.25-0.45
     spots = footprint_spots(me, bowl, [], [], FOOTPRINT, X, Y, REACH, [corridor])
-    assert spots
+    gaps = outline_gaps(bowl, me, np.array([s[:2] for s in spots]), [corridor])[:, 0]
+    spots = [s for s, g in zip(spots, gaps, strict=True) if g >= FOOTPRINT.footprint_clearance_m]
+    assert spots  # the clear ones, which come first
     dense = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
     for spot in spots:  # not one point of the outline, densely sampled, in the corridor
         ring = spot[:2] + 0.08 * np.cos(np.pi / 16) / np.cos(
@@ -255,3 +265,43 @@ def test_no_spot_aside_reaches_across_a_corridors_edge():
             [np.cos(dense), np.sin(dense)])
         inside = (np.abs(ring[:, 0] - 0.35) < 0.10) & (np.abs(ring[:, 1] + 0.10) < 0.40)
         assert not inside.any(), spot
+
+
+def test_where_the_ring_spots_are_taken_a_clear_spot_between_them_is_found():
+    # Goals on every spot of the two rings (a crowded table): the grid between the rings
+    # finds the free band at 20 cm instead of only spots covering goals
+    from coordinator_node.free_space import footprint_spots, outline_gaps
+
+    settings = replace(FOOTPRINT, radii_m=(0.10, 0.30))
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.02, 0.02)
+    goals = [_rect(0.5 + r * np.cos(a), r * np.sin(a), 0.08, 0.08) for r in (0.10, 0.30)
+             for a in np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)]
+    spots = footprint_spots(me, mine, [], goals, settings, X, Y, REACH)
+    xy = np.array([s[:2] for s in spots])
+    clear = outline_gaps(mine, me, xy, goals).min(axis=1) >= 0.03
+    assert spots and clear[0] and np.all(np.diff(clear.astype(int)) <= 0)
+    far = np.linalg.norm(xy - me[:2], axis=1)
+    assert (np.abs(far[clear] - 0.20) < 0.05).all()  # between the rings, never on them
+    assert (far <= 0.30 + 1e-9).all()
+
+
+def test_where_the_clear_spots_are_off_the_level_a_crowded_one_on_it_is_offered():
+    # The only spots clear of every goal lie in the bin beside the box (off its level);
+    # before, the crowded fallback came only where no spot was clear, and none was offered
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots, on_level
+
+    settings = config.coordinator().free_space
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    box = scene.objects[0]
+    others = [SceneObject(f"goal_{k}", np.zeros(12), np.array([x, y, 0.03]), np.zeros(10),
+                          outline=_rect(x, y, 0.10, 0.10))
+              for k, (x, y) in enumerate([(x, y) for x in np.arange(0.28, 0.40, 0.11)
+                                          for y in np.arange(-0.38, 0.06, 0.11)])]
+    crowded = Scene([*goal.objects, *others])
+    spots = aside_spots(scene, crowded, 0)
+    assert spots
+    for spot in spots:
+        assert on_level(box.outline + (spot[:2] - box.z[:2]), 0.0, scene.constraint_points,
+                        settings)

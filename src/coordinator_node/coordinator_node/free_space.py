@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import cKDTree
 
+from coordinator_node.footprint import swept_outline
 from rearrange_common import config
 
 
@@ -113,43 +115,73 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
     return out
 
 
+def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
+                x_range: Sequence[float], y_range: Sequence[float], reach: float
+                ) -> list[tuple[int, float, np.ndarray]]:
+    """(ring, 0, spot) of every point of a ``grid_step_m`` grid about ``me``, in the x/y
+    ranges, within ``reach`` and between the nearest and the farthest ring (``radii_m``)
+    from ``me``, ring = the index of the first ring at least as far: every spot in that annulus,
+    not only the rings' (on a crowded table, with the corridors of waiting pushes kept
+    clear, the 61 ring spots of a flat box left none and every object waited). Not further:
+    objects set aside across the table (the whole workspace, tried) were brought back from
+    there less often (tabletop-7: a soup can 69 cm off its goal). Each keeps ``me``'s
+    height."""
+    step, out = settings.grid_step_m, max(settings.radii_m)
+    k = np.arange(-np.ceil(out / step), np.ceil(out / step) + 1) * step  # centred on me
+    xy = me[:2] + np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2)
+    xy = xy[(xy[:, 0] >= x_range[0]) & (xy[:, 0] <= x_range[1])
+            & (xy[:, 1] >= y_range[0]) & (xy[:, 1] <= y_range[1])]
+    far = np.linalg.norm(xy - me[:2], axis=1)
+    keep = (np.hypot(xy[:, 0], xy[:, 1]) <= reach) & (far >= min(settings.radii_m) - 1e-9) \
+        & (far <= max(settings.radii_m) + 1e-9)
+    rings = np.searchsorted(np.sort(settings.radii_m), far[keep] - 1e-9)
+    return [(int(r), 0.0, np.array([x, y, me[2]]))
+            for r, (x, y) in zip(rings, xy[keep], strict=True)]
+
+
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
                     goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
                     x_range: Sequence[float], y_range: Sequence[float], reach: float,
                     forbidden: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
-    """The ring spots around ``me`` where the mover's ``outline`` keeps
-    ``footprint_clearance_m`` from every other object's and every goal's outline (as
-    perceived), nearest ring first and the most room first within one. Where none does (a
-    crowded table), the spots that keep ``footprint_fallback_m`` from the other objects,
-    covering the fewest goals first, then the most room from them: the actor refuses a spot
+    """The spots of the workspace grid (``_grid_spots``; the mover's whole outline inside
+    the ranges) where the mover's ``outline`` keeps ``footprint_clearance_m`` from every
+    other object's and every goal's outline (as perceived), nearest ring first and the most
+    room first within one; after them (a crowded table, or clear spots the caller rules
+    out: off the level, no straight path), the spots that keep ``footprint_fallback_m``
+    from the other objects, covering the fewest goals first, then the most room from them
+    (before, these came only where no spot was clear, and a swap in the bins scene had one
+    clear spot, off the level, and waited out its steps): the actor refuses a spot
     on another object, but a goal covered for a while only waits, where no spot at all
     leaves every object refused (seven objects and seven goals on a table left none clear
     of both). Footprints, not centroids: a flat cracker box and a tray set aside by their
     centroids' distance still covered two goals, and small objects fit gaps that a
     centroid clearance for the largest rules out. ``forbidden``: outlines kept clear as the
-    goals are, which no crowded fallback may cover either (the corridor of a push waiting
-    for this object: a bowl set aside on it blocked the flat box it had made way for)."""
-    ring = _ring_spots(me, [], settings, x_range, y_range, reach)
-    if forbidden:
-        xy = np.array([s[:2] for _, _, s in ring]).reshape(-1, 2)
-        free = outline_gaps(outline, me, xy, list(forbidden)).min(axis=1) > BOUNDARY_STEP
-        ring = [r for r, ok in zip(ring, free, strict=True) if ok]
-        goals = [*goals, *forbidden]
+    goals are, which the crowded spots cover only after every other (the corridor of a push
+    waiting for this object: a bowl set aside on it blocked the flat box it had made way
+    for; but ruled out, the corridors of long pushes across a crowded table left no spot at
+    all, and six objects in a cycle waited out their steps: a push the spot then blocks is
+    refused naming it, and the loop moves it out of the way)."""
+    ring = _grid_spots(me, settings, x_range, y_range, reach)
+    local = np.asarray(outline, dtype=float)[:, :2] - me[:2]
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    ring = [r for r in ring  # the whole outline inside the workspace, not only the centre
+            if x_range[0] <= r[2][0] + lo[0] and r[2][0] + hi[0] <= x_range[1]
+            and y_range[0] <= r[2][1] + lo[1] and r[2][1] + hi[1] <= y_range[1]]
     if not ring:
         return []
     xy = np.array([s[:2] for _, _, s in ring])
-    gaps = outline_gaps(outline, me, xy, [*objects, *goals])
-    to_obj = gaps[:, :len(objects)].min(axis=1) if len(objects) else np.full(len(xy), np.inf)
-    to_goal = gaps[:, len(objects):].min(axis=1) if len(goals) else np.full(len(xy), np.inf)
-    covered = (gaps[:, len(objects):] <= BOUNDARY_STEP).sum(axis=1)
+    no, ng = len(objects), len(goals)
+    gaps = outline_gaps(outline, me, xy, [*objects, *goals, *forbidden])
+    to_obj = gaps[:, :no].min(axis=1) if no else np.full(len(xy), np.inf)
+    to_goal = gaps[:, no:].min(axis=1) if ng + len(forbidden) else np.full(len(xy), np.inf)
+    covered = (gaps[:, no:] <= BOUNDARY_STEP).sum(axis=1)
+    on_corridor = (gaps[:, no + ng:] <= BOUNDARY_STEP).any(axis=1)
     clr, least = settings.footprint_clearance_m, settings.footprint_fallback_m
-    clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in range(len(ring))
-             if to_obj[k] >= clr and to_goal[k] >= clr]
-    if clear:
-        return [ring[k][2] for *_, k in sorted(clear)]
-    crowded = [(covered[k], -to_goal[k], -to_obj[k], k) for k in range(len(ring))
-               if to_obj[k] >= least]
-    return [ring[k][2] for *_, k in sorted(crowded)]
+    ok = (to_obj >= clr) & (to_goal >= clr)
+    clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in np.flatnonzero(ok)]
+    crowded = [(on_corridor[k], covered[k], -to_goal[k], -to_obj[k], k)
+               for k in np.flatnonzero(~ok) if to_obj[k] >= least]
+    return [ring[k][2] for *_, k in sorted(clear)] + [ring[k][2] for *_, k in sorted(crowded)]
 
 
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
@@ -202,10 +234,27 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         elif there is not None and not on_level(there, level, scene.constraint_points,
                                                 settings):
             continue
+        if not any_level and objects_on_path(me, spot, objects):
+            continue
         chosen.append(spot)
         if len(chosen) == settings.tries:
             break
     return chosen
+
+
+def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) -> bool:
+    """Whether pushing ``me`` (a SceneObject) straight to ``spot`` sweeps its outline over
+    another object's outline (``objects``, convex: their areas intersect; False where
+    outlines are unknown). A spot aside is pushed to where the object stays on its level:
+    across the workspace, a straight push to the first free spot met another object on the
+    way, and the actor refused it as blocked (a carried object needs no path)."""
+    if me.outline is None or len(me.outline) < 3:
+        return False
+    path = swept_outline(me.outline, np.asarray(spot, dtype=float)[:2] - me.z[:2])
+    path = np.ascontiguousarray(path, dtype=np.float32)
+    return any(cv2.intersectConvexConvex(
+        path, np.ascontiguousarray(o, dtype=np.float32).reshape(-1, 2))[0] > 0.0
+        for o in objects if o is not None and len(o) >= 3)
 
 
 def _near_outline(xy: np.ndarray, outline: np.ndarray, margin: float) -> np.ndarray:

@@ -882,6 +882,7 @@ class CoordinatorFreeSpace:
     level_ring_m: float = bounded(0.0, 0.2, default=0.03)
     level_margin_m: float = bounded(0.0, 0.1, default=0.01)
     level_min_points: int = bounded(1, 1000, default=2)
+    grid_step_m: float = bounded(0.005, 0.2, default=0.02)
 
 
 @dataclass(frozen=True)
