@@ -424,7 +424,11 @@ def test_benchmark_failures_groups_the_reasons_per_object_left_away(tmp_path, ca
            "actions": [{"truth_object": "mug", "action": "push", "success": False,
                         "message": "refused: goal occupied by another object: the footprint "
                                    "at the goal hits object_3"}] * 2
-           + [{"truth_object": "can", "action": "push", "success": False, "message": "x"},
+           + [{"truth_object": "mug", "action": "push", "success": False, "aside": True,
+               "named": {"object_3": "bowl"},
+               "message": "refused: goal occupied by another object: the footprint at the goal "
+                          "hits object_3"},
+              {"truth_object": "can", "action": "push", "success": False, "message": "x"},
               {"truth_object": "mug", "action": "pick_place", "success": True,
                "message": "placed"}]}
     log = tmp_path / "b.episodes.jsonl"
@@ -433,7 +437,9 @@ def test_benchmark_failures_groups_the_reasons_per_object_left_away(tmp_path, ca
     assert out["failed"] == 1 and out["episodes"] == 2
     (ep,) = out["episodes_failed"]
     assert ep["away_cm"] == {"mug": 20.0}  # the can is within tau, and not listed
-    assert ep["answers"]["mug"] == [("push: refused: goal occupied by another object: the "
-                                     "footprint at the goal hits object_#", 2)]
+    occupied = "refused: goal occupied by another object: the footprint at the goal hits object_#"
+    assert ep["answers"]["mug"] == [(f"push: {occupied}", 2),
+                                    (f"push (aside): {occupied} <bowl>", 1)]
     assert "mug 20.0 cm: 2x push" in capsys.readouterr().out
+    assert out["answers"] == [(f"push: {occupied}", 2), (f"push (aside): {occupied}", 1)]
     assert json.loads((tmp_path / "f.json").read_text())["failed"] == 1

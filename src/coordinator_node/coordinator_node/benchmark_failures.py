@@ -18,6 +18,7 @@ from pathlib import Path
 from rearrange_common import config
 
 _NUMBERS = re.compile(r"-?\d+(\.\d+)?")
+_NAMED = re.compile(r" <[^<>]*>$")
 
 
 def reason_kind(message: str) -> str:
@@ -31,13 +32,19 @@ def reason_kind(message: str) -> str:
 
 def episode_failures(rec: dict, tau: float, top: int = 3) -> dict:
     """The objects an episode left away (id -> true error in cm) and, per object, the
-    ``top`` most frequent actor answers to decisions about it that did not succeed."""
+    ``top`` most frequent actor answers to decisions about it that did not succeed, with
+    "(aside)" where the decision sent it to a spot aside and, in <>, the true objects
+    the answer names (a goal's occupant, an object in the way) where the record has them."""
     away = {k: round(100 * v, 1) for k, v in rec.get("errors", {}).items() if v > tau}
     answers: dict[str, Counter] = {k: Counter() for k in away}
     for act in rec.get("actions", []):
         name = act.get("truth_object")
         if name in answers and not act.get("success", False):
-            answers[name][f"{act.get('action')}: {reason_kind(act.get('message', ''))}"] += 1
+            named = sorted(set(act.get("named", {}).values()))  # the true objects it names
+            who = f" <{', '.join(named)}>" if named else ""
+            aside = " (aside)" if act.get("aside") else ""
+            answers[name][f"{act.get('action')}{aside}: "
+                          f"{reason_kind(act.get('message', ''))}{who}"] += 1
     return {"scene": rec["scene"], "method": rec["method"], "trial": rec["trial"],
             "message": rec.get("message", ""), "away_cm": away,
             "answers": {k: c.most_common(top) for k, c in answers.items()}}
@@ -65,7 +72,8 @@ def main(argv: list[str] | None = None) -> dict:
         for name, cm in sorted(f["away_cm"].items(), key=lambda kv: -kv[1]):
             said = "; ".join(f"{n}x {why}" for why, n in f["answers"][name]) or "never chosen"
             print(f"    {name} {cm} cm: {said}")
-            totals.update({why: n for why, n in f["answers"][name]})
+            for why, n in f["answers"][name]:  # over episodes, without the names
+                totals[_NAMED.sub("", why)] += n
     print(f"\n{len(failed)} failed episodes of {len(records)}; answers about the objects left "
           "away, most frequent first:")
     for why, n in totals.most_common(15):

@@ -23,7 +23,7 @@ from coordinator_node.episode import (
     run_episode,
 )
 from coordinator_node.footprint import seen_from_above, stacked_points
-from rearrange_common import config
+from rearrange_common import config, refusals
 
 
 def scene_from_observation(obs) -> Scene:
@@ -139,8 +139,19 @@ class InProcessCell:
                              "sim_s": round(self.world.sim_time - sim0, 3),
                              "details": _plain(out.details),
                              "truth_object": truth_object,
+                             "target": [round(float(v), 3) for v in decision.target],
+                             "aside": not np.allclose(decision.target, goal.z),
+                             "named": self._named_truth(out.message, obs, before),
                              "truth": self._truth_trace(before)})
         return ActResult(out.success, out.message)
+
+    @staticmethod
+    def _named_truth(message: str, obs, before: dict[str, tuple[float, ...]]) -> dict:
+        """For the record only: the true object behind each perceived object an answer names
+        (the occupant of a goal, an object in the way), so a failure report can say which."""
+        points = {o.id: o.points for o in obs.objects}
+        named = [refusals.occupant(message)] + refusals.named_objects(message, points)
+        return {n: true_object_of(points[n], before) for n in named if n in points}
 
     def _truth_trace(self, before: dict[str, tuple[float, ...]]) -> dict:
         """For the record only (scoring and diagnosis; the system never sees it): each
