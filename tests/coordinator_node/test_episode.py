@@ -667,3 +667,33 @@ def test_an_occupant_with_no_spot_on_its_level_is_carried_to_another():
     assert aside.action == PICK_PLACE and aside.step == 0
     assert np.max(np.abs(aside.target[:2] - [0.45, 0.10])) > 0.06 + 0.02  # off the pedestal
     assert abs(aside.target[2] - 0.02) < 0.005  # at the table's height
+
+
+def test_an_object_no_grasp_fits_is_not_carried_to_the_other_spots_aside():
+    # o1 stands on o0's goal and cannot reach its own; no grasp of it fits where it stands,
+    # which holds for every target: after that refusal its spots aside are only pushed to
+    # (the first push is refused, the second is done), and no carried pass follows
+    goal, start, o1_start = _o1_on_o0s_goal()
+    pushes = []
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if d.object_id == "o1" and np.allclose(o1, o1_start):
+            if d.action == "pick_place":
+                return "refused: no grasp candidate fits the gripper (test double)"
+            at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
+            pushes.append(d.target)
+            if at_goal or len(pushes) < 3:
+                return "refused: no pusher pose fits (test double)"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, AlwaysPush())
+    assert result.success, result.message
+    step0 = [(d.object_id, d.action) for d in result.decisions if d.step == 0]
+    # o0 refused twice; o1 to its goal, push and pick refused; the first spot, push refused
+    # (the pick-place is not tried again); the second spot pushed
+    assert step0 == [("o0", "push"), ("o0", "pick_place"), ("o1", "push"),
+                     ("o1", "pick_place"), ("o1", "push"), ("o1", "push")]

@@ -41,7 +41,7 @@ from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config, rotations
-from rearrange_common.refusals import GOAL_OCCUPIED
+from rearrange_common.refusals import GOAL_OCCUPIED, NO_GRASP
 
 _BACK = np.array([0.0, 0.0, -1.0])
 """The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
@@ -281,9 +281,9 @@ class PickPlace:
         cands, completed = self.candidates(est, rng, scene)
         if not cands:
             if self.candidates(est, rng)[0]:
-                raise PlanningError("no grasp candidate whose open hand clears the "
+                raise PlanningError(f"{NO_GRASP} whose open hand clears the "
                                     "constraints and the other objects on the way in")
-            raise PlanningError("no grasp candidate fits the gripper (object too wide or "
+            raise PlanningError(f"{NO_GRASP} fits the gripper (object too wide or "
                                 "too flat)")
         ranked = self.rank(cands, est, completed, policy, rng)
         reasons: dict[str, int] = {}

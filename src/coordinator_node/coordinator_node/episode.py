@@ -205,17 +205,20 @@ def infeasible_moves(scene: Scene, goal: Scene, corr: np.ndarray, max_grasp_widt
 
 
 def _act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
-         log: tuple[list, list, Callable | None], costs, pick_first: bool = False
-         ) -> tuple[ActResult, float]:
+         log: tuple[list, list, Callable | None], costs, pick_first: bool = False,
+         pick: bool = True) -> tuple[ActResult, float]:
     """Execute one choice: the actor sees what the policy cannot (a push path blocked by
     another object or a wall, a goal its footprint does not fit unturned), so a refused push
     is followed by a pick-place of the same object, in the same step; ``pick_first`` (a
     push of this object already ended short of its goal) tries the pick-place first and
-    the push if that is refused. Returns the last answer and the cost of what the arm did."""
+    the push if that is refused; ``pick`` False: a push alone (the object is known to be
+    ungraspable where it stands). Returns the last answer and the cost of what the arm did."""
     decisions, outcomes, on_decision = log
     cost = 0.0
     order = ((PICK_PLACE, PUSH) if pick_first else (PUSH, PICK_PLACE)) \
         if chosen.action == PUSH else (PICK_PLACE,)
+    if not pick and chosen.action == PUSH:
+        order = (PUSH,)
     for action in order:
         decision = replace(chosen, action=action)
         decisions.append(decision)
@@ -298,17 +301,27 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
     if chosen.action != PICK_PLACE:
         passes.append((PICK_PLACE, True))
+    me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
+    graspable = not any(d.object_id == me and d.step == chosen.step
+                        and refusals.ungraspable_here(r.message)
+                        for d, r in zip(log[0], log[1], strict=True))  # refusals.NO_GRASP
     for action, any_level in passes:
+        if action == PICK_PLACE and not graspable:
+            continue
         for spot in aside_spots(scene, goal, index, keep_clear, any_level):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)
-            result, spent = _act(cell, replace(chosen, object_id=scene.objects[index].id,
-                                               action=action, target=spot),
-                                 scene, target, log, costs)
+            first = len(log[1])
+            result, spent = _act(cell, replace(chosen, object_id=me, action=action,
+                                               target=spot),
+                                 scene, target, log, costs, pick=graspable)
             cost += spent
             if result.success or not refusals.is_refusal(result.message):
                 return result, cost
+            graspable &= not any(refusals.ungraspable_here(r.message) for r in log[1][first:])
+            if action == PICK_PLACE and not graspable:
+                break
     return result, cost
 
 

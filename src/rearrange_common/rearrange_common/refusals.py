@@ -14,6 +14,10 @@ PATH_BLOCKED_BY_OBJECT = "path blocked by another object"
 """A push's swept footprint meets another object (straight and around): that object has to
 move before this push can."""
 
+NO_GRASP = "no grasp candidate"
+"""No grasp of the object fits where it stands (too wide or flat for the gripper, or no open
+hand clears its neighbours): a pick-place of it to any other target is refused the same way."""
+
 
 def is_refusal(message: str) -> bool:
     return message.startswith(REFUSED)
@@ -44,3 +48,8 @@ def named_objects(message: str, ids) -> list[str]:
         return []
     known = set(ids)
     return list(dict.fromkeys(m for m in _hit(message) if m in known))
+
+
+def ungraspable_here(message: str) -> bool:
+    """A pick-place refusal that holds for every target (``NO_GRASP``)."""
+    return is_refusal(message) and NO_GRASP in message
