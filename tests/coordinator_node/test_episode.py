@@ -556,10 +556,12 @@ def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     assert acted == [(0, "o1"), (1, "o1"), (2, "o0"), (3, "o1")]
 
 
-def test_a_placed_object_that_covers_another_goal_is_set_down_once_more():
+@pytest.mark.parametrize("picked", ["occupied", "no grasp"])
+def test_a_placed_object_that_covers_another_goal_is_set_down_once_more(picked):
     # o1 counts as placed (1.5 cm off its goal, inside tau less the margin) but its
     # footprint covers o0's goal, which is close to its own: it is set down on its own goal
-    # again, as exactly as the actor can, and o0 follows.
+    # again, as exactly as the actor can, and o0 follows. Also where o0's pick-place is
+    # refused for another reason after its push was refused as occupied (a flat box).
     goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
                   SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1])])
     start = [SceneObject("o0", np.zeros(12), np.array([0.60, 0.25, 0.02]), np.eye(10)[0]),
@@ -568,6 +570,8 @@ def test_a_placed_object_that_covers_another_goal_is_set_down_once_more():
     def refuse(d, done):
         o1 = cell.objects["o1"].z
         if d.object_id == "o0" and np.linalg.norm(o1[:2] - goal.objects[1].z[:2]) > 0.005:
+            if d.action == "pick_place" and picked == "no grasp":
+                return "refused: no grasp candidate fits the gripper (test double)"
             return "refused: goal occupied by another object: the footprint at the goal hits o1"
         return None
 

@@ -364,7 +364,12 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
     where = {o.id: k for k, o in enumerate(scene.objects)}
-    k = where.get(refusals.occupant(result.message), -1)
+    # The occupant any answer about this goal named, not only the last answer's: a push
+    # refused as occupied is followed by a pick-place refused for another reason (no grasp
+    # fits a flat box), and the mug placed 2 cm over the box's goal was never set down again.
+    home = [r.message for d, r in zip(log[0][first:], log[1][first:], strict=True)
+            if d.object_id == obj.id and np.allclose(d.target, target.z)]
+    k = where.get(next((o for o in map(refusals.occupant, home) if o), None), -1)
     if k >= 0 and corr[k] >= 0 and not movable[k] and int(corr[k]) not in waits.replaced \
             and np.allclose(aim, target.z):
         # The object on this goal counts as placed (within tau, as perceived) and will not
