@@ -53,8 +53,9 @@ free_space:
   # an earlier refusal) to stand on another object's goal: a swap or a longer cycle, which
   # moves to the goals alone never undo (the first benchmark's tabletop-6/7 episodes stalled
   # on them). Like the paper's Model baseline, it goes to free space: the nearest spot on
-  # these rings around it that keeps clearance_m from every other object and every goal
-  # (centroids), inside cell.yaml's workspace and the pusher's reach.
+  # these rings around it (between them, on the grid_step_m grid, where outlines are seen)
+  # that keeps clearance_m from every other object and every goal (centroids; the footprint_*
+  # gaps with outlines), inside cell.yaml's workspace and the pusher's reach.
   radii_m: [0.10, 0.14, 0.18, 0.22, 0.26, 0.30]
   directions: 16
   clearance_m: 0.12           # between centroids, for objects up to typical_width_m across; a wider mover

@@ -8,7 +8,8 @@ between the perceived outlines seen from above (between centroids where an obser
 no points); on a table too crowded for that, the most clearance there is. It stays inside
 the workspace and within the pusher's reach, and keeps the object's height and its level:
 where the constraints' points are given, none of them under the spot stands above or drops
-below the support the object stands on now (no spot inside a bin, past a shelf edge).
+below the support the object stands on now (no spot inside a bin, past a shelf edge); a
+spot it is pushed to has a straight path that sweeps over no other object.
 """
 
 from __future__ import annotations
@@ -142,7 +143,8 @@ def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
                     goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
                     x_range: Sequence[float], y_range: Sequence[float], reach: float,
-                    forbidden: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
+                    forbidden: Sequence[np.ndarray] = (), cover_forbidden: bool = True
+                    ) -> list[np.ndarray]:
     """The spots of the workspace grid (``_grid_spots``; the mover's whole outline inside
     the ranges) where the mover's ``outline`` keeps ``footprint_clearance_m`` from every
     other object's and every goal's outline (as perceived), nearest ring first and the most
@@ -160,7 +162,8 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     waiting for this object: a bowl set aside on it blocked the flat box it had made way
     for; but ruled out, the corridors of long pushes across a crowded table left no spot at
     all, and six objects in a cycle waited out their steps: a push the spot then blocks is
-    refused naming it, and the loop moves it out of the way)."""
+    refused naming it, and the loop moves it out of the way). ``cover_forbidden`` False:
+    never those."""
     ring = _grid_spots(me, settings, x_range, y_range, reach)
     local = np.asarray(outline, dtype=float)[:, :2] - me[:2]
     lo, hi = local.min(axis=0), local.max(axis=0)
@@ -180,7 +183,8 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     ok = (to_obj >= clr) & (to_goal >= clr)
     clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in np.flatnonzero(ok)]
     crowded = [(on_corridor[k], covered[k], -to_goal[k], -to_obj[k], k)
-               for k in np.flatnonzero(~ok) if to_obj[k] >= least]
+               for k in np.flatnonzero(~ok)
+               if to_obj[k] >= least and (cover_forbidden or not on_corridor[k])]
     return [ring[k][2] for *_, k in sorted(clear)] + [ring[k][2] for *_, k in sorted(crowded)]
 
 
@@ -192,14 +196,15 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
 
 
 def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
-                any_level: bool = False) -> list[np.ndarray]:
+                any_level: bool = False, cover_corridors: bool = True) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
     before where there is one (a spot next to a taken one is likely taken too).
-    ``keep_clear``: more outlines to keep clear as goals are kept clear, and never covered
-    even where the table is crowded (the corridors of the pushes that wait for this object
-    to move: ``footprint_spots``' ``forbidden``). ``any_level``: the object is carried (a
+    ``keep_clear``: more outlines to keep clear as goals are kept clear, covered only after
+    every other spot, or with ``cover_corridors`` False never (the corridors of the pushes
+    that wait for this object to move: ``footprint_spots``' ``forbidden``). ``any_level``:
+    the object is carried (a
     pick-place), so a spot may stand on another level (the table in front of a shelf), as
     long as it is one level (``flat_spot``); its height then follows that level."""
     ws = config.cell().workspace
@@ -211,7 +216,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     corridors = [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
         spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach,
-                                corridors)
+                                corridors, cover_corridors)
     else:  # centroids only (an observation without points)
         others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
             [g.z for g in goal.objects]
