@@ -701,3 +701,39 @@ def test_an_object_no_grasp_fits_is_not_carried_to_the_other_spots_aside():
     # (the pick-place is not tried again); the second spot pushed
     assert step0 == [("o0", "push"), ("o0", "pick_place"), ("o1", "push"),
                      ("o1", "pick_place"), ("o1", "push"), ("o1", "push")]
+
+
+def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypatch):
+    # o1 stands on o0's goal and cannot reach its own; o0 waits for it. The spots aside are
+    # asked for in passes: pushed, then carried, off o0's corridor; then both on it
+    import coordinator_node.episode as episode
+
+    goal, start, o1_start = _o1_on_o0s_goal()
+    goal = Scene([_boxed(o.id, k, o.z[:2]) for k, o in enumerate(goal.objects)])
+    start = [_boxed(o.id, k, o.z[:2]) for k, o in enumerate(start)]  # outlines: a corridor
+    asked = []
+    spot = {(False, False): (0.30, 0.30), (True, False): (0.32, 0.30),
+            (False, True): (0.34, 0.30), (True, True): (0.36, 0.30)}
+
+    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True):
+        asked.append((any_level, cover, len(keep_clear)))
+        return [np.array([*spot[(any_level, cover)], 0.02])]
+
+    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if d.object_id == "o1" and np.allclose(o1, o1_start):
+            return "refused: no pusher pose fits (test double)" if d.action == "push" \
+                else "refused: no reachable collision-free grasp (test double)"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    run_episode(goal, cell, AlwaysPush(), max_steps=1)
+    assert asked[:4] == [(False, False, 1), (True, False, 1), (False, True, 1), (True, True, 1)]
+    tried = [tuple(np.round(d.target[:2], 2)) for d in cell.executed
+             if d.object_id == "o1" and not np.allclose(d.target, goal.objects[1].z)]
+    assert tried == [(0.30, 0.30), (0.30, 0.30), (0.32, 0.30), (0.34, 0.30), (0.34, 0.30),
+                     (0.36, 0.30)]

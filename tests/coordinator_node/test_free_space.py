@@ -305,3 +305,17 @@ def test_where_the_clear_spots_are_off_the_level_a_crowded_one_on_it_is_offered(
     for spot in spots:
         assert on_level(box.outline + (spot[:2] - box.z[:2]), 0.0, scene.constraint_points,
                         settings)
+
+
+def test_without_cover_corridors_no_spot_lies_on_one():
+    from coordinator_node.free_space import footprint_spots, outline_gaps
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.06, 0.06)
+    goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
+             for j in range(-3, 3)]
+    corridor = _rect(0.5, -0.20, 0.60, 0.10)
+    spots = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH, [corridor],
+                            cover_forbidden=False)
+    xy = np.array([s[:2] for s in spots])
+    assert spots and (outline_gaps(mine, me, xy, [corridor]) > BOUNDARY_STEP).all()
