@@ -117,25 +117,33 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
 
 
 def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
-                x_range: Sequence[float], y_range: Sequence[float], reach: float
-                ) -> list[tuple[int, float, np.ndarray]]:
+                x_range: Sequence[float], y_range: Sequence[float], reach: float,
+                anywhere: bool = False) -> list[tuple[int, float, np.ndarray]]:
     """(ring, 0, spot) of every point of a ``grid_step_m`` grid about ``me``, in the x/y
     ranges, within ``reach`` and between the nearest and the farthest ring (``radii_m``)
     from ``me``, ring = the index of the first ring at least as far: every spot in that annulus,
     not only the rings' (on a crowded table, with the corridors of waiting pushes kept
     clear, the 61 ring spots of a flat box left none and every object waited). Not further:
     objects set aside across the table (the whole workspace, tried) were brought back from
-    there less often (tabletop-7: a soup can 69 cm off its goal). Each keeps ``me``'s
-    height."""
-    step, out = settings.grid_step_m, max(settings.radii_m)
+    there less often (tabletop-7: a soup can 69 cm off its goal). ``anywhere``: the whole
+    workspace, rings past the farthest one ring step apart (an object carried aside needs no
+    path; in bins task 0 the table's only strip within 30 cm of a bowl was a flat box's
+    corridor). Each keeps ``me``'s height."""
+    step = settings.grid_step_m
+    out = max(settings.radii_m) if not anywhere else float(np.hypot(
+        np.ptp(x_range), np.ptp(y_range)))
     k = np.arange(-np.ceil(out / step), np.ceil(out / step) + 1) * step  # centred on me
     xy = me[:2] + np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2)
     xy = xy[(xy[:, 0] >= x_range[0]) & (xy[:, 0] <= x_range[1])
             & (xy[:, 1] >= y_range[0]) & (xy[:, 1] <= y_range[1])]
     far = np.linalg.norm(xy - me[:2], axis=1)
     keep = (np.hypot(xy[:, 0], xy[:, 1]) <= reach) & (far >= min(settings.radii_m) - 1e-9) \
-        & (far <= max(settings.radii_m) + 1e-9)
-    rings = np.searchsorted(np.sort(settings.radii_m), far[keep] - 1e-9)
+        & (far <= out + 1e-9)
+    radii = np.sort(settings.radii_m)
+    rings = np.searchsorted(radii, far[keep] - 1e-9)
+    beyond = far[keep] > radii[-1] + 1e-9
+    rings[beyond] = len(radii) + np.ceil((far[keep][beyond] - radii[-1])
+                                         / _ring_step(settings)).astype(int) - 1
     return [(int(r), 0.0, np.array([x, y, me[2]]))
             for r, (x, y) in zip(rings, xy[keep], strict=True)]
 
@@ -143,8 +151,8 @@ def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
                     goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
                     x_range: Sequence[float], y_range: Sequence[float], reach: float,
-                    forbidden: Sequence[np.ndarray] = (), cover_forbidden: bool = True
-                    ) -> list[np.ndarray]:
+                    forbidden: Sequence[np.ndarray] = (), cover_forbidden: bool = True,
+                    anywhere: bool = False) -> list[np.ndarray]:
     """The spots of the workspace grid (``_grid_spots``; the mover's whole outline inside
     the ranges) where the mover's ``outline`` keeps ``footprint_clearance_m`` from every
     other object's and every goal's outline (as perceived), nearest ring first and the most
@@ -163,8 +171,8 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     for; but ruled out, the corridors of long pushes across a crowded table left no spot at
     all, and six objects in a cycle waited out their steps: a push the spot then blocks is
     refused naming it, and the loop moves it out of the way). ``cover_forbidden`` False:
-    never those."""
-    ring = _grid_spots(me, settings, x_range, y_range, reach)
+    never those. ``anywhere``: see ``_grid_spots``."""
+    ring = _grid_spots(me, settings, x_range, y_range, reach, anywhere)
     local = np.asarray(outline, dtype=float)[:, :2] - me[:2]
     lo, hi = local.min(axis=0), local.max(axis=0)
     ring = [r for r in ring  # the whole outline inside the workspace, not only the centre
@@ -206,7 +214,8 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     that wait for this object to move: ``footprint_spots``' ``forbidden``). ``any_level``:
     the object is carried (a
     pick-place), so a spot may stand on another level (the table in front of a shelf), as
-    long as it is one level (``flat_spot``); its height then follows that level."""
+    long as it is one level (``flat_spot``), and anywhere in the workspace; its height then
+    follows that level."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -216,7 +225,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     corridors = [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
         spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach,
-                                corridors, cover_corridors)
+                                corridors, cover_corridors, anywhere=any_level)
     else:  # centroids only (an observation without points)
         others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
             [g.z for g in goal.objects]
