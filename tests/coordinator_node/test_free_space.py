@@ -319,3 +319,23 @@ def test_without_cover_corridors_no_spot_lies_on_one():
                             cover_forbidden=False)
     xy = np.array([s[:2] for s in spots])
     assert spots and (outline_gaps(mine, me, xy, [corridor]) > BOUNDARY_STEP).all()
+
+
+def test_a_carried_object_may_go_past_the_farthest_ring():
+    # Goals cover everything within 24 cm of the mover: within the rings (20 cm) no spot
+    # clears them; carried (anywhere), the clear spots further off come first
+    from coordinator_node.free_space import footprint_spots, outline_gaps
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.04, 0.04)
+    goals = [_rect(0.5 + 0.1 * i, 0.1 * j, 0.08, 0.08) for i in range(-2, 3)
+             for j in range(-2, 3)]
+    near = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH)
+    xy = np.array([s[:2] for s in near])
+    assert not (outline_gaps(mine, me, xy, goals).min(axis=1) >= 0.03).any()
+    far = footprint_spots(me, mine, [], goals, FOOTPRINT, X, Y, REACH, anywhere=True)
+    xy = np.array([s[:2] for s in far])
+    clear = outline_gaps(mine, me, xy, goals).min(axis=1) >= 0.03
+    assert clear[0] and np.all(np.diff(clear.astype(int)) <= 0)
+    dist = np.linalg.norm(xy[clear] - me[:2], axis=1)
+    assert (dist > 0.20).all()
