@@ -337,10 +337,9 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
         o1 = cell.objects["o1"].z
         if _onto_o1(d, o1):
             return O1_ON_THE_GOAL
+        if _o1_home_from_start(d, o1, goal, o1_start):
+            return "refused: no reachable collision-free grasp (test double)"
         if d.object_id == "o1" and np.allclose(o1, o1_start):
-            at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
-            if at_goal:
-                return "refused: no reachable collision-free grasp (test double)"
             if not refused_spots:
                 refused_spots.append(np.asarray(d.target))
                 return "refused: goal occupied by another object: the footprint at the goal hits o0"
@@ -687,9 +686,8 @@ def test_an_object_no_grasp_fits_is_not_carried_to_the_other_spots_aside():
         if d.object_id == "o1" and np.allclose(o1, o1_start):
             if d.action == "pick_place":
                 return "refused: no grasp candidate fits the gripper (test double)"
-            at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
             pushes.append(d.target)
-            if at_goal or len(pushes) < 3:
+            if _o1_home_from_start(d, o1, goal, o1_start) or len(pushes) < 3:
                 return "refused: no pusher pose fits (test double)"
         return None
 

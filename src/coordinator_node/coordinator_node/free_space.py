@@ -116,11 +116,12 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
     return out
 
 
-def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
+def _grid_spots(me: np.ndarray, outline: np.ndarray, settings: config.CoordinatorFreeSpace,
                 x_range: Sequence[float], y_range: Sequence[float], reach: float,
-                anywhere: bool = False) -> list[tuple[int, float, np.ndarray]]:
-    """(ring, 0, spot) of every point of a ``grid_step_m`` grid about ``me``, in the x/y
-    ranges, within ``reach`` and between the nearest and the farthest ring (``radii_m``)
+                anywhere: bool = False) -> list[tuple[int, np.ndarray]]:
+    """(ring, spot) of every point of a ``grid_step_m`` grid about ``me`` where it and the
+    mover's whole ``outline`` (about ``me``) lie in the x/y ranges, within ``reach`` and
+    between the nearest and the farthest ring (``radii_m``)
     from ``me``, ring = the index of the first ring at least as far: every spot in that annulus,
     not only the rings' (on a crowded table, with the corridors of waiting pushes kept
     clear, the 61 ring spots of a flat box left none and every object waited). Not further:
@@ -134,8 +135,10 @@ def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
         np.ptp(x_range), np.ptp(y_range)))
     k = np.arange(-np.ceil(out / step), np.ceil(out / step) + 1) * step  # centred on me
     xy = me[:2] + np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2)
-    xy = xy[(xy[:, 0] >= x_range[0]) & (xy[:, 0] <= x_range[1])
-            & (xy[:, 1] >= y_range[0]) & (xy[:, 1] <= y_range[1])]
+    local = np.asarray(outline, dtype=float)[:, :2] - me[:2]
+    lo, hi = np.minimum(local.min(axis=0), 0.0), np.maximum(local.max(axis=0), 0.0)
+    xy = xy[(xy[:, 0] + lo[0] >= x_range[0]) & (xy[:, 0] + hi[0] <= x_range[1])
+            & (xy[:, 1] + lo[1] >= y_range[0]) & (xy[:, 1] + hi[1] <= y_range[1])]
     far = np.linalg.norm(xy - me[:2], axis=1)
     keep = (np.hypot(xy[:, 0], xy[:, 1]) <= reach) & (far >= min(settings.radii_m) - 1e-9) \
         & (far <= out + 1e-9)
@@ -144,8 +147,7 @@ def _grid_spots(me: np.ndarray, settings: config.CoordinatorFreeSpace,
     beyond = far[keep] > radii[-1] + 1e-9
     rings[beyond] = len(radii) + np.ceil((far[keep][beyond] - radii[-1])
                                          / _ring_step(settings)).astype(int) - 1
-    return [(int(r), 0.0, np.array([x, y, me[2]]))
-            for r, (x, y) in zip(rings, xy[keep], strict=True)]
+    return [(int(r), np.array([x, y, me[2]])) for r, (x, y) in zip(rings, xy[keep], strict=True)]
 
 
 def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
@@ -172,15 +174,10 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     all, and six objects in a cycle waited out their steps: a push the spot then blocks is
     refused naming it, and the loop moves it out of the way). ``cover_forbidden`` False:
     never those. ``anywhere``: see ``_grid_spots``."""
-    ring = _grid_spots(me, settings, x_range, y_range, reach, anywhere)
-    local = np.asarray(outline, dtype=float)[:, :2] - me[:2]
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    ring = [r for r in ring  # the whole outline inside the workspace, not only the centre
-            if x_range[0] <= r[2][0] + lo[0] and r[2][0] + hi[0] <= x_range[1]
-            and y_range[0] <= r[2][1] + lo[1] and r[2][1] + hi[1] <= y_range[1]]
+    ring = _grid_spots(me, outline, settings, x_range, y_range, reach, anywhere)
     if not ring:
         return []
-    xy = np.array([s[:2] for _, _, s in ring])
+    xy = np.array([s[:2] for _, s in ring])
     no, ng = len(objects), len(goals)
     gaps = outline_gaps(outline, me, xy, [*objects, *goals, *forbidden])
     to_obj = gaps[:, :no].min(axis=1) if no else np.full(len(xy), np.inf)
@@ -193,7 +190,7 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     crowded = [(on_corridor[k], covered[k], -to_goal[k], -to_obj[k], k)
                for k in np.flatnonzero(~ok)
                if to_obj[k] >= least and (cover_forbidden or not on_corridor[k])]
-    return [ring[k][2] for *_, k in sorted(clear)] + [ring[k][2] for *_, k in sorted(crowded)]
+    return [ring[k][1] for *_, k in sorted(clear)] + [ring[k][1] for *_, k in sorted(crowded)]
 
 
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
