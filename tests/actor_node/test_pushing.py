@@ -204,3 +204,46 @@ def test_the_arm_is_cut_out_of_a_view_of_the_object(push):
     arm = push.motion.collision.inside(np.concatenate([box, on_hand]), q, 0.0,
                                        push.cfg.self_filter_margin)
     assert arm[len(box):].all() and not arm[:len(box)].any()
+
+
+def test_a_push_whose_first_approach_does_not_plan_is_refused_and_moves_nothing(monkeypatch):
+    """The path check passes, but no approach behind the object plans (the arm's way down
+    meets a neighbour the path check does not see): nothing moved, so the answer is a
+    refusal the coordinator can follow with another object or spot in the same step. Once
+    a push has moved the arm, the same failure is a failed push."""
+    import dataclasses
+
+    from actor_node import pushing
+    from rearrange_common import config, refusals
+
+    push = Push()
+    push.cfg = dataclasses.replace(push.cfg, max_pushes=2, max_segments=8)
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    pts = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.08))
+    real = push._plan_approach
+    calls = []
+
+    def nothing_fits(*args, **kwargs):
+        calls.append(1)
+        raise pushing.NoApproach("no pusher pose fits: panda_hand hits object_0")
+
+    monkeypatch.setattr(push, "_plan_approach", nothing_fits)
+    robot = _StillRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.array([0.6, 0.0]), scene,
+                   np.random.default_rng(0), points=pts)
+    assert refusals.is_refusal(res.message) and "no pusher pose fits" in res.message
+    assert robot.finals == [] and calls == [1]
+
+    def second_fails(*args, **kwargs):
+        calls.append(2)
+        if len(calls) > 2:
+            raise pushing.NoApproach("no pusher pose fits: panda_hand hits object_0")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(push, "_plan_approach", second_fails)
+    robot = _StillRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.array([0.6, 0.0]), scene,
+                   np.random.default_rng(0), points=pts)
+    assert robot.finals, "the first push moved the arm"
+    assert not res.success and not refusals.is_refusal(res.message)
+    assert res.message.startswith("push 2: no pusher pose fits"), res.message

@@ -88,6 +88,12 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
+class NoApproach(PlanningError):
+    """No pusher pose behind the object plans, found before the arm moves: where this stops
+    the first push, the push is refused (nothing moved, the coordinator may try another
+    object or spot in the same step) instead of failed."""
+
+
 class Push:
     """Plans and runs push decisions on a ``Robot`` with a closed-loop observation."""
 
@@ -416,6 +422,14 @@ class Push:
                     used, est = self._one_push(robot, observe, est, leg, aimed, scene, rng,
                                                n_full, self.cfg.max_segments - segments,
                                                progress)
+                except NoApproach as err:
+                    if pushes == 1 and done_legs == 0:  # the arm has not moved yet
+                        return ActionResult(False, f"refused: {err}", "planning",
+                                            time.perf_counter() - t0)
+                    message = f"push {pushes}: {err}"
+                    self._leave(robot, scene, rng, est)
+                    stop = True
+                    break
                 except PlanningError as err:
                     message = f"push {pushes}: {err}"
                     self._leave(robot, scene, rng, est)
@@ -548,7 +562,7 @@ class Push:
                 except PlanningError as err:
                     why = str(err)
             reasons.append(why)
-        raise PlanningError("no pusher pose fits: " + "; ".join(dict.fromkeys(reasons)))
+        raise NoApproach("no pusher pose fits: " + "; ".join(dict.fromkeys(reasons)))
 
     def _run_approach(self, robot: Robot, plan) -> tuple[np.ndarray, np.ndarray]:
         """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
