@@ -83,6 +83,9 @@ free_space:
                               # (it checks footprints; these are centroids: with one spot, a flat
                               # cracker box's was refused as taken in 8 steps running of a
                               # tabletop-7 benchmark episode)
+  reach_margin_m: 0.01        # a spot aside stays this far inside actors.yaml push.max_distance_from_base
+                              # (a plate's spot 0.6498 m out was refused as beyond 0.65 m: the actor's own
+                              # estimate of the object is a few millimetres off the coordinator's)
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

@@ -713,7 +713,8 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     spot = {(False, False): (0.30, 0.30), (True, False): (0.32, 0.30),
             (False, True): (0.34, 0.30), (True, True): (0.36, 0.30)}
 
-    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True):
+    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
+                   refused=()):
         asked.append((any_level, cover, len(keep_clear)))
         return [np.array([*spot[(any_level, cover)], 0.02])]
 
@@ -735,3 +736,34 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
              if d.object_id == "o1" and not np.allclose(d.target, goal.objects[1].z)]
     assert tried == [(0.30, 0.30), (0.30, 0.30), (0.32, 0.30), (0.34, 0.30), (0.34, 0.30),
                      (0.36, 0.30)]
+
+
+def test_a_step_after_one_in_which_every_spot_was_refused_offers_new_spots():
+    # o1 stands on o0's goal and cannot reach its own; in the first step the actor refuses
+    # every spot aside offered (a neighbour in the pusher's way): nothing moved, so the
+    # second step offers other spots, a ring step from the refused ones, not the same again
+    from coordinator_node.free_space import _ring_step
+    from rearrange_common import config
+
+    goal, start, o1_start = _o1_on_o0s_goal()
+    refused = []
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if _o1_home_from_start(d, o1, goal, o1_start):
+            return "refused: no reachable collision-free grasp (test double)"
+        if d.object_id == "o1" and np.allclose(o1, o1_start) and d.step == 0:
+            refused.append(np.asarray(d.target))
+            return "refused: no pusher pose fits (test double)"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    aside = [d for d in result.decisions if d.step == 1 and d.object_id == "o1"
+             and not np.allclose(d.target, goal.objects[1].z)]
+    assert refused and aside
+    step = _ring_step(config.coordinator().free_space)
+    assert min(np.linalg.norm(aside[0].target[:2] - r[:2]) for r in refused) >= step - 1e-9

@@ -339,3 +339,20 @@ def test_a_carried_object_may_go_past_the_farthest_ring():
     assert clear[0] and np.all(np.diff(clear.astype(int)) <= 0)
     dist = np.linalg.norm(xy[clear] - me[:2], axis=1)
     assert (dist > 0.20).all()
+
+
+def test_spots_keep_a_ring_step_from_the_spots_already_refused():
+    """The spots the actor refused for an object in the scene as it stands are not offered
+    again, nor any spot within a ring step of them: the next step's spots are new ones. And
+    no spot lies within the reach margin of the push's reach."""
+    from coordinator_node.free_space import _ring_step, aside_spots
+
+    settings = config.coordinator().free_space
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    first = aside_spots(scene, goal, 0)
+    again = aside_spots(scene, goal, 0, refused=first)
+    assert first and again
+    assert min(np.linalg.norm(a[:2] - f[:2]) for a in again for f in first) \
+        >= _ring_step(settings) - 1e-9
+    reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
+    assert all(np.hypot(*s[:2]) <= reach + 1e-9 for s in first + again)

@@ -145,6 +145,10 @@ class _Waits:
     short_pushes: set[int] = field(default_factory=set)  # a push "done" left unplaced, no closer
     replaced: set[int] = field(default_factory=set)  # placed occupants set down once more
     settled: set[int] = field(default_factory=set)  # within tau; an action got it no closer
+    # Spots aside the actor refused for an object since the arm last moved: the scene is the
+    # same, so they are not offered again (shelf: a plate and a flat box on each other's
+    # goals were offered the same three refused spots in eight steps running).
+    refused_aside: dict[int, list[np.ndarray]] = field(default_factory=dict)
 
     def held(self) -> dict[int, int]:
         """Every goal index that waits for another (not offered while others are free)."""
@@ -288,17 +292,17 @@ def _corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
 
 
 def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
-               corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray]
-               ) -> tuple[ActResult | None, float]:
+               corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
+               tried: list[np.ndarray]) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
     pantry's upper board had no free spot there, and the table was free); both off the
-    corridors in ``keep_clear`` first, then on them. Returns (the last answer, or None where
-    there was no spot, and the cost)."""
+    corridors in ``keep_clear`` first, then on them. ``tried``: the spots refused for it
+    since the arm last moved, skipped, with those refused now added. Returns (the last
+    answer, or None where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
-    tried: list[np.ndarray] = []
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
     if chosen.action != PICK_PLACE:
         passes.append((PICK_PLACE, True))
@@ -314,7 +318,7 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     for action, any_level, cover in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
-        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover):
+        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)
@@ -364,7 +368,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # Either way the goals it blocks free up only if it moves aside, in this step,
         # off the corridors of the pushes that wait for it.
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
-                                  _corridors(scene, goal, corr, index, waits.waiting))
+                                  _corridors(scene, goal, corr, index, waits.waiting),
+                                  waits.refused_aside.setdefault(int(corr[index]), []))
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
@@ -403,7 +408,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     # sees no paths, cannot break. Set it aside off this object's corridor; it waits for
     # this object, then goes back to its goal.
     moved, spent = _set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
-                              blocker, log, costs, _corridor(obj, target.z))
+                              blocker, log, costs, _corridor(obj, target.z),
+                              waits.refused_aside.setdefault(theirs, []))
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     waits.yielding[theirs] = mine
@@ -513,6 +519,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if occupant is not None:
                 waits.waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):
+                waits.refused_aside.clear()  # the scene changed
                 if np.allclose(decisions[-1].target, goal.objects[me].z):  # not aside
                     acted = (me, float(errors[about]))
                 break  # the arm acted: the scene changed, observe it again

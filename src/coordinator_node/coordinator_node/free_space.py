@@ -201,7 +201,8 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
 
 
 def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
-                any_level: bool = False, cover_corridors: bool = True) -> list[np.ndarray]:
+                any_level: bool = False, cover_corridors: bool = True,
+                refused: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -212,11 +213,13 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     the object is carried (a
     pick-place), so a spot may stand on another level (the table in front of a shelf), as
     long as it is one level (``flat_spot``), and anywhere in the workspace; its height then
-    follows that level."""
+    follows that level. ``refused``: spots the actor refused for this object in the scene
+    as it stands; the spots offered keep a ring step from them too, so a step that follows
+    a step in which every action was refused offers new ones instead of the same."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
-    reach = config.actors().push.max_distance_from_base
+    reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
     goals = [g.outline for g in goal.objects]
     corridors = [c for c in keep_clear if len(c) >= 3]
@@ -233,8 +236,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         else me.outline
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
+    away = [np.asarray(r, dtype=float) for r in refused]
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen):
+        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + away):
             continue
         there = base + (spot[:2] - me.z[:2]) if level is not None else None
         if there is not None and any_level:

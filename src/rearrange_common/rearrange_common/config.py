@@ -883,6 +883,7 @@ class CoordinatorFreeSpace:
     level_margin_m: float = bounded(0.0, 0.1, default=0.01)
     level_min_points: int = bounded(1, 1000, default=2)
     grid_step_m: float = bounded(0.005, 0.2, default=0.02)
+    reach_margin_m: float = bounded(0.0, 0.2, default=0.01)
 
 
 @dataclass(frozen=True)
