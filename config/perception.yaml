@@ -26,6 +26,8 @@ segmentation:
   small_piece_pixels: 800      # ... and below this size may be a rim or handle of the other
   occlusion_line_share: 0.9    # pieces split by an occluder: share of the line between
   max_object_extent_m: 0.35    # ... them on it or on the occluder, and their joint size
+  occlusion_gap_px: 2          # on that line, a run of this many background pixels between two labelled
+                               # ones counts as on it (the background showing past the occluder's edge)
   fallback_plane_distance_m: 0.008   # no empty scene: table-plane inlier distance
   fallback_min_plane_points: 4000    # ... and the size of a plane that counts as a constraint
   fallback_min_extent_m: 0.25        # ... and its length (the largest test object: 0.21 m)

@@ -146,3 +146,31 @@ def test_background_saves_and_loads(bins_scene, tmp_path):
     assert [c.id for c in again.constraints] == [c.id for c in bg.constraints]
     with pytest.raises(PerceptionError, match="intrinsics"):
         Background.load(tmp_path / "empty.npz", r.camera.scaled(0.5))
+
+
+def test_pieces_split_by_an_occluder_merge_across_a_sliver_of_background():
+    """A banana split by a soup can in front of it: the straight line between its two
+    pieces crosses the can and, at the can's edge, two pixels of the background showing
+    past it. The pieces are one object; a wider gap, or no occluder, keeps them apart."""
+    from perception_node.instances import _depth_jumps, _occlusion_merges
+    from rearrange_common import config
+
+    cfg = config.perception().segmentation
+
+    def split(gap: int, occluder: bool = True):
+        labels = np.zeros((20, 40), dtype=np.int32)
+        labels[:10, 2:10] = 1           # piece 1 touches the occluder in the top rows ...
+        labels[10:, 2:12] = 1           # ... and reaches further right below, short of it
+        labels[:10, 10:28] = 2 if occluder else 0
+        labels[10:, 12 + gap:28] = 2 if occluder else 0
+        labels[:, 28:38] = 3            # piece 3 against the occluder all along
+        depth = np.where(labels == 2, 0.6, 0.7).astype(np.float32)
+        chroma = np.zeros((3, 20, 40), dtype=np.float32)
+        chroma[0] = np.where(labels == 2, 0.6, 0.4)
+        chroma[1] = np.where(labels == 2, 0.2, 0.4)
+        chroma[2] = 1.0 - chroma[0] - chroma[1]
+        return _occlusion_merges(labels, depth, chroma, _depth_jumps(depth, cfg), None, cfg)
+
+    assert split(gap=cfg.occlusion_gap_px) == [(1, 3)]
+    assert split(gap=cfg.occlusion_gap_px + 3) == []
+    assert split(gap=0, occluder=False) == []

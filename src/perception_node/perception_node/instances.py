@@ -155,6 +155,22 @@ def _borders(labels: np.ndarray, jumps: tuple[np.ndarray, np.ndarray], n: int,
     return np.stack([uniq // (n + 1), uniq % (n + 1)], axis=1), total, contin, nearer
 
 
+def _share_on(line: np.ndarray, labels: list[int], gap: int) -> float:
+    """The share of the labels along ``line`` that are among ``labels``, counting runs of
+    at most ``gap`` background pixels (0) between two labelled ones as on them: the
+    background shows through a few pixels between a piece and the object in front of it
+    (a banana split by a soup can on the pantry board: 2 of 19 pixels)."""
+    on = np.isin(line, labels)
+    zero = np.flatnonzero(line == 0)
+    if len(zero):
+        runs = np.split(zero, np.flatnonzero(np.diff(zero) > 1) + 1)
+        for run in runs:
+            inside = run[0] > 0 and run[-1] < len(line) - 1
+            if inside and len(run) <= gap:
+                on[run] = True
+    return float(on.mean())
+
+
 def _occlusion_merges(merged: np.ndarray, depth: np.ndarray, chroma: np.ndarray,
                       jumps: tuple[np.ndarray, np.ndarray], rays: np.ndarray | None,
                       cfg: config.PerceptionSegmentation) -> list[tuple[int, int]]:
@@ -205,7 +221,7 @@ def _occlusion_merges(merged: np.ndarray, depth: np.ndarray, chroma: np.ndarray,
         steps = int(np.abs(pa_s[i] - pb_s[j]).max()) + 1
         line = np.rint(np.linspace(pa_s[i], pb_s[j], steps)).astype(int)
         on = merged[line[:, 0], line[:, 1]]
-        if np.isin(on, [a, b, *common]).mean() < cfg.occlusion_line_share:
+        if _share_on(on, [a, b, *common], cfg.occlusion_gap_px) < cfg.occlusion_line_share:
             continue
         if rays is not None:
             pix = np.concatenate([pa_s, pb_s])

@@ -631,6 +631,7 @@ class PerceptionSegmentation:
     fallback_plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
     fallback_min_plane_points: int = bounded(10, 1000000)
     fallback_min_extent_m: float = bounded(0.0, 5.0, lo_open=True)
+    occlusion_gap_px: int = bounded(0, 50, default=2)
 
     def check(self, where: str) -> None:
         if self.median_kernel not in (1, 3, 5):
