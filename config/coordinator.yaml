@@ -86,6 +86,8 @@ free_space:
   reach_margin_m: 0.01        # a spot aside stays this far inside actors.yaml push.max_distance_from_base
                               # (a plate's spot 0.6498 m out was refused as beyond 0.65 m: the actor's own
                               # estimate of the object is a few millimetres off the coordinator's)
+  open_room_m: 0.05           # carried aside, spots with no wall or edge within this of the object come
+                              # first (a bowl carried into a bin could be neither picked nor pushed out)
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

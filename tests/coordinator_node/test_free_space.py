@@ -356,3 +356,31 @@ def test_spots_keep_a_ring_step_from_the_spots_already_refused():
         >= _ring_step(settings) - 1e-9
     reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
     assert all(np.hypot(*s[:2]) <= reach + 1e-9 for s in first + again)
+
+
+def test_a_carried_spot_with_room_around_it_comes_before_one_inside_a_bin():
+    """A can beside a bin, the table around it crowded: the nearest flat spots are on the
+    bin's floor, but from there the hand could not take it again (the walls leave no room
+    for the fingers): carried spots on open ground come first."""
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots, on_level
+
+    settings = config.coordinator().free_space
+    bin_scene, _ = _flat_box_beside_a_bin(with_points=True)
+    points = bin_scene.constraint_points
+
+    def obj(name, x, y, size):
+        return SceneObject(name, np.zeros(12), np.array([x, y, 0.03]), np.zeros(10),
+                           outline=_rect(x, y, size, size), bottom=0.0)
+
+    can = obj("can", 0.45, -0.25, 0.05)
+    crowd = [obj(f"o{k}", x, y, 0.08) for k, (x, y) in enumerate(
+        [(0.45, -0.12), (0.45, -0.38), (0.33, -0.25), (0.33, -0.12), (0.33, -0.38)])]
+    scene = Scene([can, *crowd], constraint_points=points)
+    goal = Scene([obj("can", 0.40, 0.10, 0.05), *crowd])
+    spots = aside_spots(scene, goal, 0, any_level=True)
+    assert spots
+    for spot in spots:  # on the table, clear of the bin's walls
+        there = can.outline + (spot[:2] - can.z[:2])
+        assert abs(spot[2] - can.z[2]) < 1e-6
+        assert on_level(there, 0.0, points, replace(settings, level_margin_m=settings.open_room_m))

@@ -15,6 +15,7 @@ spot it is pushed to has a straight path that sweeps over no other object.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -215,7 +216,10 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     long as it is one level (``flat_spot``), and anywhere in the workspace; its height then
     follows that level. ``refused``: spots the actor refused for this object in the scene
     as it stands; the spots offered keep a ring step from them too, so a step that follows
-    a step in which every action was refused offers new ones instead of the same."""
+    a step in which every action was refused offers new ones instead of the same. Carried
+    spots with no wall or edge within ``open_room_m`` of the object come first: the hand
+    needs room to take it from there again (a bowl carried into a bin could be neither
+    picked out of it nor pushed over its wall)."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -236,9 +240,11 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         else me.outline
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
+    walled: list[np.ndarray] = []  # carried spots with a wall or edge close around them
+    room = replace(settings, level_margin_m=settings.open_room_m)
     away = [np.asarray(r, dtype=float) for r in refused]
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + away):
+        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + walled + away):
             continue
         there = base + (spot[:2] - me.z[:2]) if level is not None else None
         if there is not None and any_level:
@@ -246,6 +252,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
             if spot_level is None:
                 continue
             spot = np.array([spot[0], spot[1], spot[2] + spot_level - level])
+            if not on_level(there, spot_level, scene.constraint_points, room):
+                walled.append(spot)
+                continue
         elif there is not None and not on_level(there, level, scene.constraint_points,
                                                 settings):
             continue
@@ -254,7 +263,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         chosen.append(spot)
         if len(chosen) == settings.tries:
             break
-    return chosen
+    return (chosen + walled)[:settings.tries]
 
 
 def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) -> bool:

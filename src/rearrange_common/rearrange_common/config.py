@@ -885,6 +885,7 @@ class CoordinatorFreeSpace:
     level_min_points: int = bounded(1, 1000, default=2)
     grid_step_m: float = bounded(0.005, 0.2, default=0.02)
     reach_margin_m: float = bounded(0.0, 0.2, default=0.01)
+    open_room_m: float = bounded(0.0, 0.3, default=0.05)
 
 
 @dataclass(frozen=True)
