@@ -384,3 +384,16 @@ def test_a_carried_spot_with_room_around_it_comes_before_one_inside_a_bin():
         there = can.outline + (spot[:2] - can.z[:2])
         assert abs(spot[2] - can.z[2]) < 1e-6
         assert on_level(there, 0.0, points, replace(settings, level_margin_m=settings.open_room_m))
+
+
+def test_where_a_ring_step_from_the_refused_spots_leaves_none_the_grid_step_is_kept():
+    from coordinator_node.free_space import aside_spots
+
+    settings = config.coordinator().free_space
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    xs, ys = np.meshgrid(np.arange(0.0, 1.0, 0.04), np.arange(-0.6, 0.6, 0.04))
+    refused = [np.array([x, y, 0.03]) for x, y in zip(xs.ravel(), ys.ravel(), strict=True)]
+    spots = aside_spots(scene, goal, 0, refused=refused)
+    assert spots  # every point lies within 2.9 cm of a refused one
+    assert all(np.linalg.norm(s[:2] - r[:2]) >= settings.grid_step_m - 1e-9
+               for s in spots for r in refused)

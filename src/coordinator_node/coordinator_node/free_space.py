@@ -215,8 +215,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     pick-place), so a spot may stand on another level (the table in front of a shelf), as
     long as it is one level (``flat_spot``), and anywhere in the workspace; its height then
     follows that level. ``refused``: spots the actor refused for this object in the scene
-    as it stands; the spots offered keep a ring step from them too, so a step that follows
-    a step in which every action was refused offers new ones instead of the same. Carried
+    as it stands; the spots offered keep a ring step from them too (the grid step, where
+    that leaves none), so a step that follows a step in which every action was refused
+    offers new ones instead of the same. Carried
     spots with no wall or edge within ``open_room_m`` of the object come first: the hand
     needs room to take it from there again (a bowl carried into a bin could be neither
     picked out of it nor pushed over its wall)."""
@@ -238,25 +239,40 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
         else me.outline
+    away = [np.asarray(r, dtype=float) for r in refused]
+    found = _spread(spots, me, base, level, scene.constraint_points, objects, any_level,
+                    settings, away, _ring_step(settings))
+    if not found and away:  # beside a refused spot rather than none (a crowded shelf table)
+        found = _spread(spots, me, base, level, scene.constraint_points, objects, any_level,
+                        settings, away, settings.grid_step_m)
+    return found
+
+
+def _spread(spots, me, base, level, points, objects, any_level: bool,
+            settings: config.CoordinatorFreeSpace, away: list[np.ndarray], apart: float
+            ) -> list[np.ndarray]:
+    """``aside_spots``' choice among the candidate ``spots``: at most ``tries``, each a ring
+    step from the ones chosen before it and ``apart`` from the refused ones (``away``), on
+    the object's level (carried: on one level, open ground first), pushed: on a path over
+    no other object."""
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     walled: list[np.ndarray] = []  # carried spots with a wall or edge close around them
     room = replace(settings, level_margin_m=settings.open_room_m)
-    away = [np.asarray(r, dtype=float) for r in refused]
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + walled + away):
+        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + walled) or \
+                not all(np.linalg.norm(spot[:2] - a[:2]) >= apart - 1e-9 for a in away):
             continue
         there = base + (spot[:2] - me.z[:2]) if level is not None else None
         if there is not None and any_level:
-            spot_level = flat_spot(there, scene.constraint_points, settings)
+            spot_level = flat_spot(there, points, settings)
             if spot_level is None:
                 continue
             spot = np.array([spot[0], spot[1], spot[2] + spot_level - level])
-            if not on_level(there, spot_level, scene.constraint_points, room):
+            if not on_level(there, spot_level, points, room):
                 walled.append(spot)
                 continue
-        elif there is not None and not on_level(there, level, scene.constraint_points,
-                                                settings):
+        elif there is not None and not on_level(there, level, points, settings):
             continue
         if not any_level and objects_on_path(me, spot, objects):
             continue
