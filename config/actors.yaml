@@ -107,6 +107,9 @@ grasp:
   turn_max_shift: 0.015      # the footprint fit moves the centre at most this far (seen: up to 9 mm on a banana)
   goal_slack: [0.005, 0.01, 0.015]  # goal occupied or its path blocked: aims this far from it (8 directions each, nearest
                                     # first) are tried too; at most tau / 2 so a push's own tolerance still lands within tau
+  goal_clear_above: 0.004    # a goal is taken where another object stands in the footprint more than this above the
+                             # support (the carry's 1.2 cm bottom gap let a soup can be set down on a tray's 8 mm floor,
+                             # and both left the table when the tray was moved)
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)

@@ -286,6 +286,24 @@ def test_a_round_objects_goal_beside_a_diagonal_neighbour_is_free():
     assert pp.goal_problem(est, np.array([*closer, 0.0]), 0.0, others) is not None
 
 
+def test_a_goal_on_a_trays_floor_is_occupied():
+    """A soup can's goal inside a tray that has not gone to its own goal yet: between the
+    walls there is room for the can, but it would stand on the tray's 8 mm floor (the
+    carry's 1.2 cm bottom gap let this through, and both left the table when the tray was
+    moved). The goal is taken by the tray; beside the tray it is free."""
+    goal = np.array([0.45, -0.10, 0.0])
+    can = _dense_cylinder((0.40, 0.20), 0.033, 0.10)
+    floor = _dense_box((goal[0], goal[1]), (0.20, 0.14, 0.008))
+    walls = np.concatenate([_dense_box((goal[0], goal[1] + s * 0.066), (0.20, 0.008, 0.03))
+                            for s in (-1, 1)])
+    _, _, others = _scenes({"tray": np.concatenate([floor, walls])})
+    pp = PickPlace(Motion())
+    est = pc.estimate(can)
+    why = pp.goal_problem(est, goal, 0.0, others)
+    assert why is not None and "hits tray" in why
+    assert pp.goal_problem(est, goal + [0.0, 0.15, 0.0], 0.0, others) is None
+
+
 def test_a_sparse_cloud_keeps_its_pieces():
     from sim_bridge import objects as ob
 

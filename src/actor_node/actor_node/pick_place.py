@@ -383,8 +383,7 @@ class PickPlace:
         then hit, refused as "no reachable grasp" instead of naming the occupant to move.
         ``footprint``: ``grasping.footprint_outline(est)``, where the caller tests many goals."""
         hits = []
-        lo = place_support + max(grasping.CARRY_BOTTOM_GAP,
-                                 self.motion.cfg.collision.support_step)
+        lo = place_support + self.cfg.goal_clear_above  # a tray's floor is another object too
         hi = place_support + est.height + grasping.CARRY_PAD
         if footprint is None:
             footprint = grasping.footprint_outline(est)
