@@ -703,20 +703,22 @@ def test_an_object_no_grasp_fits_is_not_carried_to_the_other_spots_aside():
 
 def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypatch):
     # o1 stands on o0's goal and cannot reach its own; o0 waits for it. The spots aside are
-    # asked for in passes: pushed, then carried, off o0's corridor; then both on it
+    # asked for in passes: clear ones pushed, then carried; then those covering a goal,
+    # pushed, then carried, off o0's corridor; then both on it
     import coordinator_node.episode as episode
 
     goal, start, o1_start = _o1_on_o0s_goal()
     goal = Scene([_boxed(o.id, k, o.z[:2]) for k, o in enumerate(goal.objects)])
     start = [_boxed(o.id, k, o.z[:2]) for k, o in enumerate(start)]  # outlines: a corridor
     asked = []
-    spot = {(False, False): (0.30, 0.30), (True, False): (0.32, 0.30),
-            (False, True): (0.34, 0.30), (True, True): (0.36, 0.30)}
+    order = [(False, False, "clear"), (True, False, "clear"), (False, False, "crowded"),
+             (True, False, "crowded"), (False, True, "crowded"), (True, True, "crowded")]
+    spot = {key: (0.30 + 0.02 * k, 0.30) for k, key in enumerate(order)}
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=()):
-        asked.append((any_level, cover, len(keep_clear)))
-        return [np.array([*spot[(any_level, cover)], 0.02])]
+                   refused=(), which="all"):
+        asked.append((any_level, cover, which, len(keep_clear)))
+        return [np.array([*spot[(any_level, cover, which)], 0.02])]
 
     monkeypatch.setattr(episode, "aside_spots", fake_spots)
 
@@ -731,11 +733,15 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
 
     cell = OutlineCell(start, refuse)
     run_episode(goal, cell, AlwaysPush(), max_steps=1)
-    assert asked[:4] == [(False, False, 1), (True, False, 1), (False, True, 1), (True, True, 1)]
+    assert asked[:6] == [(*key, 1) for key in order]
     tried = [tuple(np.round(d.target[:2], 2)) for d in cell.executed
              if d.object_id == "o1" and not np.allclose(d.target, goal.objects[1].z)]
-    assert tried == [(0.30, 0.30), (0.30, 0.30), (0.32, 0.30), (0.34, 0.30), (0.34, 0.30),
-                     (0.36, 0.30)]
+    # each pushed spot is tried pushed, then carried (the push refused); carried spots carried
+    expected = []
+    for key in order:
+        xy = tuple(np.round(spot[key], 2))
+        expected += [xy] if key[0] else [xy, xy]
+    assert tried == expected
 
 
 def test_a_step_after_one_in_which_every_spot_was_refused_offers_new_spots():

@@ -322,8 +322,9 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
-    pantry's upper board had no free spot there, and the table was free); both off the
-    corridors in ``keep_clear`` first, then on them. ``tried``: the spots refused for it
+    pantry's upper board had no free spot there, and the table was free); clear spots
+    first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
+    spots on them. ``tried``: the spots refused for it
     since the arm last moved, skipped, with those refused now added. Returns (the last
     answer, or None where there was no spot, and the cost)."""
     result, cost = None, 0.0
@@ -331,19 +332,22 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
     if chosen.action != PICK_PLACE:
         passes.append((PICK_PLACE, True))
-    # Off the corridors of the pushes that wait for it first, on every level, and only then
-    # on them: a bowl set aside on a flat box's corridor (bins: the only table left) blocked
-    # it, was set aside again on its goal, then on its path, for eight steps.
-    passes = [(a, level, False) for a, level in passes] + \
-        [(a, level, True) for a, level in passes]
+    # Clear spots first, pushed or carried, then spots covering a goal, and only then spots
+    # on the corridors of the pushes that wait for it: a tray pushed aside onto a flat box's
+    # goal and the box then onto a plate's, each waiting for the next, moved aside four times
+    # (tabletop-6); a bowl set aside on a flat box's corridor (bins: the only table left)
+    # blocked it, was set aside again on its goal, then on its path, for eight steps.
+    passes = [(a, level, cover, which)
+              for cover, which in ((False, "clear"), (False, "crowded"), (True, "crowded"))
+              for a, level in passes]
     me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
     graspable = not any(d.object_id == me and d.step == chosen.step
                         and refusals.ungraspable_here(r.message)
                         for d, r in zip(log[0], log[1], strict=True))  # refusals.NO_GRASP
-    for action, any_level, cover in passes:
+    for action, any_level, cover, which in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
-        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried):
+        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)

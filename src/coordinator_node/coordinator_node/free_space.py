@@ -175,9 +175,20 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     all, and six objects in a cycle waited out their steps: a push the spot then blocks is
     refused naming it, and the loop moves it out of the way). ``cover_forbidden`` False:
     never those. ``anywhere``: see ``_grid_spots``."""
+    clear, crowded = footprint_spot_sets(me, outline, objects, goals, settings, x_range,
+                                         y_range, reach, forbidden, cover_forbidden, anywhere)
+    return clear + crowded
+
+
+def footprint_spot_sets(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.ndarray],
+                        goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
+                        x_range: Sequence[float], y_range: Sequence[float], reach: float,
+                        forbidden: Sequence[np.ndarray] = (), cover_forbidden: bool = True,
+                        anywhere: bool = False) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``footprint_spots`` as (the clear spots, the crowded ones), each in its order."""
     ring = _grid_spots(me, outline, settings, x_range, y_range, reach, anywhere)
     if not ring:
-        return []
+        return [], []
     xy = np.array([s[:2] for _, s in ring])
     no, ng = len(objects), len(goals)
     gaps = outline_gaps(outline, me, xy, [*objects, *goals, *forbidden])
@@ -191,7 +202,7 @@ def footprint_spots(me: np.ndarray, outline: np.ndarray, objects: Sequence[np.nd
     crowded = [(on_corridor[k], covered[k], -to_goal[k], -to_obj[k], k)
                for k in np.flatnonzero(~ok)
                if to_obj[k] >= least and (cover_forbidden or not on_corridor[k])]
-    return [ring[k][1] for *_, k in sorted(clear)] + [ring[k][1] for *_, k in sorted(crowded)]
+    return [ring[k][1] for *_, k in sorted(clear)], [ring[k][1] for *_, k in sorted(crowded)]
 
 
 def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
@@ -203,7 +214,7 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
 
 def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 any_level: bool = False, cover_corridors: bool = True,
-                refused: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
+                refused: Sequence[np.ndarray] = (), which: str = "all") -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -217,7 +228,8 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     follows that level. ``refused``: spots the actor refused for this object in the scene
     as it stands; the spots offered keep a ring step from them too (the grid step, where
     that leaves none), so a step that follows a step in which every action was refused
-    offers new ones instead of the same. Carried
+    offers new ones instead of the same. ``which``: "clear" or "crowded" (covering a goal
+    or a corridor) spots only, "all" both, the clear first. Carried
     spots with no wall or edge within ``open_room_m`` of the object come first: the hand
     needs room to take it from there again (a bowl carried into a bin could be neither
     picked out of it nor pushed over its wall)."""
@@ -229,13 +241,15 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     goals = [g.outline for g in goal.objects]
     corridors = [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
-        spots = footprint_spots(me.z, me.outline, objects, goals, settings, ws.x, ws.y, reach,
-                                corridors, cover_corridors, anywhere=any_level)
+        clear, crowded = footprint_spot_sets(me.z, me.outline, objects, goals, settings, ws.x,
+                                             ws.y, reach, corridors, cover_corridors,
+                                             anywhere=any_level)
     else:  # centroids only (an observation without points)
         others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
             [g.z for g in goal.objects]
-        spots = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width) or \
-            roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+        clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
+        crowded = [] if clear else roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+    spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
         else me.outline
