@@ -800,3 +800,29 @@ def test_an_occupant_whose_own_occupant_can_go_home_waits_instead_of_moving_asid
                                                   strict=True) if r.success]
     assert done == [(0, "o2"), (1, "o1"), (2, "o0")]
     assert all(any(np.allclose(d.target, g.z) for g in goal.objects) for d in result.decisions)
+
+
+def test_a_placed_object_set_aside_once_for_an_object_still_refused_is_not_set_aside_again():
+    # As above, but o0 is refused for another reason too (a wall behind it where its pusher
+    # would stand) until the episode ends: o1 goes aside once, comes back to its goal, and
+    # is not set aside for o0 again
+    goal, start = _o1_placed_on_o0s_path()
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
+            return ("refused: path blocked by another object: swept footprint hits o1; no "
+                    "two-leg detour around it either")
+        if d.object_id == "o0":
+            return "refused: no pusher pose fits: panda_hand hits column_3_7 at the path's start"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert not result.success
+    o1_moves = [d for d, r in zip(result.decisions, result.outcomes, strict=True)
+                if d.object_id == "o1" and r.success]
+    aside = [d for d in o1_moves if not np.allclose(d.target, goal.objects[1].z)]
+    assert len(aside) == 1 and len(o1_moves) == 2  # aside once, back once

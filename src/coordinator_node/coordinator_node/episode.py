@@ -151,6 +151,7 @@ class _Waits:
     refused_aside: dict[int, list[np.ndarray]] = field(default_factory=dict)
     deferred: set[int] = field(default_factory=set)  # waited for its occupant, not aside
     refused_now: set[int] = field(default_factory=set)  # refused in this step
+    cleared: set[tuple[int, int]] = field(default_factory=set)  # (placed, for whom) set aside
 
     def held(self) -> dict[int, int]:
         """Every goal index that waits for another (not offered while others are free)."""
@@ -437,6 +438,11 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     if movable[blocker] and waits.yielding.get(theirs) != mine:
         waits.waiting[mine] = theirs  # it has a goal to go to first: this one waits for it
         return result, cost, index
+    if not movable[blocker] and (theirs, mine) in waits.cleared:
+        # Set aside for this object once and back on its goal since: the object was still
+        # refused (a wall in its pusher's way, novel), and a sugar box went aside and back
+        # three times. Not again.
+        return result, cost, index
     # Placed (or already set aside for this object, and still in the way), in the way of
     # every action on this object (no grasp fits, no detour): a deadlock the policy, which
     # sees no paths, cannot break. Set it aside off this object's corridor; it waits for
@@ -447,6 +453,7 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     waits.yielding[theirs] = mine
+    waits.cleared.add((theirs, mine))
     return moved, cost + spent, blocker
 
 
