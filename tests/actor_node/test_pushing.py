@@ -247,3 +247,29 @@ def test_a_push_whose_first_approach_does_not_plan_is_refused_and_moves_nothing(
     assert robot.finals, "the first push moved the arm"
     assert not res.success and not refusals.is_refusal(res.message)
     assert res.message.startswith("push 2: no pusher pose fits"), res.message
+
+
+def test_an_object_left_in_the_hand_is_let_go_before_a_push():
+    """The fingers stop 75 mm apart as they close for a push: an object came away in the
+    hand. The gripper opens wide to drop it, the push fails (the scene changed) instead of
+    stopping there at every later push."""
+    from rearrange_common import config, refusals
+
+    class HoldingRobot(_StillRobot):
+        def __init__(self, q):
+            super().__init__(q)
+            self.widths = []
+
+        def gripper_move(self, width, speed):
+            self.widths.append(width)
+            return (False, 0.075) if width < 0.075 else (True, width)
+
+    push = Push()
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    pts = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.08))
+    robot = HoldingRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.array([0.6, 0.0]), scene,
+                   np.random.default_rng(0), points=pts)
+    assert not res.success and not refusals.is_refusal(res.message)
+    assert "still in the hand" in res.message
+    assert robot.widths[:2] == [0.0, push.motion.gripper.max_width]

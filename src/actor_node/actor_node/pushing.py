@@ -565,10 +565,18 @@ class Push:
         raise NoApproach("no pusher pose fits: " + "; ".join(dict.fromkeys(reasons)))
 
     def _run_approach(self, robot: Robot, plan) -> tuple[np.ndarray, np.ndarray]:
-        """Close the fingers, go above the pusher start, descend to it; (q, pusher pose)."""
+        """Close the fingers, go above the pusher start, descend to it; (q, pusher pose).
+        Fingers that stop short of closing hold something: an object that came away with
+        the hand from its place (a banana; every later push then stopped here, for six
+        steps). They open wide to let it go, and the push fails, the scene changed."""
         q_high, down, T_low = plan
-        steps = [Step("gripper_move", "approach", width=0.0),
-                 Step("move", "approach", [q_high]),
+        shut = self.motion.execute(robot, [Step("gripper_move", "approach", width=0.0)])
+        if not shut.success:
+            g = self.motion.gripper
+            robot.gripper_move(g.max_width, g.speed)
+            raise PlanningError(f"{shut.message}: something was still in the hand; opened "
+                                "to let it go")
+        steps = [Step("move", "approach", [q_high]),
                  Step("move", "approach", down, speed=self.grasp_cfg.approach_speed)]
         res = self.motion.execute(robot, steps)
         if not res.success:
