@@ -397,3 +397,26 @@ def test_where_a_ring_step_from_the_refused_spots_leaves_none_the_grid_step_is_k
     assert spots  # every point lies within 2.9 cm of a refused one
     assert all(np.linalg.norm(s[:2] - r[:2]) >= settings.grid_step_m - 1e-9
                for s in spots for r in refused)
+
+
+def test_no_spot_aside_overlaps_the_goal_of_an_object_that_waits_for_the_mover():
+    from coordinator_node.free_space import BOUNDARY_STEP, aside_spots, outline_gaps
+
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    box = scene.objects[0]
+    first = aside_spots(scene, goal, 0)
+    waiting_goal = box.outline + (first[0][:2] - box.z[:2])  # a goal right on the first spot
+    spots = aside_spots(scene, goal, 0, keep_free=[waiting_goal])
+    assert spots and not any(np.allclose(s, first[0]) for s in spots)
+    gaps = outline_gaps(box.outline, box.z, np.array([s[:2] for s in spots]), [waiting_goal])
+    assert (gaps > BOUNDARY_STEP).all()
+
+
+def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
+    from coordinator_node.episode import Scene, SceneObject, _waiting_goals
+
+    goals = Scene([SceneObject(f"g{k}", np.zeros(12), np.array([0.4, 0.1 * k, 0.02]),
+                               np.zeros(10), outline=_rect(0.4, 0.1 * k, 0.05, 0.05))
+                   for k in range(3)])
+    kept = _waiting_goals(goals, 1, {0: 1, 2: 0})  # goal 0 waits for 1, goal 2 for 0
+    assert len(kept) == 1 and np.allclose(kept[0], goals.objects[0].outline)

@@ -317,15 +317,24 @@ def _corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
     return out
 
 
+def _waiting_goals(goal: Scene, index_goal: int, waiting: dict[int, int]) -> list[np.ndarray]:
+    """The goal outlines of the objects that wait for the object on goal ``index_goal``: a
+    spot aside on one of them would keep that object waiting."""
+    return [goal.objects[g].outline for g, o in waiting.items()
+            if o == index_goal and goal.objects[g].outline is not None]
+
+
 def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
                corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
-               tried: list[np.ndarray]) -> tuple[ActResult | None, float]:
+               tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = ()
+               ) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
     pantry's upper board had no free spot there, and the table was free); clear spots
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
-    spots on them. ``tried``: the spots refused for it
+    spots on them; never on ``keep_free`` (the goals of those waiting for it). ``tried``:
+    the spots refused for it
     since the arm last moved, skipped, with those refused now added. Returns (the last
     answer, or None where there was no spot, and the cost)."""
     result, cost = None, 0.0
@@ -348,7 +357,8 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     for action, any_level, cover, which in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
-        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which):
+        for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
+                                keep_free):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)
@@ -411,7 +421,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # off the corridors of the pushes that wait for it.
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
                                   _corridors(scene, goal, corr, index, waits.waiting),
-                                  waits.refused_aside.setdefault(int(corr[index]), []))
+                                  waits.refused_aside.setdefault(int(corr[index]), []),
+                                  _waiting_goals(goal, int(corr[index]), waits.waiting))
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
@@ -449,7 +460,8 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     # this object, then goes back to its goal.
     moved, spent = _set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
                               blocker, log, costs, _corridor(obj, target.z),
-                              waits.refused_aside.setdefault(theirs, []))
+                              waits.refused_aside.setdefault(theirs, []),
+                              [target.outline] if target.outline is not None else [])
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     waits.yielding[theirs] = mine

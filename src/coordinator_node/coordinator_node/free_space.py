@@ -214,7 +214,8 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
 
 def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 any_level: bool = False, cover_corridors: bool = True,
-                refused: Sequence[np.ndarray] = (), which: str = "all") -> list[np.ndarray]:
+                refused: Sequence[np.ndarray] = (), which: str = "all",
+                keep_free: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -232,7 +233,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     or a corridor) spots only, "all" both, the clear first. Carried
     spots with no wall or edge within ``open_room_m`` of the object come first: the hand
     needs room to take it from there again (a bowl carried into a bin could be neither
-    picked out of it nor pushed over its wall)."""
+    picked out of it nor pushed over its wall). ``keep_free``: outlines no spot may overlap
+    at all, the goals of the objects that wait for this one (a flat box was pushed aside
+    onto the goal of the bowl that waited for it, back and forth for eight steps)."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -250,6 +253,10 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
         crowded = [] if clear else roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
+    hard = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
+    if spots and hard and me.outline is not None and len(me.outline) >= 3:
+        gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), hard)
+        spots = [sp for sp, g in zip(spots, gaps.min(axis=1), strict=True) if g > BOUNDARY_STEP]
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
         else me.outline
