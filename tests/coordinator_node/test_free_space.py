@@ -399,7 +399,7 @@ def test_where_a_ring_step_from_the_refused_spots_leaves_none_the_grid_step_is_k
                for s in spots for r in refused)
 
 
-def test_no_spot_aside_overlaps_the_goal_of_an_object_that_waits_for_the_mover():
+def test_spots_on_the_goal_of_an_object_that_waits_for_the_mover_come_last():
     from coordinator_node.free_space import BOUNDARY_STEP, aside_spots, outline_gaps
 
     scene, goal = _flat_box_beside_a_bin(with_points=True)
@@ -410,6 +410,11 @@ def test_no_spot_aside_overlaps_the_goal_of_an_object_that_waits_for_the_mover()
     assert spots and not any(np.allclose(s, first[0]) for s in spots)
     gaps = outline_gaps(box.outline, box.z, np.array([s[:2] for s in spots]), [waiting_goal])
     assert (gaps > BOUNDARY_STEP).all()
+    # where every spot lies on such a goal, they are offered all the same
+    everywhere = [np.array([[0.0, -1.0], [1.0, -1.0], [1.0, 1.0], [0.0, 1.0]])]
+    again = aside_spots(scene, goal, 0, keep_free=everywhere)
+    assert len(again) == len(first) and all(np.allclose(a, f) for a, f in zip(again, first,
+                                                                             strict=True))
 
 
 def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():

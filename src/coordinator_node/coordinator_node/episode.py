@@ -333,7 +333,8 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
     pantry's upper board had no free spot there, and the table was free); clear spots
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
-    spots on them; never on ``keep_free`` (the goals of those waiting for it). ``tried``:
+    spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it)
+    last. ``tried``:
     the spots refused for it
     since the arm last moved, skipped, with those refused now added. Returns (the last
     answer, or None where there was no spot, and the cost)."""

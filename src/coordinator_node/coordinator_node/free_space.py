@@ -233,9 +233,10 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     or a corridor) spots only, "all" both, the clear first. Carried
     spots with no wall or edge within ``open_room_m`` of the object come first: the hand
     needs room to take it from there again (a bowl carried into a bin could be neither
-    picked out of it nor pushed over its wall). ``keep_free``: outlines no spot may overlap
-    at all, the goals of the objects that wait for this one (a flat box was pushed aside
-    onto the goal of the bowl that waited for it, back and forth for eight steps)."""
+    picked out of it nor pushed over its wall). ``keep_free``: outlines that spots overlap
+    only after every other spot, the goals of the objects that wait for this one (a flat
+    box was pushed aside onto the goal of the bowl that waited for it, back and forth for
+    eight steps; ruled out, they left a shelf's six-object cycle no spot at all)."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
@@ -256,7 +257,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     hard = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
     if spots and hard and me.outline is not None and len(me.outline) >= 3:
         gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), hard)
-        spots = [sp for sp, g in zip(spots, gaps.min(axis=1), strict=True) if g > BOUNDARY_STEP]
+        off = gaps.min(axis=1) > BOUNDARY_STEP
+        spots = [sp for sp, o in zip(spots, off, strict=True) if o] + \
+            [sp for sp, o in zip(spots, off, strict=True) if not o]
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
         else me.outline
