@@ -775,33 +775,6 @@ def test_a_step_after_one_in_which_every_spot_was_refused_offers_new_spots():
     assert min(np.linalg.norm(aside[0].target[:2] - r[:2]) for r in refused) >= step - 1e-9
 
 
-def test_an_occupant_whose_own_occupant_can_go_home_waits_instead_of_moving_aside():
-    # o1 stands on o0's goal, o2 on o1's, and o2's goal is free: a chain, not a cycle. o1,
-    # refused for its goal, waits for o2 rather than going aside and back: o2, o1 and o0
-    # then go home, three actions and no spot aside
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.40, 0.10, 0.02]), np.eye(10)[0]),
-                  SceneObject("o1", np.zeros(12), np.array([0.40, -0.15, 0.02]), np.eye(10)[1]),
-                  SceneObject("o2", np.zeros(12), np.array([0.60, 0.25, 0.02]), np.eye(10)[2])])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.60, -0.25, 0.02]), np.eye(10)[0]),
-             SceneObject("o1", np.zeros(12), np.array([0.40, 0.10, 0.02]), np.eye(10)[1]),
-             SceneObject("o2", np.zeros(12), np.array([0.40, -0.15, 0.02]), np.eye(10)[2])]
-
-    def occupied(d, done):
-        for other, o in cell.objects.items():
-            if other != d.object_id and np.linalg.norm(o.z[:2] - d.target[:2]) < 0.05:
-                return ("refused: goal occupied by another object: the footprint at the goal "
-                        f"hits {other}")
-        return None
-
-    cell = RefusingCell(start, occupied)
-    result = run_episode(goal, cell, FirstMovable())
-    assert result.success, result.message
-    done = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
-                                                  strict=True) if r.success]
-    assert done == [(0, "o2"), (1, "o1"), (2, "o0")]
-    assert all(any(np.allclose(d.target, g.z) for g in goal.objects) for d in result.decisions)
-
-
 def test_a_placed_object_set_aside_once_for_an_object_still_refused_is_not_set_aside_again():
     # As above, but o0 is refused for another reason too (a wall behind it where its pusher
     # would stand) until the episode ends: o1 goes aside once, comes back to its goal, and

@@ -149,8 +149,6 @@ class _Waits:
     # same, so they are not offered again (shelf: a plate and a flat box on each other's
     # goals were offered the same three refused spots in eight steps running).
     refused_aside: dict[int, list[np.ndarray]] = field(default_factory=dict)
-    deferred: set[int] = field(default_factory=set)  # waited for its occupant, not aside
-    refused_now: set[int] = field(default_factory=set)  # refused in this step
     cleared: set[tuple[int, int]] = field(default_factory=set)  # (placed, for whom) set aside
 
     def held(self) -> dict[int, int]:
@@ -271,29 +269,6 @@ def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | N
     return int(corr[k]) if k is not None and corr[k] >= 0 else None
 
 
-def _occupant_may_go_first(k: int, index: int, corr: np.ndarray, movable: np.ndarray,
-                           waits: _Waits) -> bool:
-    """Whether object ``index``, which others wait for, should wait itself for the object
-    ``k`` standing on its goal instead of moving aside: ``k`` is still to be placed, was not
-    refused in this step, and the waits from ``k`` on do not lead back to ``index`` (not a
-    cycle). Then ``k`` going home frees ``index``'s goal, and ``index`` goes to its goal
-    once instead of aside and back (two actions saved). Once per object until the arm
-    moves: where ``k`` is then refused too, ``index`` moves aside after all."""
-    mine = int(corr[index])
-    if k < 0 or corr[k] < 0 or not movable[k] or mine in waits.deferred:
-        return False
-    theirs = int(corr[k])
-    if theirs in waits.refused_now or theirs == mine:
-        return False
-    seen, g = set(), theirs
-    while g in waits.waiting and g not in seen:
-        seen.add(g)
-        g = waits.waiting[g]
-        if g == mine:
-            return False
-    return True
-
-
 def _corridor(obj: SceneObject, target: np.ndarray) -> list[np.ndarray]:
     """Where an object set aside for ``obj``'s push to ``target`` must not stand: the
     outline swept from ``free_space.pusher_room_m`` behind its start (where the pusher comes
@@ -409,11 +384,6 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     home = [r.message for d, r in zip(log[0][first:], log[1][first:], strict=True)
             if d.object_id == obj.id and np.allclose(d.target, target.z)]
     k = where.get(next((o for o in map(refusals.occupant, home) if o), None), -1)
-    if int(corr[index]) in waits.waiting.values() and _occupant_may_go_first(
-            k, index, corr, movable, waits):
-        waits.waiting[int(corr[index])] = int(corr[k])
-        waits.deferred.add(int(corr[index]))
-        return result, cost, index
     if int(corr[index]) in waits.waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
         # taken (a cycle that moves to the goals never undo), or out of the actor's
@@ -550,7 +520,6 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             return finish(False, disagree, scene, corr)
         steps += 1
         tried = np.zeros(len(scene.objects), dtype=bool)  # refused in this step
-        waits.refused_now = set()
         while True:
             offered = _offer(movable & ~tried, corr, waits.held(), failed_goals)
             if offered is None:  # every object refused in this step: the step is spent
@@ -575,12 +544,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 waits.waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):
                 waits.refused_aside.clear()  # the scene changed
-                waits.deferred.clear()
                 if np.allclose(decisions[-1].target, goal.objects[me].z):  # not aside
                     acted = (me, float(errors[about]))
                 break  # the arm acted: the scene changed, observe it again
             tried[index] = True  # nothing moved: the policy's next choice, same step
-            waits.refused_now.update((int(corr[index]), me))
             if should_stop is not None and should_stop():
                 return finish(False, "episode cancelled", scene, corr)
             if timed_out():
