@@ -309,10 +309,9 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     pantry's upper board had no free spot there, and the table was free); clear spots
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
     spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it)
-    last. ``tried``:
-    the spots refused for it
-    since the arm last moved, skipped, with those refused now added. Returns (the last
-    answer, or None where there was no spot, and the cost)."""
+    last. ``tried``: the spots refused for it since the arm last moved, skipped, with those
+    refused now added. Returns (the last answer, or None where there was no spot, and the
+    cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
@@ -377,13 +376,6 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
                         int(corr[index]) in waits.short_pushes)
     if result.success or not refusals.is_refusal(result.message):
         return result, cost, index
-    where = {o.id: k for k, o in enumerate(scene.objects)}
-    # The occupant any answer about this goal named, not only the last answer's: a push
-    # refused as occupied is followed by a pick-place refused for another reason (no grasp
-    # fits a flat box), and the mug placed 2 cm over the box's goal was never set down again.
-    home = [r.message for d, r in zip(log[0][first:], log[1][first:], strict=True)
-            if d.object_id == obj.id and np.allclose(d.target, target.z)]
-    k = where.get(next((o for o in map(refusals.occupant, home) if o), None), -1)
     if int(corr[index]) in waits.waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
         # taken (a cycle that moves to the goals never undo), or out of the actor's
@@ -398,6 +390,13 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
+    where = {o.id: k for k, o in enumerate(scene.objects)}
+    # The occupant any answer about this goal named, not only the last answer's: a push
+    # refused as occupied is followed by a pick-place refused for another reason (no grasp
+    # fits a flat box), and the mug placed 2 cm over the box's goal was never set down again.
+    home = [r.message for d, r in zip(log[0][first:], log[1][first:], strict=True)
+            if d.object_id == obj.id and np.allclose(d.target, target.z)]
+    k = where.get(next((o for o in map(refusals.occupant, home) if o), None), -1)
     if k >= 0 and corr[k] >= 0 and not movable[k] and int(corr[k]) not in waits.replaced \
             and np.allclose(aim, target.z):
         # The object on this goal counts as placed (within tau, as perceived) and will not
