@@ -254,9 +254,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
         crowded = [] if clear else roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
     spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
-    hard = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
-    if spots and hard and me.outline is not None and len(me.outline) >= 3:
-        gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), hard)
+    waiting = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
+    if spots and waiting and me.outline is not None and len(me.outline) >= 3:
+        gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), waiting)
         off = gaps.min(axis=1) > BOUNDARY_STEP
         spots = [sp for sp, o in zip(spots, off, strict=True) if o] + \
             [sp for sp, o in zip(spots, off, strict=True) if not o]
