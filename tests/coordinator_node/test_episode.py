@@ -716,7 +716,7 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     spot = {key: (0.30 + 0.02 * k, 0.30) for k, key in enumerate(order)}
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=()):
+                   refused=(), which="all", keep_free=(), candidates=None):
         asked.append((any_level, cover, which, len(keep_clear)))
         return [np.array([*spot[(any_level, cover, which)], 0.02])]
 

@@ -50,7 +50,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from coordinator_node.footprint import swept_outline
-from coordinator_node.free_space import aside_spots
+from coordinator_node.free_space import aside_candidates, aside_spots
 from rearrange_common import config, refusals
 
 PUSH, PICK_PLACE = "push", "pick_place"
@@ -329,11 +329,15 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     graspable = not any(d.object_id == me and d.step == chosen.step
                         and refusals.ungraspable_here(r.message)
                         for d, r in zip(log[0], log[1], strict=True))  # refusals.NO_GRASP
+    candidates: dict[tuple[bool, bool], tuple] = {}  # the grid's gaps, once per level and cover
     for action, any_level, cover, which in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
+        if (any_level, cover) not in candidates:
+            candidates[any_level, cover] = aside_candidates(scene, goal, index, keep_clear,
+                                                            any_level, cover)
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
-                                keep_free):
+                                keep_free, candidates[any_level, cover]):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)

@@ -212,10 +212,36 @@ def clearance(settings: config.CoordinatorFreeSpace, width: float) -> float:
     return settings.clearance_m + max(0.0, float(width) - settings.typical_width_m)
 
 
+def aside_candidates(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
+                     any_level: bool = False, cover_corridors: bool = True
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The candidate spots of ``aside_spots`` before its choice among them: (clear,
+    crowded), ``footprint_spot_sets`` with the cell's settings (``free_spots``, else
+    ``roomiest_spots``, on centroids where the observation has no outlines). The costly
+    part (the outline gaps over the grid); a caller asking for several choices in one
+    scene computes it once."""
+    ws = config.cell().workspace
+    settings = config.coordinator().free_space
+    me = scene.objects[index]
+    reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
+    objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
+    goals = [g.outline for g in goal.objects]
+    corridors = [c for c in keep_clear if len(c) >= 3]
+    if me.outline is not None and all(o is not None for o in objects + goals):
+        return footprint_spot_sets(me.z, me.outline, objects, goals, settings, ws.x, ws.y,
+                                   reach, corridors, cover_corridors, anywhere=any_level)
+    others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
+        [g.z for g in goal.objects]  # centroids only (an observation without points)
+    clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
+    return clear, [] if clear else roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+
+
 def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 any_level: bool = False, cover_corridors: bool = True,
                 refused: Sequence[np.ndarray] = (), which: str = "all",
-                keep_free: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
+                keep_free: Sequence[np.ndarray] = (),
+                candidates: tuple[list[np.ndarray], list[np.ndarray]] | None = None
+                ) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -236,23 +262,13 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     picked out of it nor pushed over its wall). ``keep_free``: outlines that spots overlap
     only after every other spot, the goals of the objects that wait for this one (a flat
     box was pushed aside onto the goal of the bowl that waited for it, back and forth for
-    eight steps; ruled out, they left a shelf's six-object cycle no spot at all)."""
-    ws = config.cell().workspace
+    eight steps; ruled out, they left a shelf's six-object cycle no spot at all).
+    ``candidates``: ``aside_candidates`` for these arguments, where the caller has them."""
     settings = config.coordinator().free_space
     me = scene.objects[index]
-    reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
-    goals = [g.outline for g in goal.objects]
-    corridors = [c for c in keep_clear if len(c) >= 3]
-    if me.outline is not None and all(o is not None for o in objects + goals):
-        clear, crowded = footprint_spot_sets(me.z, me.outline, objects, goals, settings, ws.x,
-                                             ws.y, reach, corridors, cover_corridors,
-                                             anywhere=any_level)
-    else:  # centroids only (an observation without points)
-        others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
-            [g.z for g in goal.objects]
-        clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
-        crowded = [] if clear else roomiest_spots(me.z, others, settings, ws.x, ws.y, reach)
+    clear, crowded = candidates if candidates is not None else aside_candidates(
+        scene, goal, index, keep_clear, any_level, cover_corridors)
     spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
     waiting = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
     if spots and waiting and me.outline is not None and len(me.outline) >= 3:
