@@ -272,6 +272,7 @@ def _o1_on_o0s_goal():
 
 
 O1_ON_THE_GOAL = "refused: goal occupied by another object: the footprint at the goal hits o1"
+GRASP_REFUSED = "refused: no reachable collision-free grasp (test double)"
 
 
 def _onto_o1(d, o1) -> bool:
@@ -283,6 +284,16 @@ def _o1_home_from_start(d, o1, goal, o1_start) -> bool:
     """Whether decision ``d`` sends o1, still at ``o1_start``, to its own goal."""
     at_goal = np.linalg.norm(d.target[:2] - goal.objects[1].z[:2]) < 1e-6
     return d.object_id == "o1" and at_goal and np.allclose(o1, o1_start)
+
+
+def _o1_stuck(d, o1, goal, o1_start, home_refusal: str) -> str | None:
+    """The refusal of a cell where o1 stands on o0's goal and cannot reach its own from its
+    start (``home_refusal``), or None for any other decision."""
+    if _onto_o1(d, o1):
+        return O1_ON_THE_GOAL
+    if _o1_home_from_start(d, o1, goal, o1_start):
+        return home_refusal
+    return None
 
 
 def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
@@ -335,10 +346,9 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
-        if _onto_o1(d, o1):
-            return O1_ON_THE_GOAL
-        if _o1_home_from_start(d, o1, goal, o1_start):
-            return "refused: no reachable collision-free grasp (test double)"
+        stuck = _o1_stuck(d, o1, goal, o1_start, GRASP_REFUSED)
+        if stuck:
+            return stuck
         if d.object_id == "o1" and np.allclose(o1, o1_start):
             if not refused_spots:
                 refused_spots.append(np.asarray(d.target))
@@ -655,12 +665,8 @@ def test_an_occupant_with_no_spot_on_its_level_is_carried_to_another():
     start = [_on_level("o0", 0, (0.45, -0.15, 0.02)), _on_level("o1", 1, o1_start)]
 
     def refuse(d, done):
-        o1 = cell.objects["o1"].z
-        if _onto_o1(d, o1):
-            return O1_ON_THE_GOAL
-        if _o1_home_from_start(d, o1, goal, o1_start):
-            return "refused: no pusher pose fits (test double)"
-        return None
+        return _o1_stuck(d, cell.objects["o1"].z, goal, o1_start,
+                         "refused: no pusher pose fits (test double)")
 
     cell = PedestalCell(start, refuse)
     result = run_episode(goal, cell, AlwaysPush())
@@ -756,10 +762,9 @@ def test_a_step_after_one_in_which_every_spot_was_refused_offers_new_spots():
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
-        if _onto_o1(d, o1):
-            return O1_ON_THE_GOAL
-        if _o1_home_from_start(d, o1, goal, o1_start):
-            return "refused: no reachable collision-free grasp (test double)"
+        stuck = _o1_stuck(d, o1, goal, o1_start, GRASP_REFUSED)
+        if stuck:
+            return stuck
         if d.object_id == "o1" and np.allclose(o1, o1_start) and d.step == 0:
             refused.append(np.asarray(d.target))
             return "refused: no pusher pose fits (test double)"
