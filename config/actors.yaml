@@ -90,6 +90,8 @@ grasp:
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
+  goal_yaw_last_resort: true # with match_goal_yaw off: the turn to the goal's yaw is tried after every other turn was
+                             # refused (a mug whose quarter turns all put its handle into the wall beside its goal)
   align_min_aspect: 1.8      # with match_goal_yaw off: an object whose footprint rectangle is this many times longer
                              # than wide (a standing cracker box 2.7, a sugar box 2.4) is turned so that its long side
                              # lies along the goal's, at most a quarter turn either way; unturned, a cracker box placed

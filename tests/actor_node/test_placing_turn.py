@@ -15,6 +15,7 @@ from actor_node import pointcloud as pc
 from actor_node.executor import Decision, aim_at_goal
 from actor_node.motion import Motion
 from actor_node.pick_place import PickPlace
+from actor_node.trajectories import PlanningError
 from rearrange_common import config
 from tests.actor_node.test_clutter import _dense_box, _scenes
 
@@ -141,3 +142,57 @@ def test_an_unturned_mug_is_set_down_by_its_area_centre_near_its_goal():
     rect_pick = PickPlace(Motion())
     rect_pick.cfg = dataclasses.replace(pick.cfg, place_reference="rectangle")
     assert np.allclose(rect_pick.referenced(rect_turns, est, goal)[0][1], 0.0)
+
+
+def _handle_blocks(centre, yaws, reach=0.06) -> dict[str, np.ndarray]:
+    """Small blocks where a mug's handle would stand, turned by each of ``yaws``."""
+    return {f"block_{k}": _dense_box((centre[0] + reach * math.cos(a),
+                                      centre[1] + reach * math.sin(a)), (0.015, 0.015, 0.05))
+            for k, a in enumerate(yaws)}
+
+
+def test_the_goals_yaw_is_the_last_turn_tried_and_plans_where_the_others_are_taken():
+    """With ``match_goal_yaw`` off, the quarter turns come first and the goal's own yaw
+    last (``grasp.goal_yaw_last_resort``): with blocks where each quarter turn would put the
+    handle (a mug beside a wall, novel), only the goal's yaw sets it down."""
+    start, goal_yaw = 0.3, 0.3 + math.pi / 4
+    now, _ = _mug((0.45, 0.15), start)
+    goal, _ = _mug((0.50, -0.15), goal_yaw)
+    pp = PickPlace(Motion())
+    turns = pp.place_turns(pc.estimate(now), goal)
+    assert [t for t, _ in turns[:4]] == [0.0, math.pi / 2, -math.pi / 2, math.pi]
+    assert abs(_angle(turns[-1][0] - math.pi / 4)) <= math.radians(STEP)
+    assert len(pp.place_turns(pc.estimate(now), goal)) == 5
+    off = dataclasses.replace(pp.cfg, goal_yaw_last_resort=False)
+    pp_off = PickPlace(Motion())
+    pp_off.cfg = off
+    assert len(pp_off.place_turns(pc.estimate(now), goal)) == 4
+    arm, support, others = _scenes(_handle_blocks(
+        (0.50, -0.15), [start + k * math.pi / 2 for k in range(4)]))
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    target = pc.estimate(goal).centre
+    plan = pp.plan(now, target, arm, q, np.random.default_rng(0), "random", support, others,
+                   goal_points=goal)
+    assert abs(_angle(plan.turn - math.pi / 4)) <= math.radians(STEP)
+    with pytest.raises(PlanningError):  # the case is real: no quarter turn fits
+        pp_off.plan(now, target, arm, q, np.random.default_rng(0), "random", support, others,
+                    goal_points=goal)
+
+
+def test_the_goal_yaw_fit_is_made_only_when_the_turns_before_it_are_used_up(monkeypatch):
+    from actor_node import place_turns as turns_module
+
+    calls = []
+    real = pc.best_turn
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(turns_module.pc, "best_turn", counted)
+    now, _ = _mug((0.45, 0.15), 0.3)
+    goal, _ = _mug((0.50, -0.15), 0.3 + math.pi / 4)
+    turns = PickPlace(Motion()).place_turns(pc.estimate(now), goal)
+    first = next(iter(turns))
+    assert first[0] == 0.0 and not calls  # a plan whose first turn fits pays nothing
+    assert len(list(turns)) == 5 and len(list(turns)) == 5 and len(calls) == 1  # then kept

@@ -11,12 +11,10 @@ When the other objects are told apart from the constraints (``others``), the sup
 goal comes from the constraints alone and a goal footprint that meets another object is
 refused: the object would otherwise be set down on top of it.
 
-Placement (with ``grasp.match_goal_yaw``, off: turned carries lost objects) turns the object
-about the vertical through its footprint centre to the goal's
-yaw (``pointcloud.matching_turns``, given the goal's points: the footprint centre is the same
-spot on a mug only at the same yaw, and then only roughly: the footprints are fitted, and the
-centre shifted by the fit), or a quarter turn from it where IK or a collision
-refuses; the hand keeps its grasp otherwise, so the object is carried upright and set down
+Placement turns the object about the vertical through its footprint centre by the turns of
+``place_turns`` in order (the quarter turns; an elongated object's long side along its goal's
+first; the goal's own yaw last), each where IK or a collision refused the one before; the
+hand keeps its grasp otherwise, so the object is carried upright and set down
 with its bottom ``release_height`` above the goal support, whose height comes from the
 constraint height map (shelf board, bin floor, table). The object's location is the
 footprint-rectangle centre of ``pointcloud.estimate``: the goal must be summarised the same
@@ -38,6 +36,7 @@ from actor_node import pointcloud as pc
 from actor_node.collision import Box, ConstraintScene, box_corners, swept_box_hits
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
+from actor_node.place_turns import UNMATCHED_TURNS, Turns, place_turns
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config, rotations
@@ -45,17 +44,6 @@ from rearrange_common.refusals import GOAL_OCCUPIED, NO_GRASP
 
 _BACK = np.array([0.0, 0.0, -1.0])
 """The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
-
-PLACE_YAWS = (0.0, math.pi / 2, -math.pi / 2, math.pi)
-"""Turns about the vertical tried at the place pose, in order, when IK or collisions refuse
-and the goal's points are not given (with them: ``PickPlace.place_turns``)."""
-
-Turn = tuple[float, np.ndarray]
-"""A way to place: (turn about the vertical in rad, shift (2,) of the footprint centre off
-the target), ``pointcloud.matching_turns``."""
-
-UNMATCHED_TURNS: tuple[Turn, ...] = tuple((t, np.zeros(2)) for t in PLACE_YAWS)
-
 
 def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
     """The goal, then the points ``slack`` (``grasp.goal_slack``) around it, eight directions
@@ -71,17 +59,6 @@ def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
             aim[:2] += r * np.array([math.cos(a), math.sin(a)])
             out.append(aim)
     return out
-
-
-def _aspect(est: pc.ObjectEstimate) -> float:
-    """How many times longer than wide the footprint rectangle is."""
-    return float(est.half.max() / max(float(est.half.min()), 1e-9))
-
-
-def _long_yaw(est: pc.ObjectEstimate) -> float:
-    """Yaw (rad) of the footprint rectangle's long side."""
-    k = int(np.argmax(est.half))
-    return math.atan2(est.axes[1, k], est.axes[0, k])
 
 
 @dataclass
@@ -317,45 +294,12 @@ class PickPlace:
         return scene.table_height
 
     def place_turns(self, est: pc.ObjectEstimate, goal_points: np.ndarray | None
-                    ) -> tuple[Turn, ...]:
-        """The turns placing tries, in order: with ``grasp.match_goal_yaw``, to the goal's
-        yaw first where its points are given (``pointcloud.matching_turns``, shifted onto
-        the goal's footprint), else none, then the quarter turns; without it, an elongated
-        object's long side along its goal's first (``aligned_turns``)."""
-        if goal_points is None or len(goal_points) == 0:
-            return UNMATCHED_TURNS
-        if not self.cfg.match_goal_yaw:
-            return self.aligned_turns(est, goal_points)
-        try:
-            return pc.matching_turns(est, goal_points, self.cfg.turn_step_deg,
-                                     self.cfg.turn_tolerance, self.cfg.turn_max_shift)
-        except ValueError:  # too few valid goal points to compare footprints
-            return UNMATCHED_TURNS
+                    ) -> Turns:
+        """``place_turns.place_turns`` with this actor's settings."""
+        return place_turns(est, goal_points, self.cfg, self.motion.cfg.points)
 
-    def aligned_turns(self, est: pc.ObjectEstimate, goal_points: np.ndarray
-                      ) -> tuple[Turn, ...]:
-        """The turns for an elongated object (``grasp.align_min_aspect``) whose goal is
-        elongated too: the one that lays its footprint rectangle's long side along the
-        goal's (within a quarter turn), then the half turn from it, then the quarter turns;
-        otherwise the quarter turns alone. The rectangles alone, not the points' fit: a
-        banana fitted to its goal's points turned 175 deg and landed 28 cm off."""
-        need = self.cfg.align_min_aspect
-        try:
-            goal = pc.estimate(goal_points, settings=self.motion.cfg.points)
-        except ValueError:
-            return UNMATCHED_TURNS
-        if need <= 0.0 or min(_aspect(est), _aspect(goal)) < need:
-            return UNMATCHED_TURNS
-        turn = (_long_yaw(goal) - _long_yaw(est) + math.pi / 2) % math.pi - math.pi / 2
-        back = turn - math.copysign(math.pi, turn) if abs(turn) > 1e-9 else math.pi
-        firsts = [turn, back]
-        near = math.radians(self.cfg.turn_step_deg)  # the same turn, as placing goes
-        rest = [t for t in PLACE_YAWS if all(abs(math.remainder(t - f, 2 * math.pi)) >= near
-                                             for f in firsts)]
-        return tuple((t, np.zeros(2)) for t in (*firsts, *rest))
-
-    def referenced(self, turns: tuple[Turn, ...], est: pc.ObjectEstimate,
-                   goal_points: np.ndarray | None) -> tuple[Turn, ...]:
+    def referenced(self, turns: Turns, est: pc.ObjectEstimate,
+                   goal_points: np.ndarray | None) -> Turns:
         """The turns' shifts for ``grasp.place_reference``: "rectangle" puts the footprint
         rectangle's centre on the target; "area" (given the goal's points) adds what puts the
         object's ``pointcloud.area_centre`` where the goal's is instead, each turn turning
@@ -375,7 +319,7 @@ class PickPlace:
 
     def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
                      others: ConstraintScene, footprint: np.ndarray | None = None,
-                     turns: tuple[Turn, ...] = UNMATCHED_TURNS) -> str | None:
+                     turns: Turns = UNMATCHED_TURNS) -> str | None:
         """Why the object cannot be set down at ``target``: in each of the ``turns``
         placing may take, the prism it is carried as (``grasping.carried_outline``,
         the geometry the place check tests) meets another object. None if one turn fits.
@@ -399,7 +343,7 @@ class PickPlace:
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,
                        q_now: np.ndarray, rng: np.random.Generator,
-                       turns: tuple[Turn, ...] = UNMATCHED_TURNS
+                       turns: Turns = UNMATCHED_TURNS
                        ) -> tuple[list[Step], float]:
         """All waypoints of one candidate, IK-solved and collision-checked, and the turn
         it places the object in."""
@@ -493,7 +437,7 @@ class PickPlace:
     def _plan_variant(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                       target: np.ndarray, place_support: float, scene: ConstraintScene,
                       q_now: np.ndarray, rng: np.random.Generator,
-                      turns: tuple[Turn, ...]) -> tuple[list[Step], float]:
+                      turns: Turns) -> tuple[list[Step], float]:
         m, cfg = self.motion, self.cfg
         steps, q_lift, T_lift, opening = self.pick_steps(cand, scene, q_now, rng, est)
         T_grasp = cand.pose

@@ -395,6 +395,18 @@ def matching_turns(est: ObjectEstimate, goal_points: np.ndarray, step_deg: float
     return tuple((float(t), d) for t, d in zip(chosen, shift, strict=True))
 
 
+def best_turn(est: ObjectEstimate, goal_points: np.ndarray, step_deg: float,
+              max_shift: float) -> tuple[float, np.ndarray]:
+    """The one turn (rad) and shift (``footprint_turns``) that match the goal's footprint
+    best, whatever the symmetry: unlike ``matching_turns``' first, which prefers the
+    smallest of the turns near the best, and took a mug turned 45 deg in its goal for one
+    not turned at all."""
+    turns, mismatch, _ = footprint_turns(est, goal_points, step_deg)
+    best = turns[[int(np.argmin(mismatch))]]
+    _, _, shift = footprint_turns(est, goal_points, step_deg, REFINE_ITERATIONS, turns=best)
+    return float(best[0]), shift[0] if np.linalg.norm(shift[0]) <= max_shift else np.zeros(2)
+
+
 def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations: int,
           gate: float, voxel: float = 0.003) -> tuple[ObjectEstimate, float]:
     """Where the object of ``model`` (a full view) is now, from a partial view ``seen``:

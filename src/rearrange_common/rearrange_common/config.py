@@ -518,6 +518,7 @@ class ActorGrasp:
     turn_max_shift: float = bounded(0.0, 0.05)
     align_min_aspect: float = bounded(0.0, 100.0, default=0.0)
     goal_clear_above: float = bounded(0.0, 0.05, default=0.004)
+    goal_yaw_last_resort: bool = bounded(default=True)
 
 
 @dataclass(frozen=True)
