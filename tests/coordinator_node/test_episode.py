@@ -6,6 +6,7 @@ straight to its target (no robot), or not at all when told to fail."""
 import numpy as np
 import pytest
 
+from coordinator_node.corridors import push_only_width
 from coordinator_node.episode import (
     PICK_PLACE,
     PUSH,
@@ -466,6 +467,37 @@ def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_retur
     assert result.steps == 3 and result.planning_cost == 1 + 1 + 3 and result.refused == 2
 
 
+def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(monkeypatch):
+    # As above, but the only spot aside for o1 lies on o0's corridor (its goal): the passes
+    # that may cover a corridor are not asked for o1, so nothing moves (a plate set aside
+    # for a flat box's push landed on the box's goal, tabletop-5)
+    import coordinator_node.episode as episode
+
+    goal, start = _o1_placed_on_o0s_path()
+    asked = []
+
+    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
+                   refused=(), which="all", keep_free=(), candidates=None):
+        asked.append((scene.objects[index].id, cover))
+        return [np.array([0.45, 0.15, 0.02])] if cover else []
+
+    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+
+    def refuse(d, done):
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+        if d.object_id == "o0":
+            return ("refused: path blocked by another object: swept footprint hits o1; no "
+                    "two-leg detour around it either")
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable(), max_steps=1)
+    assert not result.success
+    assert asked and all(who == "o1" and not cover for who, cover in asked)
+    assert not any(d.object_id == "o1" for d in cell.executed)
+
+
 def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
     # As above, but o1 is not placed yet, and from where it stands it cannot reach its own
     # goal either: it is treated as an occupant of o0's path and goes aside, off o0's
@@ -804,3 +836,29 @@ def test_a_placed_object_set_aside_once_for_an_object_still_refused_is_not_set_a
                 if d.object_id == "o1" and r.success]
     aside = [d for d in o1_moves if not np.allclose(d.target, goal.objects[1].z)]
     assert len(aside) == 1 and len(o1_moves) == 2  # aside once, back once
+
+
+class LastMovable(FirstMovable):
+    """Picks the last movable object; pushes it."""
+
+    def choose(self, scene, goal, corr, movable):
+        return int(np.flatnonzero(movable)[-1]), True, 1.0, 0.9
+
+
+@pytest.mark.parametrize("width", [0.16, 0.04])
+def test_a_push_only_object_goes_before_an_object_whose_goal_is_on_its_path(width):
+    # o0 can only be pushed where it is wider than the gripper takes; o1's goal lies on its
+    # straight path. The policy picks o1 first; placed there, o1 would block o0's only way
+    # (a plate across a flat box's path, tabletop-5). A push-only o0 goes first; a
+    # graspable one, which a pick-place can carry over o1, does not.
+    def wide(name, k, xy):
+        return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, width,
+                           _square(xy, width / 2))
+
+    goal = Scene([wide("o0", 0, (0.45, 0.15)), _boxed("o1", 1, (0.45, 0.0))])
+    start = [wide("o0", 0, (0.45, -0.15)), _boxed("o1", 1, (0.30, 0.25))]
+    cell = RefusingCell(start, lambda d, done: None)
+    result = run_episode(goal, cell, LastMovable())
+    assert result.success, result.message
+    first = "o0" if width > push_only_width() else "o1"
+    assert [d.object_id for d in result.decisions] == [first, "o1" if first == "o0" else "o0"]

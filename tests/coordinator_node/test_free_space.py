@@ -227,6 +227,33 @@ def test_a_carried_object_may_be_set_aside_on_another_level_a_pushed_one_not():
         assert abs(s[0] - 0.40) > 0.06 + 0.033 or abs(s[1]) > 0.06 + 0.033
 
 
+def test_a_carried_spot_it_can_be_pushed_back_from_comes_before_one_behind_a_wall():
+    # A bowl on the table beside a bin (floor 1 cm up, within the level tolerance; walls
+    # 6 cm): the nearest carried spot is in the bin, from which only another carry brings
+    # it back; the farther one on the table comes first (bins: a bowl carried into a bin
+    # had one grasp candidate there, out of reach, and the wall kept its push)
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots
+
+    inside = (np.abs(_grid(0.25, 0.80, -0.45, 0.45, 0.0)[:, 0] - 0.64) < 0.15) & \
+        (np.abs(_grid(0.25, 0.80, -0.45, 0.45, 0.0)[:, 1] - 0.22) < 0.18)
+    table = _grid(0.25, 0.80, -0.45, 0.45, 0.0)[~inside]
+    floor = _grid(0.50, 0.78, 0.05, 0.40, 0.01)
+    wall = _grid(0.488, 0.496, 0.04, 0.41, 0.06, step=0.004)
+    bowl = SceneObject("bowl", np.zeros(12), np.array([0.36, 0.22, 0.024]), np.zeros(10),
+                       outline=_rect(0.36, 0.22, 0.12, 0.12), bottom=0.0,
+                       top_outline=_rect(0.36, 0.22, 0.12, 0.12))
+    goal = Scene([SceneObject("bowl", np.zeros(12), np.array([0.36, -0.30, 0.024]),
+                              np.zeros(10), outline=_rect(0.36, -0.30, 0.12, 0.12))])
+    scene = Scene([bowl], constraint_points=np.concatenate([table, floor, wall]))
+    in_bin, on_table = np.array([0.62, 0.22, 0.024]), np.array([0.36, -0.05, 0.024])
+    spots = aside_spots(scene, goal, 0, any_level=True, which="clear",
+                        candidates=([in_bin, on_table], []))
+    assert len(spots) == 2
+    assert np.allclose(spots[0][:2], on_table[:2]) and np.allclose(spots[1][:2], in_bin[:2])
+    assert abs(spots[1][2] - 0.034) < 0.003  # set down on the bin's floor, a level too
+
+
 def test_a_crowded_table_sets_an_object_aside_on_a_corridor_last():
     from coordinator_node.free_space import footprint_spots, outline_gaps
 
@@ -418,10 +445,11 @@ def test_spots_on_the_goal_of_an_object_that_waits_for_the_mover_come_last():
 
 
 def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
-    from coordinator_node.episode import Scene, SceneObject, _waiting_goals
+    from coordinator_node.corridors import waiting_goals
+    from coordinator_node.episode import Scene, SceneObject
 
     goals = Scene([SceneObject(f"g{k}", np.zeros(12), np.array([0.4, 0.1 * k, 0.02]),
                                np.zeros(10), outline=_rect(0.4, 0.1 * k, 0.05, 0.05))
                    for k in range(3)])
-    kept = _waiting_goals(goals, 1, {0: 1, 2: 0})  # goal 0 waits for 1, goal 2 for 0
+    kept = waiting_goals(goals, 1, {0: 1, 2: 0})  # goal 0 waits for 1, goal 2 for 0
     assert len(kept) == 1 and np.allclose(kept[0], goals.objects[0].outline)

@@ -149,7 +149,8 @@ class CoordinatorNode(Node):
         gripper = config.cell().gripper
         # objects.is_graspable's limit, plus the error of a perceived width (~1 cm): only an
         # object that is certainly too wide makes a goal infeasible.
-        self.declare_parameter("grasp_width_tolerance_m", 0.01)
+        self.declare_parameter("grasp_width_tolerance_m",
+                               config.coordinator().decision.grasp_width_tolerance_m)
         self.max_grasp_width = gripper.usable_width - gripper.grasp_margin + float(
             self.get_parameter("grasp_width_tolerance_m").value)
         self.base_frame = config.cell().robot.base_frame

@@ -49,7 +49,12 @@ from typing import Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from coordinator_node.footprint import swept_outline
+from coordinator_node.corridors import (
+    corridor,
+    path_first,
+    waiting_corridors,
+    waiting_goals,
+)
 from coordinator_node.free_space import aside_candidates, aside_spots
 from rearrange_common import config, refusals
 
@@ -269,40 +274,10 @@ def _occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | N
     return int(corr[k]) if k is not None and corr[k] >= 0 else None
 
 
-def _corridor(obj: SceneObject, target: np.ndarray) -> list[np.ndarray]:
-    """Where an object set aside for ``obj``'s push to ``target`` must not stand: the
-    outline swept from ``free_space.pusher_room_m`` behind its start (where the pusher comes
-    down) to the target; none where the outline is unknown."""
-    if obj.outline is None or len(obj.outline) < 3:
-        return []
-    along = np.asarray(target, dtype=float)[:2] - obj.z[:2]
-    length = float(np.linalg.norm(along))
-    back = config.coordinator().free_space.pusher_room_m * along / max(length, 1e-9)
-    return [swept_outline(obj.outline - back, along + back)]
-
-
-def _corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
-               waiting: dict[int, int]) -> list[np.ndarray]:
-    """The corridors (``_corridor``) of the objects waiting for object ``index``: where
-    ``index`` must not be set aside."""
-    out = []
-    for k, o in enumerate(scene.objects):
-        if corr[k] >= 0 and waiting.get(int(corr[k])) == int(corr[index]):
-            out += _corridor(o, goal.objects[corr[k]].z)
-    return out
-
-
-def _waiting_goals(goal: Scene, index_goal: int, waiting: dict[int, int]) -> list[np.ndarray]:
-    """The goal outlines of the objects that wait for the object on goal ``index_goal``: a
-    spot aside on one of them would keep that object waiting."""
-    return [goal.objects[g].outline for g, o in waiting.items()
-            if o == index_goal and goal.objects[g].outline is not None]
-
-
 def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
                corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
-               tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = ()
-               ) -> tuple[ActResult | None, float]:
+               tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = (),
+               cover_corridors: bool = True) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
@@ -310,8 +285,9 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
     spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it)
     last. ``tried``: the spots refused for it since the arm last moved, skipped, with those
-    refused now added. Returns (the last answer, or None where there was no spot, and the
-    cost)."""
+    refused now added. ``cover_corridors`` False: never on ``keep_clear`` (an object in the
+    way of a push, whose corridor is what it moves off). Returns (the last answer, or None
+    where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
@@ -322,8 +298,8 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     # goal and the box then onto a plate's, each waiting for the next, moved aside four times
     # (tabletop-6); a bowl set aside on a flat box's corridor (bins: the only table left)
     # blocked it, was set aside again on its goal, then on its path, for eight steps.
-    passes = [(a, level, cover, which)
-              for cover, which in ((False, "clear"), (False, "crowded"), (True, "crowded"))
+    kinds = ((False, "clear"), (False, "crowded"), (True, "crowded"))
+    passes = [(a, level, cover, which) for cover, which in kinds[:3 if cover_corridors else 2]
               for a, level in passes]
     me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
     graspable = not any(d.object_id == me and d.step == chosen.step
@@ -387,9 +363,9 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # Either way the goals it blocks free up only if it moves aside, in this step,
         # off the corridors of the pushes that wait for it.
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
-                                  _corridors(scene, goal, corr, index, waits.waiting),
+                                  waiting_corridors(scene, goal, corr, index, waits.waiting),
                                   waits.refused_aside.setdefault(int(corr[index]), []),
-                                  _waiting_goals(goal, int(corr[index]), waits.waiting))
+                                  waiting_goals(goal, int(corr[index]), waits.waiting))
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
@@ -430,12 +406,14 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         return result, cost, index
     # Placed (or already set aside for this object, and still in the way), in the way of
     # every action on this object (no grasp fits, no detour): a deadlock the policy, which
-    # sees no paths, cannot break. Set it aside off this object's corridor; it waits for
+    # sees no paths, cannot break. Set it aside off this object's corridor, never on it
+    # (a plate set aside for a flat box's push landed on the box's goal); it waits for
     # this object, then goes back to its goal.
     moved, spent = _set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
-                              blocker, log, costs, _corridor(obj, target.z),
+                              blocker, log, costs, corridor(obj, target.z),
                               waits.refused_aside.setdefault(theirs, []),
-                              [target.outline] if target.outline is not None else [])
+                              [target.outline] if target.outline is not None else [],
+                              cover_corridors=False)
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     waits.yielding[theirs] = mine
@@ -529,6 +507,11 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 break
             t0 = time.perf_counter()
             index, push, p_o, p_a = policy.choose(scene, goal, corr, offered)
+            first = path_first(scene, goal, corr, index, offered)
+            if first is not None:  # too wide to grasp: pushed, whatever the policy's p_a
+                index, _, p_o, p_a = policy.choose(scene, goal, corr,
+                                                   np.arange(len(offered)) == first)
+                push = True
             times.append(time.perf_counter() - t0)
             result, spent, about = _step(cell, policy, scene, goal, corr, index, push, p_o,
                                          p_a, steps - 1, (decisions, outcomes, on_decision),

@@ -293,33 +293,39 @@ def _spread(spots, me, base, level, points, objects, any_level: bool,
             ) -> list[np.ndarray]:
     """``aside_spots``' choice among the candidate ``spots``: at most ``tries``, each a ring
     step from the ones chosen before it and ``apart`` from the refused ones (``away``), on
-    the object's level (carried: on one level, open ground first), pushed: on a path over
-    no other object."""
+    the object's level, pushed: on a path over no other object. Carried: on one level,
+    first those from which a straight push back to where the object stands stays on its
+    level (no wall or step between: it can come back without a grasp; a bowl carried into
+    a bin had one grasp candidate there, out of reach, and the wall kept its push for six
+    steps), and within each, open ground first."""
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
-    walled: list[np.ndarray] = []  # carried spots with a wall or edge close around them
+    kind: list[tuple[bool, bool]] = []  # carried: (no push back, a wall or edge close)
     room = replace(settings, level_margin_m=settings.open_room_m)
     for spot in spots:  # spread out: each next spot at least one ring step from the chosen
-        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen + walled) or \
+        if not all(np.linalg.norm(spot[:2] - c[:2]) >= step for c in chosen) or \
                 not all(np.linalg.norm(spot[:2] - a[:2]) >= apart - 1e-9 for a in away):
             continue
         there = base + (spot[:2] - me.z[:2]) if level is not None else None
+        best = (False, False)
         if there is not None and any_level:
             spot_level = flat_spot(there, points, settings)
             if spot_level is None:
                 continue
             spot = np.array([spot[0], spot[1], spot[2] + spot_level - level])
-            if not on_level(there, spot_level, points, room):
-                walled.append(spot)
-                continue
+            back = swept_outline(there, me.z[:2] - spot[:2])  # a push back to where it is
+            best = (not on_level(back, level, points, settings),
+                    not on_level(there, spot_level, points, room))
         elif there is not None and not on_level(there, level, points, settings):
             continue
-        if not any_level and objects_on_path(me, spot, objects):
+        elif not any_level and objects_on_path(me, spot, objects):
             continue
         chosen.append(spot)
-        if len(chosen) == settings.tries:
+        kind.append(best)
+        if kind.count((False, False)) == settings.tries:  # none after these comes first
             break
-    return (chosen + walled)[:settings.tries]
+    order = sorted(range(len(chosen)), key=lambda k: kind[k])  # stable: nearest first
+    return [chosen[k] for k in order][:settings.tries]
 
 
 def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) -> bool:

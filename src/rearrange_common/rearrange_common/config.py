@@ -854,6 +854,7 @@ class CoordinatorDecision:
     push_threshold: float = bounded(0.0, 1.0)
     stop_margin_m: float = bounded(0.0, 0.02)
     min_progress_m: float = bounded(0.0, 0.1, default=0.0)
+    grasp_width_tolerance_m: float = bounded(0.0, 0.05, default=0.01)
 
 
 @dataclass(frozen=True)
