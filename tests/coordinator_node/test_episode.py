@@ -274,6 +274,9 @@ def _o1_on_o0s_goal():
 
 O1_ON_THE_GOAL = "refused: goal occupied by another object: the footprint at the goal hits o1"
 GRASP_REFUSED = "refused: no reachable collision-free grasp (test double)"
+NO_GRASP_FITS = "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+O1_IN_THE_WAY = ("refused: path blocked by another object: swept footprint hits o1; no two-leg "
+                 "detour around it either")
 
 
 def _onto_o1(d, o1) -> bool:
@@ -450,10 +453,9 @@ def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_retur
     def refuse(d, done):
         o1 = cell.objects["o1"].z
         if d.object_id == "o0" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
-            return ("refused: path blocked by another object: swept footprint hits o1; no "
-                    "two-leg detour around it either")
+            return O1_IN_THE_WAY
         return None
 
     cell = OutlineCell(start, refuse)
@@ -485,10 +487,9 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
 
     def refuse(d, done):
         if d.object_id == "o0" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o0":
-            return ("refused: path blocked by another object: swept footprint hits o1; no "
-                    "two-leg detour around it either")
+            return O1_IN_THE_WAY
         return None
 
     cell = OutlineCell(start, refuse)
@@ -509,7 +510,7 @@ def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
     def refuse(d, done):
         o1 = cell.objects["o1"].z
         if d.object_id == "o0" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
             return "refused: path blocked by another object: swept footprint hits o1"
         if _o1_home_from_start(d, o1, goal, o1_start):
@@ -560,7 +561,7 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
         if _onto_o1(d, o1):
             return O1_ON_THE_GOAL
         if d.object_id == "o1" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o1" and np.linalg.norm(o2[:2] - goal.objects[2].z[:2]) < 0.02:
             return "refused: path blocked by another object: swept footprint hits o2"
         return None
@@ -583,7 +584,7 @@ def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     def refuse(d, done):
         o1_moves = sum(e.object_id == "o1" for e in cell.executed)
         if d.object_id == "o0" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o0" and o1_moves < 2:
             return ("refused: no pusher pose fits: panda_link5 hits o1 column_3_4 at the path's "
                     "start; no two-leg detour around it either")
@@ -821,10 +822,9 @@ def test_a_placed_object_set_aside_once_for_an_object_still_refused_is_not_set_a
     def refuse(d, done):
         o1 = cell.objects["o1"].z
         if d.object_id == "o0" and d.action == PICK_PLACE:
-            return "refused: no grasp candidate fits the gripper (object too wide or too flat)"
+            return NO_GRASP_FITS
         if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
-            return ("refused: path blocked by another object: swept footprint hits o1; no "
-                    "two-leg detour around it either")
+            return O1_IN_THE_WAY
         if d.object_id == "o0":
             return "refused: no pusher pose fits: panda_hand hits column_3_7 at the path's start"
         return None
@@ -862,3 +862,36 @@ def test_a_push_only_object_goes_before_an_object_whose_goal_is_on_its_path(widt
     assert result.success, result.message
     first = "o0" if width > push_only_width() else "o1"
     assert [d.object_id for d in result.decisions] == [first, "o1" if first == "o0" else "o0"]
+
+
+def test_an_object_whose_goal_is_on_a_waiting_push_only_objects_path_is_deferred():
+    # As above, but o2 stands on o0's goal, so o0 waits for it. The policy's next choice, o1,
+    # would be set down across o0's path: it is deferred in favour of o2; then o0 is
+    # pushed home and o1 follows. Without the deferral o1 goes before o0 and blocks it.
+    def wide(name, k, xy):
+        return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, 0.16,
+                           _square(xy, 0.08))
+
+    goal = Scene([wide("o0", 0, (0.45, 0.15)), _boxed("o1", 1, (0.45, 0.0)),
+                  _boxed("o2", 2, (0.30, -0.30))])
+    start = [wide("o0", 0, (0.45, -0.15)), _boxed("o1", 1, (0.30, 0.30)),
+             _boxed("o2", 2, (0.45, 0.15))]
+
+    def refuse(d, done):
+        o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
+        if d.object_id != "o0":
+            return None
+        if d.action == PICK_PLACE:
+            return NO_GRASP_FITS
+        if np.allclose(o2[:2], (0.45, 0.15)):
+            return "refused: goal occupied by another object: the footprint at the goal hits o2"
+        if np.allclose(o1[:2], (0.45, 0.0)):
+            return O1_IN_THE_WAY
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    acted = [d.object_id for d, r in zip(result.decisions, result.outcomes, strict=True)
+             if r.success]
+    assert acted == ["o2", "o0", "o1"]

@@ -50,18 +50,19 @@ def push_only_width() -> float:
 
 
 def path_first(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
-               offered: np.ndarray) -> int | None:
-    """An offered object that can only be pushed (``push_only_width``) whose corridor to its
-    goal (``corridor``) covers the goal of object ``index``, or None: it goes first, since
-    with ``index`` placed across its only path it could reach its goal by no action (a
-    plate pushed onto its goal across a flat box's path, tabletop-5: the box then stayed
-    44 cm off, refused, for the last five steps)."""
+               candidates: np.ndarray) -> int | None:
+    """One of the ``candidates`` (a mask: the unplaced objects) that can only be pushed
+    (``push_only_width``) whose corridor to its goal (``corridor``) covers the goal of
+    object ``index``, or None: it should go first, since with ``index`` placed across its
+    only path it could reach its goal by no action (a plate pushed onto its goal across a
+    flat box's path, tabletop-5: the box then stayed 44 cm off, refused, for the last five
+    steps)."""
     home = goal.objects[corr[index]]
     if home.outline is None or len(home.outline) < 3:
         return None
     wide = push_only_width()
     for k, o in enumerate(scene.objects):
-        if k == index or not offered[k] or corr[k] < 0 or o.width <= wide:
+        if k == index or not candidates[k] or corr[k] < 0 or o.width <= wide:
             continue
         way = corridor(o, goal.objects[corr[k]].z)
         if way and outline_gaps(home.outline, home.z, home.z[None, :2],
