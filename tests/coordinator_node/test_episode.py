@@ -862,36 +862,3 @@ def test_a_push_only_object_goes_before_an_object_whose_goal_is_on_its_path(widt
     assert result.success, result.message
     first = "o0" if width > push_only_width() else "o1"
     assert [d.object_id for d in result.decisions] == [first, "o1" if first == "o0" else "o0"]
-
-
-def test_an_object_whose_goal_is_on_a_waiting_push_only_objects_path_is_deferred():
-    # As above, but o2 stands on o0's goal, so o0 waits for it. The policy's next choice, o1,
-    # would be set down across o0's path: it is deferred in favour of o2; then o0 is
-    # pushed home and o1 follows. Without the deferral o1 goes before o0 and blocks it.
-    def wide(name, k, xy):
-        return SceneObject(name, np.zeros(12), np.array([*xy, 0.02]), np.eye(10)[k], 0, 0.16,
-                           _square(xy, 0.08))
-
-    goal = Scene([wide("o0", 0, (0.45, 0.15)), _boxed("o1", 1, (0.45, 0.0)),
-                  _boxed("o2", 2, (0.30, -0.30))])
-    start = [wide("o0", 0, (0.45, -0.15)), _boxed("o1", 1, (0.30, 0.30)),
-             _boxed("o2", 2, (0.45, 0.15))]
-
-    def refuse(d, done):
-        o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
-        if d.object_id != "o0":
-            return None
-        if d.action == PICK_PLACE:
-            return NO_GRASP_FITS
-        if np.allclose(o2[:2], (0.45, 0.15)):
-            return "refused: goal occupied by another object: the footprint at the goal hits o2"
-        if np.allclose(o1[:2], (0.45, 0.0)):
-            return O1_IN_THE_WAY
-        return None
-
-    cell = RefusingCell(start, refuse)
-    result = run_episode(goal, cell, FirstMovable())
-    assert result.success, result.message
-    acted = [d.object_id for d, r in zip(result.decisions, result.outcomes, strict=True)
-             if r.success]
-    assert acted == ["o2", "o0", "o1"]

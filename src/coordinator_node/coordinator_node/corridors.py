@@ -51,7 +51,7 @@ def push_only_width() -> float:
 
 def path_first(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
                candidates: np.ndarray) -> int | None:
-    """One of the ``candidates`` (a mask: the unplaced objects) that can only be pushed
+    """One of the ``candidates`` (a mask: the objects offered) that can only be pushed
     (``push_only_width``) whose corridor to its goal (``corridor``) covers the goal of
     object ``index``, or None: it should go first, since with ``index`` placed across its
     only path it could reach its goal by no action (a plate pushed onto its goal across a

@@ -421,33 +421,6 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
     return moved, cost + spent, blocker
 
 
-def _choose(policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray, offered: np.ndarray,
-            movable: np.ndarray, deferred: np.ndarray) -> tuple[int, bool, float, float]:
-    """The policy's choice among the ``offered`` objects not ``deferred`` in this step (all
-    offered ones where none is left), then ``corridors.path_first``: where its goal lies on
-    the corridor of an unplaced object that can only be pushed, that object is pushed
-    first if it is offered; if it is not (it waits for an occupant), the choice is
-    deferred (marked in ``deferred``) and the policy chooses among the rest, where any is
-    left. Returns (index, push, p_o, p_a)."""
-    choice = offered & ~deferred
-    if not choice.any():
-        choice = offered
-    while True:
-        index, push, p_o, p_a = policy.choose(scene, goal, corr, choice)
-        first = path_first(scene, goal, corr, index, movable)
-        if first is None:
-            return index, push, p_o, p_a
-        if choice[first]:  # too wide to grasp: pushed, whatever the policy's p_a
-            k, _, p_o, p_a = policy.choose(scene, goal, corr, np.arange(len(choice)) == first)
-            return k, True, p_o, p_a
-        rest = choice.copy()
-        rest[index] = False
-        if not rest.any():
-            return index, push, p_o, p_a
-        deferred[index] = True
-        choice = rest
-
-
 def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 on_decision: Callable[[StepDecision], None] | None = None,
                 should_stop: Callable[[], bool] | None = None,
@@ -528,14 +501,17 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             return finish(False, disagree, scene, corr)
         steps += 1
         tried = np.zeros(len(scene.objects), dtype=bool)  # refused in this step
-        deferred = np.zeros(len(scene.objects), dtype=bool)  # their goals block a push
         while True:
             offered = _offer(movable & ~tried, corr, waits.held(), failed_goals)
             if offered is None:  # every object refused in this step: the step is spent
                 break
             t0 = time.perf_counter()
-            index, push, p_o, p_a = _choose(policy, scene, goal, corr, offered, movable,
-                                            deferred)
+            index, push, p_o, p_a = policy.choose(scene, goal, corr, offered)
+            first = path_first(scene, goal, corr, index, offered)
+            if first is not None:  # too wide to grasp: pushed, whatever the policy's p_a
+                index, _, p_o, p_a = policy.choose(scene, goal, corr,
+                                                   np.arange(len(offered)) == first)
+                push = True
             times.append(time.perf_counter() - t0)
             result, spent, about = _step(cell, policy, scene, goal, corr, index, push, p_o,
                                          p_a, steps - 1, (decisions, outcomes, on_decision),
