@@ -46,7 +46,7 @@ decision:
                               # 26 mm" of a goal the loop wants within 25 was repeated 11 times (shelf)
   grasp_width_tolerance_m: 0.01  # an object seen wider than the gripper grasps (cell.yaml usable_width less
                               # grasp_margin) by more than this can only be pushed: its push's corridor is
-                              # kept free of goals the policy would fill first (episode._path_first)
+                              # kept free of goals the policy would fill first (corridors.path_first)
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);

@@ -51,6 +51,12 @@ class TurnsThenLast:
 Turns = tuple[Turn, ...] | TurnsThenLast
 
 
+def _apart(yaw: float, turns, near: float) -> bool:
+    """Whether ``yaw`` is at least ``near`` (rad) from every one of ``turns`` (rad), round
+    the circle."""
+    return all(abs(math.remainder(yaw - t, 2 * math.pi)) >= near for t in turns)
+
+
 def _aspect(est: pc.ObjectEstimate) -> float:
     """How many times longer than wide the footprint rectangle is."""
     return float(est.half.max() / max(float(est.half.min()), 1e-9))
@@ -89,8 +95,7 @@ def place_turns(est: pc.ObjectEstimate, goal_points: np.ndarray | None,
                                       cfg.turn_max_shift)
         except ValueError:
             return None
-        near = math.radians(cfg.turn_step_deg)
-        fresh = all(abs(math.remainder(yaw - t, 2 * math.pi)) >= near for t, _ in turns)
+        fresh = _apart(yaw, [t for t, _ in turns], math.radians(cfg.turn_step_deg))
         return (yaw, shift) if fresh else None
 
     return TurnsThenLast(turns, goal_yaw)
@@ -114,6 +119,5 @@ def aligned_turns(est: pc.ObjectEstimate, goal_points: np.ndarray, cfg: config.A
     back = turn - math.copysign(math.pi, turn) if abs(turn) > 1e-9 else math.pi
     firsts = [turn, back]
     near = math.radians(cfg.turn_step_deg)  # the same turn, as placing goes
-    rest = [t for t in PLACE_YAWS if all(abs(math.remainder(t - f, 2 * math.pi)) >= near
-                                         for f in firsts)]
+    rest = [t for t in PLACE_YAWS if _apart(t, firsts, near)]
     return tuple((t, np.zeros(2)) for t in (*firsts, *rest))

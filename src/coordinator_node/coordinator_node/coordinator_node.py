@@ -24,6 +24,7 @@ from geometry_msgs.msg import Point
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
+from coordinator_node.corridors import push_only_width
 from coordinator_node.episode import (
     ActResult,
     EpisodeError,
@@ -146,13 +147,12 @@ class CoordinatorNode(Node):
         self.workspace_margin = float(self.get_parameter("workspace_margin_m").value)
         self.level_step = float(self.get_parameter("level_step_m").value)
         self.actor_check_s = float(self.get_parameter("actor_check_s").value)
-        gripper = config.cell().gripper
         # objects.is_graspable's limit, plus the error of a perceived width (~1 cm): only an
         # object that is certainly too wide makes a goal infeasible.
         self.declare_parameter("grasp_width_tolerance_m",
                                config.coordinator().decision.grasp_width_tolerance_m)
-        self.max_grasp_width = gripper.usable_width - gripper.grasp_margin + float(
-            self.get_parameter("grasp_width_tolerance_m").value)
+        self.max_grasp_width = push_only_width(
+            float(self.get_parameter("grasp_width_tolerance_m").value))
         self.base_frame = config.cell().robot.base_frame
         self._obs_lock = threading.Condition()
         self._latest: tuple[float, Observation] | None = None

@@ -40,13 +40,14 @@ def waiting_corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
     return out
 
 
-def push_only_width() -> float:
+def push_only_width(tolerance: float | None = None) -> float:
     """The perceived footprint width above which an object is certainly too wide for the
-    gripper (cell.yaml's usable width less the grasp margin, plus
-    ``decision.grasp_width_tolerance_m`` for the error of a perceived width)."""
+    gripper (cell.yaml's usable width less the grasp margin, plus ``tolerance``, by default
+    ``decision.grasp_width_tolerance_m``, for the error of a perceived width)."""
     grip = config.cell().gripper
-    return grip.usable_width - grip.grasp_margin \
-        + config.coordinator().decision.grasp_width_tolerance_m
+    if tolerance is None:
+        tolerance = config.coordinator().decision.grasp_width_tolerance_m
+    return grip.usable_width - grip.grasp_margin + tolerance
 
 
 def path_first(scene: Scene, goal: Scene, corr: np.ndarray, index: int,

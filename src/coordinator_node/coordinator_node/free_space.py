@@ -307,21 +307,21 @@ def _spread(spots, me, base, level, points, objects, any_level: bool,
                 not all(np.linalg.norm(spot[:2] - a[:2]) >= apart - 1e-9 for a in away):
             continue
         there = base + (spot[:2] - me.z[:2]) if level is not None else None
-        best = (False, False)
+        rank = (False, False)
         if there is not None and any_level:
             spot_level = flat_spot(there, points, settings)
             if spot_level is None:
                 continue
             spot = np.array([spot[0], spot[1], spot[2] + spot_level - level])
             back = swept_outline(there, me.z[:2] - spot[:2])  # a push back to where it is
-            best = (not on_level(back, level, points, settings),
+            rank = (not on_level(back, level, points, settings),
                     not on_level(there, spot_level, points, room))
         elif there is not None and not on_level(there, level, points, settings):
             continue
         elif not any_level and objects_on_path(me, spot, objects):
             continue
         chosen.append(spot)
-        kind.append(best)
+        kind.append(rank)
         if kind.count((False, False)) == settings.tries:  # none after these comes first
             break
     order = sorted(range(len(chosen)), key=lambda k: kind[k])  # stable: nearest first
