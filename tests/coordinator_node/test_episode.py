@@ -479,7 +479,7 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
     asked = []
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
         asked.append((scene.objects[index].id, cover))
         return [np.array([0.45, 0.15, 0.02])] if cover else []
 
@@ -755,7 +755,7 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     spot = {key: (0.30 + 0.02 * k, 0.30) for k, key in enumerate(order)}
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
         asked.append((any_level, cover, which, len(keep_clear)))
         return [np.array([*spot[(any_level, cover, which)], 0.02])]
 
@@ -862,3 +862,39 @@ def test_a_push_only_object_goes_before_an_object_whose_goal_is_on_its_path(widt
     assert result.success, result.message
     first = "o0" if width > push_only_width() else "o1"
     assert [d.object_id for d in result.decisions] == [first, "o1" if first == "o0" else "o0"]
+
+
+def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(monkeypatch):
+    # o1 stands on o0's goal (o0 waits for it); o1's own goal is taken by o2. Set aside on
+    # o2's goal, o1 would make o2 wait for it in turn: that goal is kept free, as o0's is
+    import coordinator_node.episode as episode
+
+    goal = Scene([_boxed("o0", 0, (0.45, 0.10)), _boxed("o1", 1, (0.60, -0.20)),
+                  _boxed("o2", 2, (0.35, 0.25))])
+    start = [_boxed("o0", 0, (0.45, -0.10)), _boxed("o1", 1, (0.45, 0.10)),
+             _boxed("o2", 2, (0.60, -0.20))]
+    kept = []
+
+    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
+        kept.append([np.asarray(o) for o in keep_free])
+        return [np.array([0.30, -0.30, 0.02])]
+
+    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+
+    def refuse(d, done):
+        here = {o.id: o.z for o in cell.objects.values()}
+        for other, z in here.items():
+            if other != d.object_id and np.linalg.norm(z[:2] - d.target[:2]) < 0.05:
+                return ("refused: goal occupied by another object: the footprint at the goal "
+                        f"hits {other}")
+        return None
+
+    cell = OutlineCell(start, refuse)
+    run_episode(goal, cell, FirstMovable(), max_steps=1)
+    aside = [d for d in cell.executed if d.object_id == "o1"
+             and not np.allclose(d.target, goal.objects[1].z)]
+    assert aside and np.allclose(aside[0].target[:2], (0.30, -0.30))
+    assert kept and len(kept[0]) == 2
+    assert any(np.allclose(o, goal.objects[0].outline) for o in kept[0])  # o0 waits for o1
+    assert any(np.allclose(o, goal.objects[2].outline) for o in kept[0])  # o2 is on o1's goal

@@ -453,3 +453,63 @@ def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
                    for k in range(3)])
     kept = waiting_goals(goals, 1, {0: 1, 2: 0})  # goal 0 waits for 1, goal 2 for 0
     assert len(kept) == 1 and np.allclose(kept[0], goals.objects[0].outline)
+
+
+def test_the_push_back_from_a_spot_is_blocked_by_a_goal_on_its_way_or_behind_it():
+    from coordinator_node.episode import SceneObject
+    from coordinator_node.free_space import return_blocked
+
+    box = SceneObject("box", np.zeros(12), np.array([0.40, -0.20, 0.03]), np.zeros(10),
+                      outline=_rect(0.40, -0.20, 0.16, 0.21))
+    spot, home = np.array([0.40, -0.05, 0.03]), np.array([0.40, 0.15, 0.03])
+    on_the_way = _rect(0.40, 0.05, 0.06, 0.06)
+    beside = _rect(0.55, 0.05, 0.06, 0.06)
+    behind = _rect(0.40, -0.19, 0.06, 0.04)  # 1.5 cm behind the box at the spot: the pusher's
+    assert return_blocked(box, spot, home, [on_the_way], room=0.06)
+    assert not return_blocked(box, spot, home, [beside], room=0.06)
+    assert return_blocked(box, spot, home, [behind], room=0.06)
+    assert not return_blocked(box, spot, home, [behind], room=0.0)
+
+
+def test_a_push_only_object_gets_spots_it_can_be_pushed_back_from_first():
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots, return_blocked
+
+    scene, goal = _flat_box_beside_a_bin(with_points=True)
+    box, home = scene.objects[0], goal.objects[0]
+    room = config.coordinator().free_space.return_room_m
+    plain = aside_spots(scene, goal, 0)
+    # another object's goal just behind the first spot, as its push back to the goal sees it
+    way = home.z[:2] - plain[0][:2]
+    mid = plain[0][:2] - (0.105 + 0.045) * way / np.linalg.norm(way)
+    other = SceneObject("can", np.zeros(12), np.array([mid[0], mid[1], 0.03]), np.zeros(10),
+                        outline=_rect(mid[0], mid[1], 0.04, 0.04))
+    goal = Scene([home, other])
+    without = aside_spots(scene, goal, 0)
+    with_home = aside_spots(scene, goal, 0, home=home)
+    assert return_blocked(box, without[0], home.z, [other.outline], room)
+    assert with_home and not any(return_blocked(box, s, home.z, [other.outline], room)
+                                 for s in with_home)
+
+
+def test_crowded_spots_cover_the_goals_of_push_only_objects_last():
+    from coordinator_node.free_space import footprint_spot_sets, outline_gaps
+
+    me = np.array([0.5, 0.0, 0.02])
+    mine = _rect(0.5, 0.0, 0.06, 0.06)
+    objects = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
+               for j in range(-3, 4) if (i + j) % 2 == 0 and (i, j) != (0, 0)]
+    goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
+             for j in range(-3, 3)]
+    hard = [k % 2 == 0 for k in range(len(goals))]  # every other goal: a push-only object's
+    _, plain = footprint_spot_sets(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
+    _, ranked = footprint_spot_sets(me, mine, objects, goals, FOOTPRINT, X, Y, REACH,
+                                    push_only=hard)
+
+    def on_hard(spots):
+        gaps = outline_gaps(mine, me, np.array([s[:2] for s in spots]), goals)
+        return (gaps[:, hard] <= BOUNDARY_STEP).sum(axis=1)
+
+    assert sorted(map(tuple, ranked)) == sorted(map(tuple, plain))  # the same spots
+    assert np.all(np.diff(on_hard(ranked)) >= 0)  # those on the fewest push-only goals first
+    assert np.any(np.diff(on_hard(plain)) < 0)  # which the plain order does not keep

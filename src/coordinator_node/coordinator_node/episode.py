@@ -52,6 +52,7 @@ from scipy.optimize import linear_sum_assignment
 from coordinator_node.corridors import (
     corridor,
     path_first,
+    push_only_width,
     waiting_corridors,
     waiting_goals,
 )
@@ -283,11 +284,13 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     else carried, as ``_act`` does), then, carried, spots on any level (a bowl on the
     pantry's upper board had no free spot there, and the table was free); clear spots
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
-    spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it)
-    last. ``tried``: the spots refused for it since the arm last moved, skipped, with those
-    refused now added. ``cover_corridors`` False: never on ``keep_clear`` (an object in the
-    way of a push, whose corridor is what it moves off). Returns (the last answer, or None
-    where there was no spot, and the cost)."""
+    spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it,
+    and of the object on its own goal) last. ``tried``: the spots refused for it since the
+    arm last moved, skipped, with those refused now added. ``cover_corridors`` False: never
+    on ``keep_clear`` (an object in the way of a push, whose corridor is what it moves off).
+    An object that can come back only by a push (no grasp fits it) gets spots with a clear
+    push back to its goal first (``aside_spots``' ``home``). Returns (the last answer, or
+    None where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
@@ -312,8 +315,10 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
         if (any_level, cover) not in candidates:
             candidates[any_level, cover] = aside_candidates(scene, goal, index, keep_clear,
                                                             any_level, cover)
+        pushed_back = not graspable or scene.objects[index].width > push_only_width()
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
-                                keep_free, candidates[any_level, cover]):
+                                keep_free, candidates[any_level, cover],
+                                home=target if pushed_back else None):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)
@@ -361,11 +366,18 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # taken (a cycle that moves to the goals never undo), or out of the actor's
         # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
         # Either way the goals it blocks free up only if it moves aside, in this step,
-        # off the corridors of the pushes that wait for it.
+        # off the corridors of the pushes that wait for it. Its spot keeps off their goals,
+        # and off the goal of the object on its own goal, where it can: set down there, it
+        # makes a swap that costs one more move aside (tabletop-6: a tray refused for its
+        # goal, taken by a flat box, was pushed aside onto the box's goal).
+        occupant = _occupant_goal(result, scene, corr)
+        keep_free = waiting_goals(goal, int(corr[index]), waits.waiting)
+        if occupant is not None and goal.objects[occupant].outline is not None:
+            keep_free.append(goal.objects[occupant].outline)
         moved, spent = _set_aside(cell, chosen, scene, goal, corr, index, log, costs,
                                   waiting_corridors(scene, goal, corr, index, waits.waiting),
                                   waits.refused_aside.setdefault(int(corr[index]), []),
-                                  waiting_goals(goal, int(corr[index]), waits.waiting))
+                                  keep_free)
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index

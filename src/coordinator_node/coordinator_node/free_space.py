@@ -184,8 +184,14 @@ def footprint_spot_sets(me: np.ndarray, outline: np.ndarray, objects: Sequence[n
                         goals: Sequence[np.ndarray], settings: config.CoordinatorFreeSpace,
                         x_range: Sequence[float], y_range: Sequence[float], reach: float,
                         forbidden: Sequence[np.ndarray] = (), cover_forbidden: bool = True,
-                        anywhere: bool = False) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """``footprint_spots`` as (the clear spots, the crowded ones), each in its order."""
+                        anywhere: bool = False, push_only: Sequence[bool] = ()
+                        ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``footprint_spots`` as (the clear spots, the crowded ones), each in its order.
+    ``push_only``: per goal, whether its object can only be pushed; crowded spots covering
+    fewer of those goals come first, before the count of goals covered (a push-only object
+    waiting on its goal has no turn or lift to fit beside the object there: bins, tabletop-6
+    and tabletop-7 episodes ended with a flat box whose goal a bowl, a banana or a tray had
+    been set aside on)."""
     ring = _grid_spots(me, outline, settings, x_range, y_range, reach, anywhere)
     if not ring:
         return [], []
@@ -195,11 +201,14 @@ def footprint_spot_sets(me: np.ndarray, outline: np.ndarray, objects: Sequence[n
     to_obj = gaps[:, :no].min(axis=1) if no else np.full(len(xy), np.inf)
     to_goal = gaps[:, no:].min(axis=1) if ng + len(forbidden) else np.full(len(xy), np.inf)
     covered = (gaps[:, no:] <= BOUNDARY_STEP).sum(axis=1)
+    hard = np.zeros(ng, dtype=bool)
+    hard[:len(push_only)] = np.asarray(push_only, dtype=bool)[:ng]
+    covered_hard = (gaps[:, no:no + ng][:, hard] <= BOUNDARY_STEP).sum(axis=1)
     on_corridor = (gaps[:, no + ng:] <= BOUNDARY_STEP).any(axis=1)
     clr, least = settings.footprint_clearance_m, settings.footprint_fallback_m
     ok = (to_obj >= clr) & (to_goal >= clr)
     clear = [(ring[k][0], -min(to_obj[k], to_goal[k]), k) for k in np.flatnonzero(ok)]
-    crowded = [(on_corridor[k], covered[k], -to_goal[k], -to_obj[k], k)
+    crowded = [(on_corridor[k], covered_hard[k], covered[k], -to_goal[k], -to_obj[k], k)
                for k in np.flatnonzero(~ok)
                if to_obj[k] >= least and (cover_forbidden or not on_corridor[k])]
     return [ring[k][1] for *_, k in sorted(clear)], [ring[k][1] for *_, k in sorted(crowded)]
@@ -228,8 +237,12 @@ def aside_candidates(scene, goal, index: int, keep_clear: Sequence[np.ndarray] =
     goals = [g.outline for g in goal.objects]
     corridors = [c for c in keep_clear if len(c) >= 3]
     if me.outline is not None and all(o is not None for o in objects + goals):
+        from coordinator_node.corridors import push_only_width  # it imports this module
+
+        wide = push_only_width()
         return footprint_spot_sets(me.z, me.outline, objects, goals, settings, ws.x, ws.y,
-                                   reach, corridors, cover_corridors, anywhere=any_level)
+                                   reach, corridors, cover_corridors, anywhere=any_level,
+                                   push_only=[g.width > wide for g in goal.objects])
     others = [o.z for k, o in enumerate(scene.objects) if k != index] + \
         [g.z for g in goal.objects]  # centroids only (an observation without points)
     clear = free_spots(me.z, others, settings, ws.x, ws.y, reach, me.width)
@@ -240,8 +253,8 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 any_level: bool = False, cover_corridors: bool = True,
                 refused: Sequence[np.ndarray] = (), which: str = "all",
                 keep_free: Sequence[np.ndarray] = (),
-                candidates: tuple[list[np.ndarray], list[np.ndarray]] | None = None
-                ) -> list[np.ndarray]:
+                candidates: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
+                home=None) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -263,19 +276,27 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     only after every other spot, the goals of the objects that wait for this one (a flat
     box was pushed aside onto the goal of the bowl that waited for it, back and forth for
     eight steps; ruled out, they left a shelf's six-object cycle no spot at all).
-    ``candidates``: ``aside_candidates`` for these arguments, where the caller has them."""
+    ``candidates``: ``aside_candidates`` for these arguments, where the caller has them.
+    ``home``: the object's own goal (a SceneObject) where it can come back only by a push
+    (too wide to grasp): within each of those orders, spots from which that push back
+    (``return_blocked``) crosses no other goal come first (bins: a flat box pushed aside to
+    make way for a bowl stopped 2.5 cm from the bowl's goal, and once the bowl was there the
+    pusher had no room behind the box for the last four steps)."""
     settings = config.coordinator().free_space
     me = scene.objects[index]
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
     clear, crowded = candidates if candidates is not None else aside_candidates(
         scene, goal, index, keep_clear, any_level, cover_corridors)
     spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
-    waiting = [np.asarray(o, dtype=float) for o in keep_free if o is not None and len(o) >= 3]
-    if spots and waiting and me.outline is not None and len(me.outline) >= 3:
-        gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), waiting)
-        off = gaps.min(axis=1) > BOUNDARY_STEP
-        spots = [sp for sp, o in zip(spots, off, strict=True) if o] + \
-            [sp for sp, o in zip(spots, off, strict=True) if not o]
+    if spots and me.outline is not None and len(me.outline) >= 3:  # stable: the order within
+        waiting = [np.asarray(o, dtype=float) for o in keep_free
+                   if o is not None and len(o) >= 3]
+        others = [g.outline for g in goal.objects if g is not home]
+        rank = list(zip(_on_outlines(me, spots, waiting),
+                        [home is not None and return_blocked(me, sp, home.z, others,
+                                                             settings.return_room_m)
+                         for sp in spots], strict=True))
+        spots = [spots[k] for k in sorted(range(len(spots)), key=lambda k: rank[k])]
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \
         else me.outline
@@ -328,6 +349,45 @@ def _spread(spots, me, base, level, points, objects, any_level: bool,
     return [chosen[k] for k in order][:settings.tries]
 
 
+def _covers(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> np.ndarray:
+    """(n spots, n outlines): whether ``me``'s outline at each spot overlaps each outline."""
+    if not outlines or not len(spots):
+        return np.zeros((len(spots), len(outlines)), dtype=bool)
+    gaps = outline_gaps(me.outline, me.z, np.array([sp[:2] for sp in spots]), outlines)
+    return gaps <= BOUNDARY_STEP
+
+
+def _on_outlines(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> list[bool]:
+    """Whether ``me``'s outline at each spot overlaps one of ``outlines`` (none: all False)."""
+    return [bool(c) for c in _covers(me, spots, outlines).any(axis=1)]
+
+
+def return_blocked(me, spot: np.ndarray, home: np.ndarray,
+                   goals: Sequence[np.ndarray | None], room: float) -> bool:
+    """Whether a straight push of ``me`` (a SceneObject) from ``spot`` back to ``home`` (its
+    goal) sweeps its outline, from ``room`` behind the spot (where the pusher stands) to
+    ``home``, over one of the ``goals`` outlines (the other objects', where they will stand
+    by then). False where ``me``'s outline is unknown."""
+    if me.outline is None or len(me.outline) < 3:
+        return False
+    spot = np.asarray(spot, dtype=float)[:2]
+    along = np.asarray(home, dtype=float)[:2] - spot
+    length = float(np.linalg.norm(along))
+    if length < 1e-9:
+        return False
+    back = room * along / length
+    path = swept_outline(me.outline + (spot - me.z[:2]) - back, along + back)
+    return _meets(path, goals)
+
+
+def _meets(outline: np.ndarray, others: Sequence[np.ndarray | None]) -> bool:
+    """Whether the convex ``outline`` and one of the convex ``others`` share area."""
+    path = np.ascontiguousarray(outline, dtype=np.float32)
+    return any(cv2.intersectConvexConvex(
+        path, np.ascontiguousarray(o, dtype=np.float32).reshape(-1, 2))[0] > 0.0
+        for o in others if o is not None and len(o) >= 3)
+
+
 def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) -> bool:
     """Whether pushing ``me`` (a SceneObject) straight to ``spot`` sweeps its outline over
     another object's outline (``objects``, convex: their areas intersect; False where
@@ -336,11 +396,8 @@ def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) 
     way, and the actor refused it as blocked (a carried object needs no path)."""
     if me.outline is None or len(me.outline) < 3:
         return False
-    path = swept_outline(me.outline, np.asarray(spot, dtype=float)[:2] - me.z[:2])
-    path = np.ascontiguousarray(path, dtype=np.float32)
-    return any(cv2.intersectConvexConvex(
-        path, np.ascontiguousarray(o, dtype=np.float32).reshape(-1, 2))[0] > 0.0
-        for o in objects if o is not None and len(o) >= 3)
+    return _meets(swept_outline(me.outline, np.asarray(spot, dtype=float)[:2] - me.z[:2]),
+                  objects)
 
 
 def _near_outline(xy: np.ndarray, outline: np.ndarray, margin: float) -> np.ndarray:
