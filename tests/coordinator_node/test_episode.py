@@ -469,10 +469,35 @@ def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_retur
     assert result.steps == 3 and result.planning_cost == 1 + 1 + 3 and result.refused == 2
 
 
+@pytest.mark.parametrize("max_steps", [2, 3])
+def test_a_placed_object_is_set_aside_only_with_steps_left_to_bring_it_back(max_steps):
+    # as above; with 2 steps, o1 set aside in the first would be left away at the end: it
+    # stays on its goal (o0 stays refused); with 3 it goes aside, o0 goes, o1 comes back
+    goal, start = _o1_placed_on_o0s_path()
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and d.action == PICK_PLACE:
+            return NO_GRASP_FITS
+        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
+            return O1_IN_THE_WAY
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable(), max_steps=max_steps)
+    moved_o1 = [d for d in cell.executed if d.object_id == "o1"]
+    assert result.success == (max_steps == 3), result.message
+    if max_steps == 2:
+        assert not moved_o1 and np.allclose(cell.objects["o1"].z, goal.objects[1].z)
+    else:
+        assert len(moved_o1) == 2
+
+
 def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(monkeypatch):
     # As above, but the only spot aside for o1 lies on o0's corridor (its goal): the passes
     # that may cover a corridor are not asked for o1, so nothing moves (a plate set aside
-    # for a flat box's push landed on the box's goal, tabletop-5)
+    # for a flat box's push landed on the box's goal, tabletop-5). Three steps: a placed
+    # object is set aside only with two more left to bring it back
     import coordinator_node.episode as episode
 
     goal, start = _o1_placed_on_o0s_path()
@@ -493,7 +518,7 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
         return None
 
     cell = OutlineCell(start, refuse)
-    result = run_episode(goal, cell, FirstMovable(), max_steps=1)
+    result = run_episode(goal, cell, FirstMovable(), max_steps=3)
     assert not result.success
     assert asked and all(who == "o1" and not cover for who, cover in asked)
     assert not any(d.object_id == "o1" for d in cell.executed)

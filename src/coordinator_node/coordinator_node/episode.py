@@ -25,7 +25,8 @@ its own goal, for whatever reason, is moved aside to a free spot in the same ste
 up. Where every action on an object is refused and a refusal names another object in its
 way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
 placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
-first object's corridor in the same step and waits for it, then returns to its goal. An
+first object's corridor in the same step and waits for it, then returns to its goal (only
+while two steps are left for that). An
 object that counts as placed but covers the goal of the object refused for it is set down
 on its own goal once more (once), in the same step. An object seen within tau but not the
 margin, which an action got no closer, counts as placed (as near as the actors set it) until
@@ -338,15 +339,16 @@ def _set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
 def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
           index: int, push: bool, p_o: float, p_a: float, step: int,
           log: tuple[list, list, Callable | None], costs, waits: _Waits,
-          movable: np.ndarray) -> tuple[ActResult, float, int]:
+          movable: np.ndarray, steps_left: int = 1 << 30) -> tuple[ActResult, float, int]:
     """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
     ``policy.target_for`` sends it), and, in the same step, aside to a free spot where it
     stands on a goal another object waits for and cannot reach its own, or, where it can
     reach its goal by no action because a placed object stands in its push's way, that
     object aside, off its corridor (``waits.yielding`` records it). Where a placed object
     covers its goal, that one is set down on its own goal once more (``waits.replaced``).
-    Returns (the last answer, the cost, the index of the object
-    that answer is about)."""
+    ``steps_left``: the planning steps after this one (a placed object is set aside only
+    with two left: one for the move it makes way for, one to come back). Returns (the last
+    answer, the cost, the index of the object that answer is about)."""
     obj = scene.objects[index]
     target = goal.objects[corr[index]]
     aim = np.asarray(target.z, dtype=float)
@@ -415,6 +417,11 @@ def _step(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarra
         # Set aside for this object once and back on its goal since: the object was still
         # refused (a wall in its pusher's way, novel), and a sugar box went aside and back
         # three times. Not again.
+        return result, cost, index
+    if not movable[blocker] and steps_left < 2:
+        # A placed object set aside needs a step for the move it makes way for and one to
+        # come back: with fewer left it would only end away from its goal (a soup can set
+        # aside in the pantry's last step but one, a sugar box in tabletop-7's last).
         return result, cost, index
     # Placed (or already set aside for this object, and still in the way), in the way of
     # every action on this object (no grasp fits, no detour): a deadlock the policy, which
@@ -527,7 +534,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             times.append(time.perf_counter() - t0)
             result, spent, about = _step(cell, policy, scene, goal, corr, index, push, p_o,
                                          p_a, steps - 1, (decisions, outcomes, on_decision),
-                                         costs, waits, movable)
+                                         costs, waits, movable, limit - steps)
             cost += spent
             if not result.success and result.message.startswith("fatal:"):
                 return finish(False, result.message, scene, corr)
