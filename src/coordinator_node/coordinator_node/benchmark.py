@@ -96,6 +96,7 @@ def _episode(job: tuple[str, str, int, int, dict | str]) -> dict:
     """One episode of the task dict, or, where the task's draw failed, a failed episode
     that carries the sampler's error."""
     from coordinator_node.sim_episode import run_sim_episode
+    from perception_node.pipeline import Perception
     from sim_bridge.sampler import SamplingError
     from sim_bridge.tasks import Task
 
@@ -106,6 +107,11 @@ def _episode(job: tuple[str, str, int, int, dict | str]) -> dict:
     # episodes the worker ran before it (the same task, seed and code went another way from
     # its fourth action after another task had run first).
     _worker["cell"].renew_world()
+    # And a new perception object: with one per worker, an episode still went another way
+    # after another had run in the same process (bins task 1, seed 1: its first push decision
+    # took 4 pushes after bins task 0, 5 alone; a new Actor changed nothing, a new Perception
+    # restored it). What the old one carries over is not found yet; a new one costs ~10 ms.
+    _worker["cell"].perception = Perception()
     t0 = time.perf_counter()
     try:
         if isinstance(task_dict, str):
