@@ -498,7 +498,7 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
     # that may cover a corridor are not asked for o1, so nothing moves (a plate set aside
     # for a flat box's push landed on the box's goal, tabletop-5). Three steps: a placed
     # object is set aside only with two more left to bring it back
-    import coordinator_node.episode as episode
+    import coordinator_node.recovery as recovery
 
     goal, start = _o1_placed_on_o0s_path()
     asked = []
@@ -508,7 +508,7 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
         asked.append((scene.objects[index].id, cover))
         return [np.array([0.45, 0.15, 0.02])] if cover else []
 
-    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+    monkeypatch.setattr(recovery, "aside_spots", fake_spots)
 
     def refuse(d, done):
         if d.object_id == "o0" and d.action == PICK_PLACE:
@@ -769,7 +769,7 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     # o1 stands on o0's goal and cannot reach its own; o0 waits for it. The spots aside are
     # asked for in passes: clear ones pushed, then carried; then those covering a goal,
     # pushed, then carried, off o0's corridor; then both on it
-    import coordinator_node.episode as episode
+    import coordinator_node.recovery as recovery
 
     goal, start, o1_start = _o1_on_o0s_goal()
     goal = Scene([_boxed(o.id, k, o.z[:2]) for k, o in enumerate(goal.objects)])
@@ -784,7 +784,7 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
         asked.append((any_level, cover, which, len(keep_clear)))
         return [np.array([*spot[(any_level, cover, which)], 0.02])]
 
-    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+    monkeypatch.setattr(recovery, "aside_spots", fake_spots)
 
     def refuse(d, done):
         o1 = cell.objects["o1"].z
@@ -892,7 +892,7 @@ def test_a_push_only_object_goes_before_an_object_whose_goal_is_on_its_path(widt
 def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(monkeypatch):
     # o1 stands on o0's goal (o0 waits for it); o1's own goal is taken by o2. Set aside on
     # o2's goal, o1 would make o2 wait for it in turn: that goal is kept free, as o0's is
-    import coordinator_node.episode as episode
+    import coordinator_node.recovery as recovery
 
     goal = Scene([_boxed("o0", 0, (0.45, 0.10)), _boxed("o1", 1, (0.60, -0.20)),
                   _boxed("o2", 2, (0.35, 0.25))])
@@ -905,7 +905,7 @@ def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(
         kept.append([np.asarray(o) for o in keep_free])
         return [np.array([0.30, -0.30, 0.02])]
 
-    monkeypatch.setattr(episode, "aside_spots", fake_spots)
+    monkeypatch.setattr(recovery, "aside_spots", fake_spots)
 
     def refuse(d, done):
         here = {o.id: o.z for o in cell.objects.values()}
