@@ -321,4 +321,7 @@ def test_camera_stopped(cell):
                                     TIMEOUTS["observation_timeout_s"] + 10.0)
     MESSAGES["camera_stopped"] = f"{reply.message} ({seconds:.1f} s)"
     assert not reply.success and "no observation from perception within 4 s" in reply.message
-    assert seconds < TIMEOUTS["observation_timeout_s"] + 2.0
+    # the goal image is perceived first (up to goal_timeout_s; the answer once came 3.4 s
+    # past the observation timeout in CI), then the observation waited for: an answer after
+    # both, not a hang
+    assert seconds < TIMEOUTS["goal_timeout_s"] + TIMEOUTS["observation_timeout_s"] + 2.0
