@@ -444,6 +444,16 @@ def _o1_placed_on_o0s_path():
     return goal, [_boxed("o0", 0, (0.45, -0.15)), goal.objects[1]]
 
 
+def _o0_blocked_by_o1(d, o1) -> str | None:
+    """The refusal of a cell where no grasp fits o0 and o1, standing at ``o1``, blocks o0's
+    push along y while on its path (x 0.45 +- 6 cm, |y| < 15 cm), or None."""
+    if d.object_id == "o0" and d.action == PICK_PLACE:
+        return NO_GRASP_FITS
+    if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
+        return O1_IN_THE_WAY
+    return None
+
+
 def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_returns():
     # o0 can only be pushed (no grasp fits it); o1 already stands on its goal, on o0's
     # straight path, and no detour exists. The policy, which sees no paths, would offer o0
@@ -451,12 +461,7 @@ def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_retur
     goal, start = _o1_placed_on_o0s_path()
 
     def refuse(d, done):
-        o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and d.action == PICK_PLACE:
-            return NO_GRASP_FITS
-        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
-            return O1_IN_THE_WAY
-        return None
+        return _o0_blocked_by_o1(d, cell.objects["o1"].z)
 
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
@@ -476,12 +481,7 @@ def test_a_placed_object_is_set_aside_only_with_steps_left_to_bring_it_back(max_
     goal, start = _o1_placed_on_o0s_path()
 
     def refuse(d, done):
-        o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and d.action == PICK_PLACE:
-            return NO_GRASP_FITS
-        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
-            return O1_IN_THE_WAY
-        return None
+        return _o0_blocked_by_o1(d, cell.objects["o1"].z)
 
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable(), max_steps=max_steps)
@@ -845,14 +845,10 @@ def test_a_placed_object_set_aside_once_for_an_object_still_refused_is_not_set_a
     goal, start = _o1_placed_on_o0s_path()
 
     def refuse(d, done):
-        o1 = cell.objects["o1"].z
-        if d.object_id == "o0" and d.action == PICK_PLACE:
-            return NO_GRASP_FITS
-        if d.object_id == "o0" and abs(o1[0] - 0.45) < 0.06 and abs(o1[1]) < 0.15:
-            return O1_IN_THE_WAY
-        if d.object_id == "o0":
+        hit = _o0_blocked_by_o1(d, cell.objects["o1"].z)
+        if hit is None and d.object_id == "o0":
             return "refused: no pusher pose fits: panda_hand hits column_3_7 at the path's start"
-        return None
+        return hit
 
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())

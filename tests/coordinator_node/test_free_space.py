@@ -124,15 +124,22 @@ def test_a_crowded_table_falls_back_to_the_roomiest_footprint_spots():
     assert np.all(np.diff(gaps) <= 1e-9)  # the most room first
 
 
-def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
-    from coordinator_node.free_space import footprint_spots, outline_gaps
-
+def _goals_between_objects():
+    """(me, my outline, objects, goals): 6 cm squares on every other point of a 16 cm grid
+    and 14 cm goals everywhere between them, so that no spot is clear of all."""
     me = np.array([0.5, 0.0, 0.02])
     mine = _rect(0.5, 0.0, 0.06, 0.06)
     objects = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
                for j in range(-3, 4) if (i + j) % 2 == 0 and (i, j) != (0, 0)]
     goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
-             for j in range(-3, 3)]  # goals everywhere between them: none is clear of all
+             for j in range(-3, 3)]
+    return me, mine, objects, goals
+
+
+def test_on_a_crowded_table_a_spot_may_cover_a_goal_but_never_an_object():
+    from coordinator_node.free_space import footprint_spots, outline_gaps
+
+    me, mine, objects, goals = _goals_between_objects()
     spots = footprint_spots(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
     xy = np.array([s[:2] for s in spots])
     assert spots and (outline_gaps(mine, me, xy, objects).min(axis=1) >= 0.01).all()
@@ -495,12 +502,7 @@ def test_a_push_only_object_gets_spots_it_can_be_pushed_back_from_first():
 def test_crowded_spots_cover_the_goals_of_push_only_objects_last():
     from coordinator_node.free_space import footprint_spot_sets, outline_gaps
 
-    me = np.array([0.5, 0.0, 0.02])
-    mine = _rect(0.5, 0.0, 0.06, 0.06)
-    objects = [_rect(0.5 + 0.16 * i, 0.16 * j, 0.06, 0.06) for i in range(-2, 3)
-               for j in range(-3, 4) if (i + j) % 2 == 0 and (i, j) != (0, 0)]
-    goals = [_rect(0.5 + 0.16 * i + 0.08, 0.16 * j + 0.08, 0.14, 0.14) for i in range(-3, 3)
-             for j in range(-3, 3)]
+    me, mine, objects, goals = _goals_between_objects()
     hard = [k % 2 == 0 for k in range(len(goals))]  # every other goal: a push-only object's
     _, plain = footprint_spot_sets(me, mine, objects, goals, FOOTPRINT, X, Y, REACH)
     _, ranked = footprint_spot_sets(me, mine, objects, goals, FOOTPRINT, X, Y, REACH,

@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coordinator_node.footprint import swept_outline
-from coordinator_node.free_space import BOUNDARY_STEP, outline_gaps
+from coordinator_node.footprint import push_sweep
+from coordinator_node.free_space import on_outlines
 from rearrange_common import config
 
 if TYPE_CHECKING:
-    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.loop_types import Scene, SceneObject
 
 
 def corridor(obj: SceneObject, target: np.ndarray) -> list[np.ndarray]:
@@ -24,9 +24,7 @@ def corridor(obj: SceneObject, target: np.ndarray) -> list[np.ndarray]:
     if obj.outline is None or len(obj.outline) < 3:
         return []
     along = np.asarray(target, dtype=float)[:2] - obj.z[:2]
-    length = float(np.linalg.norm(along))
-    back = config.coordinator().free_space.pusher_room_m * along / max(length, 1e-9)
-    return [swept_outline(obj.outline - back, along + back)]
+    return [push_sweep(obj.outline, along, config.coordinator().free_space.pusher_room_m)]
 
 
 def waiting_corridors(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
@@ -65,9 +63,7 @@ def path_first(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
     for k, o in enumerate(scene.objects):
         if k == index or not candidates[k] or corr[k] < 0 or o.width <= wide:
             continue
-        way = corridor(o, goal.objects[corr[k]].z)
-        if way and outline_gaps(home.outline, home.z, home.z[None, :2],
-                                way).min() <= BOUNDARY_STEP:
+        if on_outlines(home, [home.z], corridor(o, goal.objects[corr[k]].z))[0]:
             return k
     return None
 

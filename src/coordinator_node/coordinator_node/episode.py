@@ -230,9 +230,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                                                    np.arange(len(offered)) == first)
                 push = True
             times.append(time.perf_counter() - t0)
-            result, spent, about = carry_out(cell, policy, scene, goal, corr, index, push, p_o,
-                                         p_a, steps - 1, (decisions, outcomes, on_decision),
-                                         costs, waits, movable, limit - steps)
+            result, spent, about = carry_out(cell, policy, scene, goal, corr, index, push,
+                                             p_o, p_a, steps - 1,
+                                             (decisions, outcomes, on_decision), costs, waits,
+                                             movable, limit - steps)
             cost += spent
             if not result.success and result.message.startswith("fatal:"):
                 return finish(False, result.message, scene, corr)

@@ -61,6 +61,14 @@ def swept_outline(outline: np.ndarray, shift) -> np.ndarray:
     return cv2.convexHull(np.ascontiguousarray(both)).reshape(-1, 2).astype(float)
 
 
+def push_sweep(outline: np.ndarray, along, room: float) -> np.ndarray:
+    """The convex outline a push of ``outline`` by ``along`` (x, y) sweeps from ``room``
+    behind its start, where the pusher comes down, to its end (``swept_outline``)."""
+    along = np.asarray(along, dtype=float)[:2]
+    back = room * along / max(float(np.linalg.norm(along)), 1e-9)
+    return swept_outline(np.asarray(outline, dtype=float) - back, along + back)
+
+
 def lowest_points(points) -> float | None:
     """Height of an object's lowest visible points (the ``BOTTOM_PERCENTILE`` of its z):
     about its support, which the camera sees the sides reach down to; None if it has none."""

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import cKDTree
 
-from coordinator_node.footprint import swept_outline
+from coordinator_node.footprint import push_sweep, swept_outline
 from rearrange_common import config
 
 
@@ -292,7 +292,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         waiting = [np.asarray(o, dtype=float) for o in keep_free
                    if o is not None and len(o) >= 3]
         others = [g.outline for g in goal.objects if g is not home]
-        rank = list(zip(_on_outlines(me, spots, waiting),
+        rank = list(zip(on_outlines(me, spots, waiting),
                         [home is not None and return_blocked(me, sp, home.z, others,
                                                              settings.return_room_m)
                          for sp in spots], strict=True))
@@ -357,7 +357,7 @@ def _covers(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> 
     return gaps <= BOUNDARY_STEP
 
 
-def _on_outlines(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> list[bool]:
+def on_outlines(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> list[bool]:
     """Whether ``me``'s outline at each spot overlaps one of ``outlines`` (none: all False)."""
     return [bool(c) for c in _covers(me, spots, outlines).any(axis=1)]
 
@@ -372,12 +372,9 @@ def return_blocked(me, spot: np.ndarray, home: np.ndarray,
         return False
     spot = np.asarray(spot, dtype=float)[:2]
     along = np.asarray(home, dtype=float)[:2] - spot
-    length = float(np.linalg.norm(along))
-    if length < 1e-9:
+    if float(np.linalg.norm(along)) < 1e-9:
         return False
-    back = room * along / length
-    path = swept_outline(me.outline + (spot - me.z[:2]) - back, along + back)
-    return _meets(path, goals)
+    return _meets(push_sweep(me.outline + (spot - me.z[:2]), along, room), goals)
 
 
 def _meets(outline: np.ndarray, others: Sequence[np.ndarray | None]) -> bool:

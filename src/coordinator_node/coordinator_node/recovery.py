@@ -58,8 +58,8 @@ class Waits:
 
 
 def act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
-         log: tuple[list, list, Callable | None], costs, pick_first: bool = False,
-         pick: bool = True) -> tuple[ActResult, float]:
+        log: tuple[list, list, Callable | None], costs, pick_first: bool = False,
+        pick: bool = True) -> tuple[ActResult, float]:
     """Execute one choice: the actor sees what the policy cannot (a push path blocked by
     another object or a wall, a goal its footprint does not fit unturned), so a refused push
     is followed by a pick-place of the same object, in the same step; ``pick_first`` (a
@@ -97,9 +97,9 @@ def occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | No
 
 
 def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
-               corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
-               tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = (),
-               cover_corridors: bool = True) -> tuple[ActResult | None, float]:
+              corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
+              tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = (),
+              cover_corridors: bool = True) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``act`` does), then, carried, spots on any level (a bowl on the
@@ -145,8 +145,8 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
             tried.append(spot)
             first = len(log[1])
             result, spent = act(cell, replace(chosen, object_id=me, action=action,
-                                               target=spot),
-                                 scene, target, log, costs, pick=graspable)
+                                              target=spot),
+                                scene, target, log, costs, pick=graspable)
             cost += spent
             if result.success or not refusals.is_refusal(result.message):
                 return result, cost
@@ -157,9 +157,10 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
 
 
 def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
-          index: int, push: bool, p_o: float, p_a: float, step: int,
-          log: tuple[list, list, Callable | None], costs, waits: Waits,
-          movable: np.ndarray, steps_left: int = 1 << 30) -> tuple[ActResult, float, int]:
+              index: int, push: bool, p_o: float, p_a: float, step: int,
+              log: tuple[list, list, Callable | None], costs, waits: Waits,
+              movable: np.ndarray, steps_left: int = 1 << 30
+              ) -> tuple[ActResult, float, int]:
     """Carry out the policy's choice of ``index``: to its target (the matched goal, or where
     ``policy.target_for`` sends it), and, in the same step, aside to a free spot where it
     stands on a goal another object waits for and cannot reach its own, or, where it can
@@ -180,7 +181,7 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
     chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
     first = len(log[1])
     result, cost = act(cell, chosen, scene, target, log, costs,
-                        int(corr[index]) in waits.short_pushes)
+                       int(corr[index]) in waits.short_pushes)
     if result.success or not refusals.is_refusal(result.message):
         return result, cost, index
     if int(corr[index]) in waits.waiting.values():
@@ -197,9 +198,9 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         if occupant is not None and goal.objects[occupant].outline is not None:
             keep_free.append(goal.objects[occupant].outline)
         moved, spent = set_aside(cell, chosen, scene, goal, corr, index, log, costs,
-                                  waiting_corridors(scene, goal, corr, index, waits.waiting),
-                                  waits.refused_aside.setdefault(int(corr[index]), []),
-                                  keep_free)
+                                 waiting_corridors(scene, goal, corr, index, waits.waiting),
+                                 waits.refused_aside.setdefault(int(corr[index]), []),
+                                 keep_free)
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             return moved, cost, index
@@ -220,8 +221,8 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         waits.replaced.add(int(corr[k]))
         home = goal.objects[corr[k]]
         again, spent = act(cell, StepDecision(step, scene.objects[k].id, PUSH, p_o, p_a,
-                                               np.asarray(home.z, dtype=float)),
-                            scene, home, log, costs)
+                                              np.asarray(home.z, dtype=float)),
+                           scene, home, log, costs)
         cost += spent
         if again.success or not refusals.is_refusal(again.message):
             return again, cost, k
@@ -249,10 +250,10 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
     # (a plate set aside for a flat box's push landed on the box's goal); it waits for
     # this object, then goes back to its goal.
     moved, spent = set_aside(cell, replace(chosen, action=PUSH), scene, goal, corr,
-                              blocker, log, costs, corridor(obj, target.z),
-                              waits.refused_aside.setdefault(theirs, []),
-                              [target.outline] if target.outline is not None else [],
-                              cover_corridors=False)
+                             blocker, log, costs, corridor(obj, target.z),
+                             waits.refused_aside.setdefault(theirs, []),
+                             [target.outline] if target.outline is not None else [],
+                             cover_corridors=False)
     if moved is None or not moved.success and refusals.is_refusal(moved.message):
         return result, cost + spent, index
     waits.yielding[theirs] = mine
