@@ -173,7 +173,8 @@ def _flat_box_beside_a_bin(with_points: bool):
 
 
 def test_a_spot_aside_stays_on_the_level_the_object_stands_on():
-    from coordinator_node.free_space import aside_spots, footprint_spots, on_level, support_level
+    from coordinator_node.free_space import aside_spots, footprint_spots
+    from coordinator_node.support_levels import on_level, support_level
 
     settings = config.coordinator().free_space
     scene, goal = _flat_box_beside_a_bin(with_points=True)
@@ -194,7 +195,7 @@ def test_a_spot_aside_stays_on_the_level_the_object_stands_on():
 
 
 def test_a_spot_past_a_shelf_edge_is_off_the_level():
-    from coordinator_node.free_space import on_level
+    from coordinator_node.support_levels import on_level
 
     settings = config.coordinator().free_space
     points = np.concatenate([_grid(0.25, 0.45, -0.4, 0.4, 0.10), _grid(0.47, 0.80, -0.4, 0.4,
@@ -324,7 +325,8 @@ def test_where_the_clear_spots_are_off_the_level_a_crowded_one_on_it_is_offered(
     # The only spots clear of every goal lie in the bin beside the box (off its level);
     # before, the crowded fallback came only where no spot was clear, and none was offered
     from coordinator_node.episode import Scene, SceneObject
-    from coordinator_node.free_space import aside_spots, on_level
+    from coordinator_node.free_space import aside_spots
+    from coordinator_node.support_levels import on_level
 
     settings = config.coordinator().free_space
     scene, goal = _flat_box_beside_a_bin(with_points=True)
@@ -397,7 +399,8 @@ def test_a_carried_spot_with_room_around_it_comes_before_one_inside_a_bin():
     bin's floor, but from there the hand could not take it again (the walls leave no room
     for the fingers): carried spots on open ground come first."""
     from coordinator_node.episode import Scene, SceneObject
-    from coordinator_node.free_space import aside_spots, on_level
+    from coordinator_node.free_space import aside_spots
+    from coordinator_node.support_levels import on_level
 
     settings = config.coordinator().free_space
     bin_scene, _ = _flat_box_beside_a_bin(with_points=True)
@@ -464,7 +467,7 @@ def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
 
 def test_the_push_back_from_a_spot_is_blocked_by_a_goal_on_its_way_or_behind_it():
     from coordinator_node.episode import SceneObject
-    from coordinator_node.free_space import return_blocked
+    from coordinator_node.push_paths import return_blocked
 
     box = SceneObject("box", np.zeros(12), np.array([0.40, -0.20, 0.03]), np.zeros(10),
                       outline=_rect(0.40, -0.20, 0.16, 0.21))
@@ -480,7 +483,8 @@ def test_the_push_back_from_a_spot_is_blocked_by_a_goal_on_its_way_or_behind_it(
 
 def test_a_push_only_object_gets_spots_it_can_be_pushed_back_from_first():
     from coordinator_node.episode import Scene, SceneObject
-    from coordinator_node.free_space import aside_spots, return_blocked
+    from coordinator_node.free_space import aside_spots
+    from coordinator_node.push_paths import return_blocked
 
     scene, goal = _flat_box_beside_a_bin(with_points=True)
     box, home = scene.objects[0], goal.objects[0]

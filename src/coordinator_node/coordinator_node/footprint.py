@@ -69,6 +69,15 @@ def push_sweep(outline: np.ndarray, along, room: float) -> np.ndarray:
     return swept_outline(np.asarray(outline, dtype=float) - back, along + back)
 
 
+def boundary_points(outline: np.ndarray, step: float) -> np.ndarray:
+    """Points along a closed outline at most ``step`` apart (its corners included)."""
+    nxt = np.roll(outline, -1, axis=0)
+    pieces = [a + np.linspace(0.0, 1.0, max(1, int(np.ceil(np.linalg.norm(b - a) / step))),
+                              endpoint=False)[:, None] * (b - a)
+              for a, b in zip(outline, nxt, strict=True)]
+    return np.concatenate(pieces) if pieces else outline
+
+
 def lowest_points(points) -> float | None:
     """Height of an object's lowest visible points (the ``BOTTOM_PERCENTILE`` of its z):
     about its support, which the camera sees the sides reach down to; None if it has none."""

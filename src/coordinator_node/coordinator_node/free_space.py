@@ -17,12 +17,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import replace
 
-import cv2
 import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import cKDTree
 
-from coordinator_node.footprint import push_sweep, swept_outline
+from coordinator_node.footprint import boundary_points, swept_outline
+from coordinator_node.push_paths import objects_on_path, return_blocked
+from coordinator_node.support_levels import flat_spot, on_level, support_level
 from rearrange_common import config
 
 
@@ -82,15 +83,6 @@ points come closer than this may cross (a bowl set aside across a corridor's edg
 2 mm from it): ``outline_gaps`` at most this counts as overlapping."""
 
 
-def _boundary(outline: np.ndarray, step: float = BOUNDARY_STEP) -> np.ndarray:
-    """Points along a closed outline at most ``step`` apart (its corners included)."""
-    nxt = np.roll(outline, -1, axis=0)
-    pieces = [a + np.linspace(0.0, 1.0, max(1, int(np.ceil(np.linalg.norm(b - a) / step))),
-                              endpoint=False)[:, None] * (b - a)
-              for a, b in zip(outline, nxt, strict=True)]
-    return np.concatenate(pieces) if pieces else outline
-
-
 def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
                  others: Sequence[np.ndarray]) -> np.ndarray:
     """(n spots, n others): the least distance from ``outline`` (K, 2, the mover's, about
@@ -102,13 +94,13 @@ def outline_gaps(outline: np.ndarray, centre: np.ndarray, spots: np.ndarray,
     if len(outline) < 3:
         return out
     local = np.asarray(outline, dtype=float) - np.asarray(centre, dtype=float)[:2]
-    moved = (spots[:, None, :] + _boundary(local)[None]).reshape(-1, 2)
+    moved = (spots[:, None, :] + boundary_points(local, BOUNDARY_STEP)[None]).reshape(-1, 2)
     mine_path = Path(local)
     for j, o in enumerate(others):
         o = np.asarray(o, dtype=float)
         if len(o) < 3:
             continue
-        dist, _ = cKDTree(_boundary(o)).query(moved)
+        dist, _ = cKDTree(boundary_points(o, BOUNDARY_STEP)).query(moved)
         gaps = dist.reshape(len(spots), -1).min(axis=1)
         inside = Path(o).contains_points(spots + local[0])  # my corner in it
         inside |= mine_path.contains_points(o[0] - spots)  # its corner in me
@@ -360,109 +352,6 @@ def _covers(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> 
 def on_outlines(me, spots: Sequence[np.ndarray], outlines: Sequence[np.ndarray]) -> list[bool]:
     """Whether ``me``'s outline at each spot overlaps one of ``outlines`` (none: all False)."""
     return [bool(c) for c in _covers(me, spots, outlines).any(axis=1)]
-
-
-def return_blocked(me, spot: np.ndarray, home: np.ndarray,
-                   goals: Sequence[np.ndarray | None], room: float) -> bool:
-    """Whether a straight push of ``me`` (a SceneObject) from ``spot`` back to ``home`` (its
-    goal) sweeps its outline, from ``room`` behind the spot (where the pusher stands) to
-    ``home``, over one of the ``goals`` outlines (the other objects', where they will stand
-    by then). False where ``me``'s outline is unknown."""
-    if me.outline is None or len(me.outline) < 3:
-        return False
-    spot = np.asarray(spot, dtype=float)[:2]
-    along = np.asarray(home, dtype=float)[:2] - spot
-    if float(np.linalg.norm(along)) < 1e-9:
-        return False
-    return _meets(push_sweep(me.outline + (spot - me.z[:2]), along, room), goals)
-
-
-def _meets(outline: np.ndarray, others: Sequence[np.ndarray | None]) -> bool:
-    """Whether the convex ``outline`` and one of the convex ``others`` share area."""
-    path = np.ascontiguousarray(outline, dtype=np.float32)
-    return any(cv2.intersectConvexConvex(
-        path, np.ascontiguousarray(o, dtype=np.float32).reshape(-1, 2))[0] > 0.0
-        for o in others if o is not None and len(o) >= 3)
-
-
-def objects_on_path(me, spot: np.ndarray, objects: Sequence[np.ndarray | None]) -> bool:
-    """Whether pushing ``me`` (a SceneObject) straight to ``spot`` sweeps its outline over
-    another object's outline (``objects``, convex: their areas intersect; False where
-    outlines are unknown). A spot aside is pushed to where the object stays on its level:
-    across the workspace, a straight push to the first free spot met another object on the
-    way, and the actor refused it as blocked (a carried object needs no path)."""
-    if me.outline is None or len(me.outline) < 3:
-        return False
-    return _meets(swept_outline(me.outline, np.asarray(spot, dtype=float)[:2] - me.z[:2]),
-                  objects)
-
-
-def _near_outline(xy: np.ndarray, outline: np.ndarray, margin: float) -> np.ndarray:
-    """Which points ``xy`` (N, 2) lie inside the convex ``outline`` or within ``margin`` of
-    it: (N,) bool."""
-    lo, hi = outline.min(axis=0) - margin, outline.max(axis=0) + margin
-    out = np.all((xy >= lo) & (xy <= hi), axis=1)
-    k = np.flatnonzero(out)
-    if len(k):
-        near = Path(outline).contains_points(xy[k])
-        if margin > 0.0:
-            dist, _ = cKDTree(_boundary(outline, margin / 2.0)).query(xy[k])
-            near |= dist <= margin
-        out[k] = near
-    return out
-
-
-def support_level(me, points: np.ndarray | None, settings: config.CoordinatorFreeSpace
-                  ) -> float | None:
-    """The height of the support object ``me`` (a SceneObject) stands on: the median of the
-    constraint ``points`` around its outline (out to ``level_ring_m``; under it the camera
-    sees nothing) from 3 cm below its lowest visible points to ``level_tolerance_m`` above
-    them, so that a wall or board beside it does not count. None where unknown (no points,
-    no outline, too few points there)."""
-    if points is None or me.outline is None or len(me.outline) < 3 or me.bottom is None:
-        return None
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    near = pts[_near_outline(pts[:, :2], me.outline, settings.level_ring_m)]
-    z = near[(near[:, 2] >= me.bottom - 0.03)
-             & (near[:, 2] <= me.bottom + settings.level_tolerance_m), 2]
-    return float(np.median(z)) if len(z) >= settings.level_min_points else None
-
-
-def on_level(outline: np.ndarray, level: float, points: np.ndarray,
-             settings: config.CoordinatorFreeSpace) -> bool:
-    """Whether an object with this ``outline`` (at the spot; its top's, where known, which
-    the wall pixels its mask bled onto do not stretch) would stand on ``level``: fewer
-    than ``level_min_points`` constraint points within ``level_margin_m`` of it lie more
-    than ``level_tolerance_m`` above it (a wall, a bin, a step) or below it (past a shelf
-    edge). Unseen ground counts as level: the actor checks the path it pushes along."""
-    return _level_under(_points_under(outline, points, settings), level, settings)
-
-
-def _points_under(outline: np.ndarray, points: np.ndarray,
-                  settings: config.CoordinatorFreeSpace) -> np.ndarray:
-    """The constraint points within ``level_margin_m`` of ``outline`` (M, 3)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
-    return pts[_near_outline(pts[:, :2], outline, settings.level_margin_m)]
-
-
-def _level_under(near: np.ndarray, level: float, settings: config.CoordinatorFreeSpace
-                 ) -> bool:
-    """``on_level`` for the points under the outline."""
-    off = np.abs(near[:, 2] - level) > settings.level_tolerance_m
-    return int(off.sum()) < settings.level_min_points
-
-
-def flat_spot(outline: np.ndarray, points: np.ndarray, settings: config.CoordinatorFreeSpace
-              ) -> float | None:
-    """The level an object with this ``outline`` would stand on there (the median constraint
-    point within ``level_margin_m`` of it), or None where the ground there is not one level
-    (``on_level`` fails for that median: an edge, a wall) or was not seen (nothing to set
-    the object down on that the actor could check)."""
-    near = _points_under(outline, points, settings)
-    if len(near) < settings.level_min_points:
-        return None
-    level = float(np.median(near[:, 2]))
-    return level if _level_under(near, level, settings) else None
 
 
 def _ring_step(settings: config.CoordinatorFreeSpace) -> float:
