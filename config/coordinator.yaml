@@ -91,9 +91,10 @@ free_space:
                               # estimate of the object is a few millimetres off the coordinator's)
   open_room_m: 0.05           # carried aside, spots with no wall or edge within this of the object come
                               # first (a bowl carried into a bin could be neither picked nor pushed out)
-  return_room_m: 0.06         # an object that only a push brings back: spots aside from which that push,
-                              # with this much room behind it for the pusher (push.start_gap, the closed
-                              # fingers, a margin), crosses no other goal come first
+  push_room_m: 0.06           # the pusher's room behind an object (push.start_gap, the closed fingers, a
+                              # margin): pushed aside, spots with this much clear behind it come first; an
+                              # object that only a push brings back: spots from which that push, with this
+                              # room behind it, crosses no other goal come first
 node:
   goal_timeout_s: 5.0         # perception of the goal image
   observation_timeout_s: 5.0  # a fresh observation after each action (camera alive?)

@@ -328,6 +328,77 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     assert result.refused == 3 and result.planning_cost == 3 + 1 + 3
 
 
+def test_an_occupant_named_by_a_push_is_waited_for_after_its_pick_place_is_refused():
+    # o0's push finds its goal occupied by o1; its pick-place is refused for another
+    # reason (no grasp fits a flat box), which names nobody. o0 still waits for o1, and o1,
+    # which cannot reach its own goal from there, goes aside in the same step (pantry task
+    # 2: the flat box waited for nobody, the bottle on its goal waited for the box).
+    goal, start, o1_start = _o1_on_o0s_goal()
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL if d.action == "push" else NO_GRASP_FITS
+        if _o1_home_from_start(d, o1, goal, o1_start):
+            return GRASP_REFUSED
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
+    assert np.linalg.norm(result.decisions[3].target[:2] - o1_start[:2]) >= 0.12
+
+
+class LandingOffCell(RefusingCell):
+    """Test double: o0 set down on its goal while o1 is not on its own comes to rest at
+    ``LANDING``, off its goal and on o1's (a neighbour knocked off its goal covers part of
+    o0's); o1 is refused for its goal while o0 stands within 5 cm of it."""
+
+    LANDING = np.array([0.45, 0.13, 0.02])
+
+    def __init__(self, objects, goal):
+        super().__init__(objects, self.occupied)
+        self.goal = goal
+
+    def occupied(self, d, done):
+        o0 = self.objects["o0"].z
+        to_goal = np.linalg.norm(d.target[:2] - self.goal.objects[1].z[:2]) < 1e-6
+        if d.object_id == "o1" and to_goal and np.linalg.norm(o0[:2] - d.target[:2]) < 0.05:
+            return "refused: goal occupied by another object: the footprint at the goal hits o0"
+        return None
+
+    def execute(self, decision, scene, goal):
+        result = super().execute(decision, scene, goal)
+        o0_home = np.linalg.norm(decision.target[:2] - self.goal.objects[0].z[:2]) < 1e-6
+        o1_home = np.linalg.norm(self.objects["o1"].z[:2] - self.goal.objects[1].z[:2]) < 0.01
+        if decision.object_id == "o0" and o0_home and not o1_home:
+            o = self.objects["o0"]
+            self.objects["o0"] = SceneObject("o0", o.code, self.LANDING.copy(), o.match)
+        return result
+
+
+def test_an_occupant_that_came_to_rest_off_its_goal_goes_aside_for_the_object_waiting():
+    # o0 is set down on its goal twice and comes to rest 4 cm off it, on o1's goal, each
+    # time; o1 waits for it. Set down a third time it would land there again (novel task 0:
+    # a mustard bottle six times beside a cracker box knocked off its goal): it goes aside,
+    # o1 goes to its goal, and o0 then lands on its own.
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.17, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.65, -0.20, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[1])]
+    cell = LandingOffCell(start, goal)
+    result = run_episode(goal, cell, FirstMovable(), max_steps=6)
+    assert result.success, result.message
+    moves = [(d.step, d.object_id) for d in result.decisions]
+    # steps 0 and 1: o0 lands off; step 2: o1 refused, o0 aside; then o1, then o0
+    assert moves == [(0, "o0"), (1, "o0"), (2, "o1"), (2, "o0"), (3, "o1"), (4, "o0")]
+    assert np.linalg.norm(result.decisions[3].target[:2] - goal.objects[1].z[:2]) >= 0.12
+    assert result.steps == 5
+
+
 def test_an_object_seen_just_inside_tau_is_still_placed():
     # o0 is seen 2.8 cm from its goal: inside tau, but not by the loop's margin for
     # perception's error; it is moved once more, o1 (on its goal) is left alone

@@ -488,7 +488,7 @@ def test_a_push_only_object_gets_spots_it_can_be_pushed_back_from_first():
 
     scene, goal = _flat_box_beside_a_bin(with_points=True)
     box, home = scene.objects[0], goal.objects[0]
-    room = config.coordinator().free_space.return_room_m
+    room = config.coordinator().free_space.push_room_m
     plain = aside_spots(scene, goal, 0)
     # another object's goal just behind the first spot, as its push back to the goal sees it
     way = home.z[:2] - plain[0][:2]
@@ -519,3 +519,26 @@ def test_crowded_spots_cover_the_goals_of_push_only_objects_last():
     assert sorted(map(tuple, ranked)) == sorted(map(tuple, plain))  # the same spots
     assert np.all(np.diff(on_hard(ranked)) >= 0)  # those on the fewest push-only goals first
     assert np.any(np.diff(on_hard(plain)) < 0)  # which the plain order does not keep
+
+
+def test_spots_pushed_aside_with_room_behind_the_object_for_the_pusher_come_first():
+    # Spots keep clear of the other objects, so the nearest lie away from a neighbour, and
+    # the pusher would stand between the two: the first three spots beside a can 2 cm
+    # off a box all had the can in the pusher's way (53 of 96 spots pushed aside in three
+    # trials a scene were refused so).
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_spots
+    from coordinator_node.push_paths import pusher_room_blocked
+
+    def obj(name, x, y, size):
+        return SceneObject(name, np.zeros(12), np.array([x, y, 0.03]), np.zeros(10),
+                           outline=_rect(x, y, size, size))
+
+    box, can = obj("box", 0.45, 0.0, 0.08), obj("can", 0.535, 0.0, 0.05)
+    goal = Scene([obj("box", 0.45, 0.30, 0.08), obj("can", 0.30, -0.30, 0.05)])
+    room = config.coordinator().free_space.push_room_m
+    spots = aside_spots(Scene([box, can]), goal, 0)
+    assert spots and not pusher_room_blocked(box, spots[0], [can.outline], room)
+    away = np.array([0.35, 0.0, 0.03])  # straight away from the can: the can behind the box
+    assert pusher_room_blocked(box, away, [can.outline], room)
+    assert not pusher_room_blocked(box, away, [can.outline], 0.0)

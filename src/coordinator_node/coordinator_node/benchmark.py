@@ -103,14 +103,13 @@ def _episode(job: tuple[str, str, int, int, dict | str]) -> dict:
     scene_key, method, trial, seed, task_dict = job
     if not _worker:
         _setup_worker()
-    # A new simulator client per episode: with one client reused, an episode depended on the
-    # episodes the worker ran before it (the same task, seed and code went another way from
-    # its fourth action after another task had run first).
+    # The pool gives every episode a new process (``maxtasksperchild=1``). Within one
+    # process an episode depended on those run before it: with one simulator client, the
+    # same task, seed and code went another way from its fourth action; with a new client
+    # and a new Perception per episode, still from its first (bins task 1, seed 1: its first
+    # push took 4 pushes in one run and 5 in the next, as the workers took the tasks in
+    # another order). These two stay for a caller that runs several in one process.
     _worker["cell"].renew_world()
-    # And a new perception object: with one per worker, an episode still went another way
-    # after another had run in the same process (bins task 1, seed 1: its first push decision
-    # took 4 pushes after bins task 0, 5 alone; a new Actor changed nothing, a new Perception
-    # restored it). What the old one carries over is not found yet; a new one costs ~10 ms.
     _worker["cell"].perception = Perception()
     t0 = time.perf_counter()
     try:
@@ -323,8 +322,11 @@ def main(argv: list[str] | None = None) -> dict:
             if (s, m, i, seed) not in have]
     commit = git_commit()  # the code the workers load now (a commit made mid-run is not it)
     if jobs:
+        # One process per episode (~6 s to start, load the models and the cell): an
+        # episode's result does not depend on which worker ran what before it.
         with log.open("a") as sink, mp.get_context("spawn").Pool(
-                args.workers, initializer=_setup_worker, initargs=(args.renderer,)) as pool:
+                args.workers, initializer=_setup_worker, initargs=(args.renderer,),
+                maxtasksperchild=1) as pool:
             for rec in tqdm(pool.imap_unordered(_episode, jobs), total=len(jobs),
                             desc="episodes"):
                 rec["commit"] = commit

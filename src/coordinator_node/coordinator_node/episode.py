@@ -19,10 +19,13 @@ object; the actor found the action that can move it), also where the push found 
 occupied by another object (a pick-place may set the object down turned, and fit). An object
 whose goal the actor finds occupied for the action it tried last is withheld until the
 object the actor named as the occupant has been moved (the policy would otherwise choose it
-again after any other success, for another refused step). An occupant the actor refuses for
-its own goal, for whatever reason, is moved aside to a free spot in the same step
+again after any other success, for another refused step); where that last action is a
+pick-place no grasp fits, the push before it names the occupant. An occupant the actor
+refuses for its own goal, for whatever reason, is moved aside to a free spot in the same step
 (``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
-up. Where every action on an object is refused and a refusal names another object in its
+up; so is one that was set down on its own goal and came to rest off it, where an object
+waits for it, before it is set down there again (it waits for that object, then returns).
+Where every action on an object is refused and a refusal names another object in its
 way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
 placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
 first object's corridor in the same step and waits for it, then returns to its goal (only
@@ -61,7 +64,7 @@ from coordinator_node.loop_types import (  # re-exported: the loop's types are i
     SceneObject,
     StepDecision,
 )
-from coordinator_node.recovery import Waits, carry_out, occupant_goal
+from coordinator_node.recovery import Waits, carry_out, occupant_named
 from rearrange_common import config, refusals
 
 __all__ = ["PICK_PLACE", "PUSH", "ActResult", "Cell", "EpisodeError", "EpisodeResult", "Policy",
@@ -195,6 +198,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if decisions[-1].action == PUSH:
                 waits.short_pushes.add(acted[0])  # next time, the pick-place first
             waits.settled.add(acted[0])
+        if acted is not None and outcomes[-1].success and acted[0] in corr[errors >= placed]:
+            waits.landed_off.add(acted[0])  # answered done, yet it came to rest off its goal
+        waits.landed_off &= {int(g) for g in corr[(errors >= placed) & (corr >= 0)]}
         acted = None
         # Within tau but not the margin, and an action got it no closer: as near as the
         # actors set it (each retry cost a pick-place for a few millimetres). It is not
@@ -230,6 +236,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                                                    np.arange(len(offered)) == first)
                 push = True
             times.append(time.perf_counter() - t0)
+            first_answer = len(outcomes)
             result, spent, about = carry_out(cell, policy, scene, goal, corr, index, push,
                                              p_o, p_a, steps - 1,
                                              (decisions, outcomes, on_decision), costs, waits,
@@ -243,7 +250,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 waits.moved(me)
             else:
                 failed_goals.add(me)
-            occupant = occupant_goal(result, scene, corr)
+            occupant = None if result.success else occupant_named(
+                (decisions, outcomes, None), first_answer, scene.objects[about].id,
+                goal.objects[me].z, scene, corr)
             if occupant is not None:
                 waits.waiting[me] = occupant
             if result.success or not refusals.is_refusal(result.message):

@@ -22,7 +22,7 @@ from matplotlib.path import Path
 from scipy.spatial import cKDTree
 
 from coordinator_node.footprint import boundary_points, swept_outline
-from coordinator_node.push_paths import objects_on_path, return_blocked
+from coordinator_node.push_paths import objects_on_path, pusher_room_blocked, return_blocked
 from coordinator_node.support_levels import flat_spot, on_level, support_level
 from rearrange_common import config
 
@@ -286,7 +286,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
         others = [g.outline for g in goal.objects if g is not home]
         rank = list(zip(on_outlines(me, spots, waiting),
                         [home is not None and return_blocked(me, sp, home.z, others,
-                                                             settings.return_room_m)
+                                                             settings.push_room_m)
                          for sp in spots], strict=True))
         spots = [spots[k] for k in sorted(range(len(spots)), key=lambda k: rank[k])]
     level = support_level(me, scene.constraint_points, settings)
@@ -310,7 +310,8 @@ def _spread(spots, me, base, level, points, objects, any_level: bool,
     first those from which a straight push back to where the object stands stays on its
     level (no wall or step between: it can come back without a grasp; a bowl carried into
     a bin had one grasp candidate there, out of reach, and the wall kept its push for six
-    steps), and within each, open ground first."""
+    steps), and within each, open ground first. Pushed: those with room behind the object
+    for the pusher (``pusher_room_blocked``, ``push_room_m``) first."""
     step = _ring_step(settings)
     chosen: list[np.ndarray] = []
     kind: list[tuple[bool, bool]] = []  # carried: (no push back, a wall or edge close)
@@ -331,8 +332,10 @@ def _spread(spots, me, base, level, points, objects, any_level: bool,
                     not on_level(there, spot_level, points, room))
         elif there is not None and not on_level(there, level, points, settings):
             continue
-        elif not any_level and objects_on_path(me, spot, objects):
-            continue
+        elif not any_level:
+            if objects_on_path(me, spot, objects):
+                continue
+            rank = (pusher_room_blocked(me, spot, objects, settings.push_room_m), False)
         chosen.append(spot)
         kind.append(rank)
         if kind.count((False, False)) == settings.tries:  # none after these comes first

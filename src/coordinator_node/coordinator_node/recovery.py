@@ -40,6 +40,7 @@ class Waits:
     yielding: dict[int, int] = field(default_factory=dict)  # set aside -> whose push it cleared
     short_pushes: set[int] = field(default_factory=set)  # a push "done" left unplaced, no closer
     replaced: set[int] = field(default_factory=set)  # placed occupants set down once more
+    landed_off: set[int] = field(default_factory=set)  # set down on its goal, came to rest off
     settled: set[int] = field(default_factory=set)  # within tau; an action got it no closer
     # Spots aside the actor refused for an object since the arm last moved: the scene is the
     # same, so they are not offered again (shelf: a plate and a flat box on each other's
@@ -94,6 +95,27 @@ def occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | No
     named = refusals.occupant(result.message)
     k = next((k for k, o in enumerate(scene.objects) if o.id == named), None)
     return int(corr[k]) if k is not None and corr[k] >= 0 else None
+
+
+def occupant_named(log: tuple[list, list, Callable | None], first: int, object_id: str,
+                   aim: np.ndarray, scene: Scene, corr: np.ndarray) -> int | None:
+    """The goal index of the occupant that the last answer since ``first`` about
+    ``object_id`` at ``aim`` names, or None. Where that answer is a pick-place no grasp fits
+    for any target (``refusals.NO_GRASP``: the object can only be pushed), the push's answer
+    before it stands: a flat box whose push found its goal occupied waited for nobody, and
+    the bottle on its goal, refused for its own goal with the box in its way, waited for the
+    box (pantry task 2: six steps to the limit). Not where the pick-place was refused for
+    another reason (no reachable grasp there): tabletop-5 task 0's flat box then waited for
+    the object its push named, and an episode that succeeded in 7 steps ran out of them."""
+    answers = [r for d, r in zip(log[0][first:], log[1][first:], strict=True)
+               if d.object_id == object_id and np.allclose(d.target, aim)]
+    for r in reversed(answers):
+        occupant = occupant_goal(r, scene, corr)
+        if occupant is not None:
+            return occupant
+        if not refusals.ungraspable_here(r.message):
+            return None
+    return None
 
 
 def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
@@ -180,11 +202,19 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
             aim = np.asarray(spot, dtype=float)
     chosen = StepDecision(step, obj.id, PUSH if push else PICK_PLACE, p_o, p_a, aim)
     first = len(log[1])
-    result, cost = act(cell, chosen, scene, target, log, costs,
-                       int(corr[index]) in waits.short_pushes)
-    if result.success or not refusals.is_refusal(result.message):
-        return result, cost, index
-    if int(corr[index]) in waits.waiting.values():
+    mine = int(corr[index])
+    # Set down on its own goal, it came to rest off it, on the goal of an object that waits
+    # for it: aside first, then the other, then it (novel task 0: a mustard bottle was set
+    # down on its goal six times running beside a cracker box knocked off its own, each
+    # covering the other's goal).
+    landed_off = mine in waits.landed_off and mine in waits.waiting.values() \
+        and np.allclose(aim, target.z)
+    result, cost = None, 0.0
+    if not landed_off:
+        result, cost = act(cell, chosen, scene, target, log, costs, mine in waits.short_pushes)
+        if result.success or not refusals.is_refusal(result.message):
+            return result, cost, index
+    if mine in waits.waiting.values():
         # It stands on another's goal (a refusal named it) and cannot reach its own:
         # taken (a cycle that moves to the goals never undo), or out of the actor's
         # reach from here (no pusher pose, no grasp that clears its goal's neighbours).
@@ -193,7 +223,7 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         # and off the goal of the object on its own goal, where it can: set down there, it
         # makes a swap that costs one more move aside (tabletop-6: a tray refused for its
         # goal, taken by a flat box, was pushed aside onto the box's goal).
-        occupant = occupant_goal(result, scene, corr)
+        occupant = occupant_named(log, first, obj.id, target.z, scene, corr)
         keep_free = waiting_goals(goal, int(corr[index]), waits.waiting)
         if occupant is not None and goal.objects[occupant].outline is not None:
             keep_free.append(goal.objects[occupant].outline)
@@ -203,8 +233,16 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
                                  keep_free)
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
+            if landed_off:  # back only after the one it made way for: it would land off again
+                waits.landed_off.discard(mine)
+                waits.yielding[mine] = next(g for g, o in waits.waiting.items() if o == mine)
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
+    if result is None:  # no spot aside for the object that landed off: its goal once more
+        result, spent = act(cell, chosen, scene, target, log, costs, mine in waits.short_pushes)
+        cost += spent
+        if result.success or not refusals.is_refusal(result.message):
+            return result, cost, index
     where = {o.id: k for k, o in enumerate(scene.objects)}
     # The occupant any answer about this goal named, not only the last answer's: a push
     # refused as occupied is followed by a pick-place refused for another reason (no grasp

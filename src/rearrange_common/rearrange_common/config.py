@@ -889,7 +889,7 @@ class CoordinatorFreeSpace:
     grid_step_m: float = bounded(0.005, 0.2, default=0.02)
     reach_margin_m: float = bounded(0.0, 0.2, default=0.01)
     open_room_m: float = bounded(0.0, 0.3, default=0.05)
-    return_room_m: float = bounded(0.0, 0.3, default=0.06)
+    push_room_m: float = bounded(0.0, 0.3, default=0.06)
 
 
 @dataclass(frozen=True)
