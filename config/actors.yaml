@@ -107,8 +107,8 @@ grasp:
                              # objects: a box's half turn within 0.05 mm, a bottle unturned within 0.1 mm mostly,
                              # a mug's handle or a banana turned away 2-3 mm worse)
   turn_max_shift: 0.015      # the footprint fit moves the centre at most this far (seen: up to 9 mm on a banana)
-  goal_slack: [0.005, 0.01, 0.015]  # goal occupied or its path blocked: aims this far from it (8 directions each, nearest
-                                    # first) are tried too; at most tau / 2 so a push's own tolerance still lands within tau
+  goal_slack: [0.005, 0.01, 0.015, 0.02]  # goal occupied or its path blocked: aims this far from it (8 directions each,
+                                    # nearest first) are tried too; 2 cm + a push's own tolerance (8 mm) still lands within tau
   goal_clear_above: 0.004    # a goal is taken where another object stands in the footprint more than this above the
                              # support (the carry's 1.2 cm bottom gap let a soup can be set down on a tray's 8 mm floor,
                              # and both left the table when the tray was moved)

@@ -49,8 +49,10 @@ def goal_aims(target: np.ndarray, slack) -> list[np.ndarray]:
     """The goal, then the points ``slack`` (``grasp.goal_slack``) around it, eight directions
     each, nearest first (x, y[, z]). Where the goal itself is occupied or its path blocked,
     these are tried too: success is within tau (3 cm) of the goal, and the demo's flat box
-    overlapped the neighbour beside its goal by 2 mm at the yaw it is pushed in. At most half
-    of tau, so the push's own tolerance still lands within it."""
+    overlapped the neighbour beside its goal by 2 mm at the yaw it is pushed in. At most tau
+    less the push's own tolerance, so a push that ends within that still lands within tau;
+    the 2 cm ring found a free spot for a mug beside a soup can where 1.5 cm had not
+    (pantry benchmark task 2, seed 2: the episode then succeeded)."""
     target = np.asarray(target, dtype=float)
     out = [target]
     for r in slack:
