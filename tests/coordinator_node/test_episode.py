@@ -399,6 +399,31 @@ def test_an_occupant_that_came_to_rest_off_its_goal_goes_aside_for_the_object_wa
     assert result.steps == 5
 
 
+def test_an_occupant_that_came_to_rest_off_its_goal_with_no_spot_aside_is_set_down_again():
+    # as above, but the actor refuses every spot aside for o0: in the step o1 is refused,
+    # o0 is set down on its own goal once more (lands off again) instead of nothing
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.17, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.65, -0.20, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[1])]
+    cell = LandingOffCell(start, goal)
+    landing = cell.refusal
+
+    def refuse(d, done):
+        home = np.linalg.norm(d.target[:2] - goal.objects[0].z[:2]) < 1e-6
+        if d.object_id == "o0" and not home:
+            return "refused: no pusher pose fits (test double)"
+        return landing(d, done)
+
+    cell.refusal = refuse
+    result = run_episode(goal, cell, FirstMovable(), max_steps=3)
+    steps = [(d.step, d.object_id, bool(np.linalg.norm(d.target[:2] - goal.objects[0].z[:2])
+                                         < 1e-6)) for d in result.decisions]
+    # step 2: o1 refused, o0's spots aside refused, then o0 to its own goal
+    assert steps[-1] == (2, "o0", True) and result.outcomes[-1].success
+    assert any(s == 2 and o == "o0" and not home for s, o, home in steps)
+
+
 def test_an_object_seen_just_inside_tau_is_still_placed():
     # o0 is seen 2.8 cm from its goal: inside tau, but not by the loop's margin for
     # perception's error; it is moved once more, o1 (on its goal) is left alone

@@ -238,7 +238,7 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
                 waits.yielding[mine] = next(g for g, o in waits.waiting.items() if o == mine)
             return moved, cost, index
         result = moved or result  # every spot refused too: is an object in the way?
-    if result is None:  # no spot aside for the object that landed off: its goal once more
+    if landed_off:  # no spot aside took the object that landed off: its goal once more
         result, spent = act(cell, chosen, scene, target, log, costs, mine in waits.short_pushes)
         cost += spent
         if result.success or not refusals.is_refusal(result.message):
