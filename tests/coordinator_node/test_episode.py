@@ -380,16 +380,21 @@ class LandingOffCell(RefusingCell):
         return result
 
 
+def _o0_landing_off():
+    """(goal, LandingOffCell): o0's goal 7 cm beside o1's, both objects away from them."""
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.17, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1])])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.65, -0.20, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[1])]
+    return goal, LandingOffCell(start, goal)
+
+
 def test_an_occupant_that_came_to_rest_off_its_goal_goes_aside_for_the_object_waiting():
     # o0 is set down on its goal twice and comes to rest 4 cm off it, on o1's goal, each
     # time; o1 waits for it. Set down a third time it would land there again (novel task 0:
     # a mustard bottle six times beside a cracker box knocked off its goal): it goes aside,
     # o1 goes to its goal, and o0 then lands on its own.
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.17, 0.02]), np.eye(10)[0]),
-                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1])])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.65, -0.20, 0.02]), np.eye(10)[0]),
-             SceneObject("o1", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[1])]
-    cell = LandingOffCell(start, goal)
+    goal, cell = _o0_landing_off()
     result = run_episode(goal, cell, FirstMovable(), max_steps=6)
     assert result.success, result.message
     moves = [(d.step, d.object_id) for d in result.decisions]
@@ -402,11 +407,7 @@ def test_an_occupant_that_came_to_rest_off_its_goal_goes_aside_for_the_object_wa
 def test_an_occupant_that_came_to_rest_off_its_goal_with_no_spot_aside_is_set_down_again():
     # as above, but the actor refuses every spot aside for o0: in the step o1 is refused,
     # o0 is set down on its own goal once more (lands off again) instead of nothing
-    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.17, 0.02]), np.eye(10)[0]),
-                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[1])])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.65, -0.20, 0.02]), np.eye(10)[0]),
-             SceneObject("o1", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[1])]
-    cell = LandingOffCell(start, goal)
+    goal, cell = _o0_landing_off()
     landing = cell.refusal
 
     def refuse(d, done):

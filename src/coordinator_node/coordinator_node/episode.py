@@ -198,9 +198,10 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
             if decisions[-1].action == PUSH:
                 waits.short_pushes.add(acted[0])  # next time, the pick-place first
             waits.settled.add(acted[0])
-        if acted is not None and outcomes[-1].success and acted[0] in corr[errors >= placed]:
+        unplaced = {int(g) for g in corr[(errors >= placed) & (corr >= 0)]}
+        if acted is not None and outcomes[-1].success and acted[0] in unplaced:
             waits.landed_off.add(acted[0])  # answered done, yet it came to rest off its goal
-        waits.landed_off &= {int(g) for g in corr[(errors >= placed) & (corr >= 0)]}
+        waits.landed_off &= unplaced
         acted = None
         # Within tau but not the margin, and an action got it no closer: as near as the
         # actors set it (each retry cost a pick-place for a few millimetres). It is not
