@@ -138,9 +138,35 @@ def test_a_step_goes_on_until_the_arm_acts():
                                            if e.action == "pick_place") else None))
     result = run_episode(goal, cell, FirstMovable())
     assert result.success and result.steps == 4
-    assert [(d.step, d.object_id) for d in result.decisions][:6] == [
-        (0, "o0"), (0, "o0"), (0, "o1"), (0, "o2"), (0, "o2"), (0, "o3")]
-    assert result.refused == 5 and result.planning_cost == 3 * 2 + 1 * 2
+    # o1's refused pick-place is followed by its push (refused too), as o0's push is by
+    # its pick-place
+    assert [(d.step, d.object_id, d.action) for d in result.decisions][:7] == [
+        (0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+        (0, "o1", "push"), (0, "o2", "push"), (0, "o2", "pick_place"), (0, "o3", "pick_place")]
+    assert result.refused == 6 and result.planning_cost == 3 * 2 + 1 * 2
+
+
+def test_a_refused_pick_place_is_followed_by_a_push_unless_the_goal_is_taken():
+    rng = np.random.default_rng(8)
+    goal = Scene(_objects(rng, 2, 0.0))
+    # o1, which the policy picks and places, fits no grasp: its push moves it in the same
+    # step (bins task 2: a flat box was refused the same pick-place in six steps)
+    cell = RefusingCell(_away(goal), lambda d, _: "refused: no grasp candidate fits the "
+                        "gripper (test double)" if d.object_id == "o1"
+                        and d.action == "pick_place" else None)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success and result.steps == 2 and result.refused == 1
+    assert [(d.step, d.object_id, d.action) for d in result.decisions] == [
+        (0, "o0", "push"), (1, "o1", "pick_place"), (1, "o1", "push")]
+    assert result.planning_cost == 1 + 1
+    # refused because its goal is taken, it is not pushed: the push, which never turns the
+    # object, would find the goal taken too
+    cell = RefusingCell(_away(goal), lambda d, _: "refused: goal occupied by another "
+                        "object: the footprint at the goal hits o9" if d.object_id == "o1"
+                        else None)
+    result = run_episode(goal, cell, FirstMovable(), max_steps=3)
+    assert not result.success
+    assert ("o1", "push") not in [(d.object_id, d.action) for d in result.decisions]
 
 
 def test_a_refused_push_is_followed_by_a_pick_place_of_the_same_object():
@@ -322,10 +348,11 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     # o0 waits for o1; o1, chosen next in the same step, is refused for its goal and goes
     # aside in that step; then o0 and o1 reach their goals
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
-                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
-    aside = result.decisions[3].target[:2]
+                     (0, "o1", "push"), (0, "o1", "pick_place"), (1, "o0", "push"),
+                     (2, "o1", "pick_place")]
+    aside = result.decisions[4].target[:2]
     assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
-    assert result.refused == 3 and result.planning_cost == 3 + 1 + 3
+    assert result.refused == 4 and result.planning_cost == 3 + 1 + 3
 
 
 def test_an_occupant_named_by_a_push_is_waited_for_after_its_pick_place_is_refused():
@@ -348,8 +375,9 @@ def test_an_occupant_named_by_a_push_is_waited_for_after_its_pick_place_is_refus
     assert result.success, result.message
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
-                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
-    assert np.linalg.norm(result.decisions[3].target[:2] - o1_start[:2]) >= 0.12
+                     (0, "o1", "push"), (0, "o1", "pick_place"), (1, "o0", "push"),
+                     (2, "o1", "pick_place")]
+    assert np.linalg.norm(result.decisions[4].target[:2] - o1_start[:2]) >= 0.12
 
 
 class LandingOffCell(RefusingCell):
@@ -460,12 +488,13 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
-    assert moves[:5] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
-                         (0, "o1", "pick_place"), (0, "o1", "pick_place")]
-    first, second = result.decisions[3].target, result.decisions[4].target
+    assert moves[:6] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                         (0, "o1", "push"), (0, "o1", "pick_place"), (0, "o1", "pick_place")]
+    first, second = result.decisions[4].target, result.decisions[5].target
     assert np.allclose(first, refused_spots[0]) and not np.allclose(first, second)
     assert np.allclose(cell.objects["o1"].z, goal.objects[1].z)
-    assert result.refused == 4  # o0's push and pick-place, o1's own goal, its first spot
+    assert result.refused == 5  # o0's push and pick-place, o1's own goal (carried and
+    # pushed), its first spot
 
 
 class StuckCell(DirectMoveCell):
@@ -644,8 +673,9 @@ def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
     assert result.success, result.message
     moves = [(d.step, d.object_id, d.action) for d in result.decisions]
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
-                     (0, "o1", "pick_place"), (1, "o0", "push"), (2, "o1", "pick_place")]
-    aside = result.decisions[3].target[:2]
+                     (0, "o1", "push"), (0, "o1", "pick_place"), (1, "o0", "push"),
+                     (2, "o1", "pick_place")]
+    aside = result.decisions[4].target[:2]
     assert abs(aside[0] - 0.45) >= 0.06 or abs(aside[1]) >= 0.15  # off o0's corridor
 
 

@@ -60,20 +60,28 @@ class Waits:
 
 def act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
         log: tuple[list, list, Callable | None], costs, pick_first: bool = False,
-        pick: bool = True) -> tuple[ActResult, float]:
+        pick: bool = True, push: bool = True) -> tuple[ActResult, float]:
     """Execute one choice: the actor sees what the policy cannot (a push path blocked by
     another object or a wall, a goal its footprint does not fit unturned), so a refused push
     is followed by a pick-place of the same object, in the same step; ``pick_first`` (a
     push of this object already ended short of its goal) tries the pick-place first and
     the push if that is refused; ``pick`` False: a push alone (the object is known to be
-    ungraspable where it stands). Returns the last answer and the cost of what the arm did."""
+    ungraspable where it stands). A pick-place the policy chose and the actor refused for
+    any reason but an occupied goal (which a push, never turning the object, finds too) is
+    followed by a push (bins task 2: a flat box the policy called a pick-place, no grasp
+    fitting it, was refused the same pick-place in six steps); ``push`` False: not (a spot
+    carried to, on another level). Returns the last answer and the cost of what the arm
+    did."""
     decisions, outcomes, on_decision = log
     cost = 0.0
     order = ((PICK_PLACE, PUSH) if pick_first else (PUSH, PICK_PLACE)) \
-        if chosen.action == PUSH else (PICK_PLACE,)
+        if chosen.action == PUSH else ((PICK_PLACE, PUSH) if push else (PICK_PLACE,))
     if not pick and chosen.action == PUSH:
         order = (PUSH,)
     for action in order:
+        if action == PUSH and chosen.action == PICK_PLACE and outcomes \
+                and refusals.goal_occupied(outcomes[-1].message):
+            break
         decision = replace(chosen, action=action)
         decisions.append(decision)
         if on_decision is not None:
@@ -168,7 +176,7 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
             first = len(log[1])
             result, spent = act(cell, replace(chosen, object_id=me, action=action,
                                               target=spot),
-                                scene, target, log, costs, pick=graspable)
+                                scene, target, log, costs, pick=graspable, push=False)
             cost += spent
             if result.success or not refusals.is_refusal(result.message):
                 return result, cost
