@@ -329,7 +329,7 @@ def test_a_thinned_constraint_cloud_still_shows_its_supports():
                      for k in range(len(probe))])
     assert np.allclose(near, [0.08, 0.0, 0.0], atol=1e-6)
     est = pc.estimate(_dense_box((0.45, 0.0), (0.06, 0.06, 0.10)) + [0, 0, 0.006])
-    from actor_node.pick_place import support_under
+    from actor_node.footprints import support_under
 
     assert abs(support_under(scene, est)) < 0.002  # the table, not the lowest seen point
 

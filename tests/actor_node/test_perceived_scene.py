@@ -12,9 +12,10 @@ import pytest
 
 from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene, yaw_box
+from actor_node.footprints import support_under
 from actor_node.grasping import GraspCandidate
 from actor_node.motion import Motion
-from actor_node.pick_place import PickPlace, support_under
+from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push, pusher_pose
 from rearrange_common import config
 

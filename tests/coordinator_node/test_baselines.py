@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from coordinator_node import baselines as bl
+from coordinator_node import plan_baseline
 from coordinator_node.episode import ActResult, Scene, SceneObject, run_episode
 from sim_bridge import expert_actions as ea
 from sim_bridge.expert import plan_task
@@ -118,13 +119,13 @@ def test_model_is_seeded():
 def _baseline_plan(task):
     """The plan the expert baseline makes: its planner settings (objects as path obstacles)."""
     return plan_task(task, ea.SceneGeometry(scene_layout(task.scene, task.scene_params),
-                                            bl._planner_cfg()))
+                                            bl.planner_cfg()))
 
 
 def test_baselines_plan_what_the_actors_accept():
     from rearrange_common import config
 
-    cfg = bl._planner_cfg()
+    cfg = bl.planner_cfg()
     assert cfg.path_obstacles == "constraints_and_objects"
     reach = config.actors().push.max_distance_from_base
     assert cfg.buffer_max_distance == reach
@@ -243,7 +244,7 @@ def test_perceived_task_boxes_fit_the_points():
     pts = _box_points(pose, dims, yaw)
     obs = Observed(pts, np.array([0.5, 0.1, 0.03]), 0.0)
     layout = scene_layout("tabletop", scene_params("tabletop"))
-    task, goal_index = bl.perceived_task([obs], [obs], np.array([0]), layout, 0.03)
+    task, goal_index = plan_baseline.perceived_task([obs], [obs], np.array([0]), layout, 0.03)
     o = task.objects[0]
     np.testing.assert_allclose(o.spec.dims, dims, atol=2e-3)
     assert o.start_surface == o.goal_surface == "table" and goal_index == [0]
@@ -256,8 +257,8 @@ def test_plan_runs_its_sequence_open_loop():
     masks = _masks(task, ORDER)
     # paths blocked by constraints only: the swap is three pushes (with the objects as
     # obstacles, the baselines' default, one of them is a pick-place)
-    cfg = dataclasses.replace(bl._planner_cfg(), path_obstacles="constraints")
-    policy = bl.PlanPolicy(masks, task.scene, task.scene_params, cfg)
+    cfg = dataclasses.replace(bl.planner_cfg(), path_obstacles="constraints")
+    policy = plan_baseline.PlanPolicy(masks, task.scene, task.scene_params, cfg)
     movable = np.ones(2, dtype=bool)
     first = policy.choose(scene, goal, corr, movable)
     steps = policy.steps
@@ -280,7 +281,7 @@ def test_plan_runs_its_sequence_open_loop():
 def test_plan_passes_over_objects_the_loop_does_not_offer():
     task = _task(BLOCKED)
     scene, goal, corr = _perceived(task, ORDER)
-    policy = bl.PlanPolicy(_masks(task, ORDER), task.scene, task.scene_params)
+    policy = plan_baseline.PlanPolicy(_masks(task, ORDER), task.scene, task.scene_params)
     index, _, _, _ = policy.choose(scene, goal, corr, np.array([False, True]))
     assert policy.steps[0].goal_index == 1  # b first, but b is withheld: a's move next
     assert int(corr[index]) == 0
@@ -366,7 +367,7 @@ def test_benchmark_tables_and_plot_in_the_papers_order(tmp_path):
 def test_plan_takes_turns_once_its_sequence_is_spent():
     task = _task(BLOCKED)
     scene, goal, corr = _perceived(task, ORDER)
-    policy = bl.PlanPolicy(_masks(task, ORDER), task.scene, task.scene_params)
+    policy = plan_baseline.PlanPolicy(_masks(task, ORDER), task.scene, task.scene_params)
     movable = np.ones(2, dtype=bool)
     for _ in range(2):  # the plan: b to its goal, then a
         policy.choose(scene, goal, corr, movable)

@@ -31,10 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from actor_node import pointcloud as pc
+from actor_node.action_result import ActionResult
 from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress
-from actor_node.pick_place import ActionResult, PickPlace
+from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push
 from actor_node.robot import Observe, Robot
 from rearrange_common import config

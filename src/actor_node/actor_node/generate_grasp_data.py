@@ -73,8 +73,9 @@ def run_shard(shard: int, seed: int, observations: int, per_observation: int, ou
 
     from actor_node import pointcloud as pc
     from actor_node.collision import ConstraintScene
+    from actor_node.footprints import support_under
     from actor_node.motion import Motion
-    from actor_node.pick_place import PickPlace, support_under
+    from actor_node.pick_place import PickPlace
     from actor_node.robot import SimRobot
     from actor_node.sim_observe import SimObserver
     from actor_node.trajectories import PlanningError

@@ -18,9 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from actor_node.collision import ConstraintScene, RobotCollisionModel
+from actor_node.collision import ConstraintScene
 from actor_node.kinematics import PandaKinematics, default_kinematics
 from actor_node.robot import Robot
+from actor_node.robot_collision import RobotCollisionModel
 from actor_node.trajectories import PlanningError, TrajectoryGenerator
 from rearrange_common import config
 

@@ -27,7 +27,7 @@ def _check_frame(actor, obs, truth: dict) -> list[dict]:
     """The actor's goal tests for every perceived object at the place it stands."""
     from actor_node import pointcloud as pc
     from actor_node.executor import scenes_for
-    from actor_node.pick_place import goal_aims, support_under
+    from actor_node.footprints import goal_aims, support_under
     from coordinator_node.sim_episode import true_object_of
 
     constraints = np.concatenate([np.zeros((0, 3))] + [c.points for c in obs.constraints])

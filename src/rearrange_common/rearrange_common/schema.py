@@ -14,6 +14,9 @@ import math
 import typing
 from typing import Any
 
+Vec3 = tuple[float, ...]  # the schemas' vectors, checked for length by ``bounded``
+Joint7 = tuple[float, ...]
+
 
 class ConfigError(ValueError):
     """A configuration file is missing a key, has a wrong type or an out-of-range value."""
