@@ -37,6 +37,7 @@ constraints:
   voxel_m: 0.008               # the cloud is downsampled to this before fitting
   plane_distance_m: 0.006      # RANSAC inlier distance
   ransac_iterations: 300
+  plane_refinements: 10        # least-squares refits of each RANSAC plane to its inliers (repeatable)
   max_planes: 14
   min_plane_points: 150        # smaller planes end the search
   horizontal_tolerance_deg: 12.0   # normal within this of z: a support; of horizontal: a wall

@@ -174,3 +174,23 @@ def test_pieces_split_by_an_occluder_merge_across_a_sliver_of_background():
     assert split(gap=cfg.occlusion_gap_px) == [(1, 3)]
     assert split(gap=cfg.occlusion_gap_px + 3) == []
     assert split(gap=0, occluder=False) == []
+
+
+def test_a_refitted_plane_is_the_same_from_nearby_ransac_answers():
+    """Open3D's RANSAC differs between processes run at once; the least-squares refit lands
+    on one inlier set from slightly different planes, so supports repeat."""
+    from perception_node.constraints import refined_plane
+
+    rng = np.random.default_rng(3)
+    table = np.c_[rng.uniform(0.2, 0.8, 4000), rng.uniform(-0.4, 0.4, 4000),
+                  rng.normal(0.0, 0.0015, 4000)]
+    board = np.c_[rng.uniform(0.3, 0.5, 800), rng.uniform(0.0, 0.2, 800),
+                  rng.normal(0.012, 0.0015, 800)]  # a bin floor 1.2 cm up, outside the band
+    points = np.concatenate([table, board])
+    answers = []
+    for tilt, shift in ((0.0, 0.0), (0.002, 0.001), (-0.002, -0.0015)):
+        model, inliers = refined_plane(points, [tilt, 0.0, 1.0, shift], 0.006, 10)
+        assert np.isclose(np.linalg.norm(model[:3]), 1.0) and model[2] > 0.0
+        answers.append(inliers)
+    assert answers[0] == answers[1] == answers[2]
+    assert 3900 <= len(answers[0]) <= 4000  # the table, not the floor above it

@@ -55,6 +55,33 @@ def _cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
 
 
+def refined_plane(points: np.ndarray, model, distance: float, rounds: int
+                  ) -> tuple[np.ndarray, list[int]]:
+    """A RANSAC plane (a, b, c, d) and its inliers, refitted by least squares to its inliers
+    and reselected, until the inliers no longer change (at most ``rounds`` times); the
+    normal is a unit vector with z >= 0. Open3D's ``segment_plane`` is not the same in every
+    process on this machine when several run at once (a table's inliers: 3,762 points in
+    15 runs, 3,784 in 1, the same cloud and seed): the refit lands on one inlier set from
+    either, so that the support heights, and every push and grasp planned on them, repeat."""
+    normal = np.asarray(model[:3], dtype=float)
+    scale = float(np.linalg.norm(normal))
+    normal, offset = normal / scale, float(model[3]) / scale
+    inliers = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
+    for _ in range(rounds):
+        if len(inliers) < 3:
+            break
+        chosen = points[inliers]
+        centre = chosen.mean(axis=0)
+        normal = np.linalg.svd(chosen - centre, full_matrices=False)[2][2]
+        normal = normal if normal[2] >= 0.0 else -normal
+        offset = -float(normal @ centre)
+        again = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
+        if np.array_equal(again, inliers):
+            break
+        inliers = again
+    return np.append(normal, offset), inliers.tolist()
+
+
 def _horizontal(normal: np.ndarray, tol_deg: float) -> bool:
     return abs(normal[2]) >= np.cos(np.radians(tol_deg))
 
@@ -132,7 +159,9 @@ def extract_constraints(points: np.ndarray, cfg: config.PerceptionConstraints | 
         if len(rest.points) < cfg.min_plane_points:
             break
         model, inliers = rest.segment_plane(cfg.plane_distance_m, 3, cfg.ransac_iterations)
-        normal = np.asarray(model[:3]) / np.linalg.norm(model[:3])
+        model, inliers = refined_plane(np.asarray(rest.points), model, cfg.plane_distance_m,
+                                       cfg.plane_refinements)
+        normal = np.asarray(model[:3])
         if len(inliers) < cfg.min_plane_points:
             break
         if _horizontal(normal, cfg.horizontal_tolerance_deg):

@@ -29,6 +29,7 @@ import open3d as o3d
 from perception_node.constraints import (
     Constraint,
     extract_constraints,
+    refined_plane,
     supports_of,
     workspace_box,
 )
@@ -180,6 +181,8 @@ def _fallback(depth: np.ndarray, camera: CameraModel, cfg: config.PerceptionConf
             break
         model, inliers = rest.segment_plane(seg.fallback_plane_distance_m, 3,
                                             ccfg.ransac_iterations)
+        model, inliers = refined_plane(np.asarray(rest.points), model,
+                                       seg.fallback_plane_distance_m, ccfg.plane_refinements)
         if len(inliers) < min_voxels:
             break
         plane_pts = np.asarray(rest.points)[inliers]

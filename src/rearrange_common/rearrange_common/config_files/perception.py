@@ -48,6 +48,7 @@ class PerceptionConstraints:
     voxel_m: float = bounded(0.0, 0.1, lo_open=True)
     plane_distance_m: float = bounded(0.0, 0.1, lo_open=True)
     ransac_iterations: int = bounded(10, 100000)
+    plane_refinements: int = bounded(0, 100)
     max_planes: int = bounded(1, 100)
     min_plane_points: int = bounded(3, 1000000)
     horizontal_tolerance_deg: float = bounded(0.0, 45.0, lo_open=True)

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 76210171932
+    nanoseconds: 66790660089
   files:
   - duration:
-      nanoseconds: 76210171932
-    message_count: 168
+      nanoseconds: 66790660089
+    message_count: 151
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797516481723353401
-  message_count: 168
+      nanoseconds_since_epoch: 1798047465660630066
+  message_count: 151
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797516481723353401
+    nanoseconds_since_epoch: 1798047465660630066
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 142
+  - message_count: 125
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''

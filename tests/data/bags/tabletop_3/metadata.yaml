@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 193548713767
+    nanoseconds: 201752503302
   files:
   - duration:
-      nanoseconds: 193548713767
-    message_count: 376
+      nanoseconds: 201752503302
+    message_count: 402
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1797516256528524792
-  message_count: 376
+      nanoseconds_since_epoch: 1798047234651246485
+  message_count: 402
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797516256528524792
+    nanoseconds_since_epoch: 1798047234651246485
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 8
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 346
+  - message_count: 372
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
