@@ -77,13 +77,11 @@ def unit_2d(v: np.ndarray) -> np.ndarray:
 class PushPlanner:
     """The checks and poses of a push: what ``Push`` asks before and between its pushes."""
 
-    def __init__(self, motion: Motion | None = None, observe_q=None) -> None:
+    def __init__(self, motion: Motion | None = None) -> None:
         self.motion = motion or Motion()
         self.cfg = self.motion.cfg.push
         self.grasp_cfg = self.motion.cfg.grasp
         self.step_tol = self.motion.cfg.collision.support_step
-        self.observe_q = np.asarray(observe_q if observe_q is not None
-                                    else config.sim().arm.park, dtype=float)
         self._object_scene: tuple[pc.ObjectEstimate, ConstraintScene] | None = None
 
     # ---- checks -----------------------------------------------------------------------------

@@ -29,7 +29,7 @@ from actor_node import pointcloud as pc
 from actor_node.action_result import ActionResult
 from actor_node.collision import ConstraintScene
 from actor_node.footprints import support_under
-from actor_node.motion import Progress, Step, translate
+from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.push_planning import PushPlanner, pusher_pose, unit_2d
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
@@ -43,7 +43,13 @@ class NoApproach(PlanningError):
 
 
 class Push(PushPlanner):
-    """Plans and runs push decisions on a ``Robot`` with a closed-loop observation."""
+    """Plans and runs push decisions on a ``Robot`` with a closed-loop observation;
+    ``observe_q``: the pose it returns to between pushes (default ``sim.arm.park``)."""
+
+    def __init__(self, motion: Motion | None = None, observe_q=None) -> None:
+        super().__init__(motion)
+        self.observe_q = np.asarray(observe_q if observe_q is not None
+                                    else config.sim().arm.park, dtype=float)
 
     # ---- execution --------------------------------------------------------------------------
     def run(self, robot: Robot, observe: Observe, target: np.ndarray, scene: ConstraintScene,

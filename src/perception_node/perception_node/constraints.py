@@ -82,6 +82,14 @@ def refined_plane(points: np.ndarray, model, distance: float, rounds: int
     return np.append(normal, offset), inliers.tolist()
 
 
+def fit_plane(cloud: o3d.geometry.PointCloud, distance: float,
+              cfg: config.PerceptionConstraints) -> tuple[np.ndarray, list[int]]:
+    """The largest plane in ``cloud`` and its inliers: Open3D's RANSAC, then ``refined_plane``
+    (every plane the empty scene is read with goes through both, so all of them repeat)."""
+    model, _ = cloud.segment_plane(distance, 3, cfg.ransac_iterations)
+    return refined_plane(np.asarray(cloud.points), model, distance, cfg.plane_refinements)
+
+
 def _horizontal(normal: np.ndarray, tol_deg: float) -> bool:
     return abs(normal[2]) >= np.cos(np.radians(tol_deg))
 
@@ -158,9 +166,7 @@ def extract_constraints(points: np.ndarray, cfg: config.PerceptionConstraints | 
     for _ in range(cfg.max_planes):
         if len(rest.points) < cfg.min_plane_points:
             break
-        model, inliers = rest.segment_plane(cfg.plane_distance_m, 3, cfg.ransac_iterations)
-        model, inliers = refined_plane(np.asarray(rest.points), model, cfg.plane_distance_m,
-                                       cfg.plane_refinements)
+        model, inliers = fit_plane(rest, cfg.plane_distance_m, cfg)
         normal = np.asarray(model[:3])
         if len(inliers) < cfg.min_plane_points:
             break

@@ -29,7 +29,7 @@ import open3d as o3d
 from perception_node.constraints import (
     Constraint,
     extract_constraints,
-    refined_plane,
+    fit_plane,
     supports_of,
     workspace_box,
 )
@@ -179,10 +179,7 @@ def _fallback(depth: np.ndarray, camera: CameraModel, cfg: config.PerceptionConf
     for _ in range(ccfg.max_planes):
         if len(rest.points) < min_voxels:
             break
-        model, inliers = rest.segment_plane(seg.fallback_plane_distance_m, 3,
-                                            ccfg.ransac_iterations)
-        model, inliers = refined_plane(np.asarray(rest.points), model,
-                                       seg.fallback_plane_distance_m, ccfg.plane_refinements)
+        model, inliers = fit_plane(rest, seg.fallback_plane_distance_m, ccfg)
         if len(inliers) < min_voxels:
             break
         plane_pts = np.asarray(rest.points)[inliers]
