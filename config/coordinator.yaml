@@ -58,7 +58,7 @@ free_space:
   # on them). Like the paper's Model baseline, it goes to free space: the nearest spot on
   # these rings around it (between them, on the grid_step_m grid, where outlines are seen)
   # that keeps clearance_m from every other object and every goal (centroids; the footprint_*
-  # gaps with outlines), inside cell.yaml's workspace and the pusher's reach.
+  # gaps with outlines), inside cell.yaml's workspace and the pusher's reach (carried: max_reach).
   radii_m: [0.10, 0.14, 0.18, 0.22, 0.26, 0.30]
   directions: 16
   clearance_m: 0.12           # between centroids, for objects up to typical_width_m across; a wider mover
@@ -87,6 +87,7 @@ free_space:
                               # cracker box's was refused as taken in 8 steps running of a
                               # tabletop-7 benchmark episode)
   reach_margin_m: 0.01        # a spot aside stays this far inside actors.yaml push.max_distance_from_base
+                              # (carried aside: inside cell.yaml workspace.max_reach, as far as a goal may be)
                               # (a plate's spot 0.6498 m out was refused as beyond 0.65 m: the actor's own
                               # estimate of the object is a few millimetres off the coordinator's)
   open_room_m: 0.05           # carried aside, spots with no wall or edge within this of the object come

@@ -542,3 +542,26 @@ def test_spots_pushed_aside_with_room_behind_the_object_for_the_pusher_come_firs
     away = np.array([0.35, 0.0, 0.03])  # straight away from the can: the can behind the box
     assert pusher_room_blocked(box, away, [can.outline], room)
     assert not pusher_room_blocked(box, away, [can.outline], 0.0)
+
+
+def test_a_carried_spot_may_lie_beyond_the_push_radius_a_pushed_one_not():
+    # Goals tile the table within the push's radius (0.65 m): pushed, no spot is clear of
+    # them; carried, the clear spots lie between that radius and the workspace's max_reach,
+    # where goals may be and the pick-place brings the object back from.
+    from coordinator_node.episode import Scene, SceneObject
+    from coordinator_node.free_space import aside_candidates
+
+    ws, push_radius = config.cell().workspace, config.actors().push.max_distance_from_base
+    margin = config.coordinator().free_space.reach_margin_m
+    me = SceneObject("mug", np.zeros(12), np.array([0.45, 0.0, 0.04]), np.zeros(10),
+                     outline=_rect(0.45, 0.0, 0.06, 0.06))
+    tiles = [(x, y) for x in np.arange(0.27, 0.66, 0.09) for y in np.arange(-0.40, 0.41, 0.09)
+             if np.hypot(x, y) < push_radius]
+    goal = Scene([SceneObject(f"g{k}", np.zeros(12), np.array([x, y, 0.04]), np.zeros(10),
+                              outline=_rect(x, y, 0.08, 0.08)) for k, (x, y) in enumerate(tiles)])
+    scene = Scene([me])
+    pushed, _ = aside_candidates(scene, goal, 0)
+    carried, _ = aside_candidates(scene, goal, 0, any_level=True)
+    assert pushed == [] and carried
+    radii = np.array([np.hypot(*s[:2]) for s in carried])
+    assert (radii > push_radius - margin).all() and (radii <= ws.max_reach - margin).all()

@@ -220,11 +220,17 @@ def aside_candidates(scene, goal, index: int, keep_clear: Sequence[np.ndarray] =
     crowded), ``footprint_spot_sets`` with the cell's settings (``free_spots``, else
     ``roomiest_spots``, on centroids where the observation has no outlines). The costly
     part (the outline gaps over the grid); a caller asking for several choices in one
-    scene computes it once."""
+    scene computes it once. Pushed spots stay within the push's radius
+    (``push.max_distance_from_base``); carried ones (``any_level``) reach as far as a goal
+    may be (``workspace.max_reach``), where the pick-place brings the object back from:
+    within the push's radius, six objects and their six goals left a banana in a
+    three-object cycle no clear spot, and it was carried onto a flat box's goal
+    (tabletop-6), with the table beyond 0.65 m free."""
     ws = config.cell().workspace
     settings = config.coordinator().free_space
     me = scene.objects[index]
-    reach = config.actors().push.max_distance_from_base - settings.reach_margin_m
+    radius = ws.max_reach if any_level else config.actors().push.max_distance_from_base
+    reach = radius - settings.reach_margin_m
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
     goals = [g.outline for g in goal.objects]
     corridors = [c for c in keep_clear if len(c) >= 3]

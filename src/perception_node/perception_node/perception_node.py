@@ -28,7 +28,7 @@ from perception_node.frames import CameraModel, PerceptionError
 from perception_node.pipeline import Observation as CoreObservation
 from perception_node.pipeline import Perception
 from rearrange_common import config
-from rearrange_common.node_main import spin_node
+from rearrange_common.node_main import spin_node, unless_shut_down
 from rearrange_common.ros_images import ImageError, depth_to_metres, image_to_numpy
 from rearrange_interfaces.msg import ConstraintObservation, ObjectObservation, Observation
 from rearrange_interfaces.srv import ObserveGoal
@@ -153,7 +153,8 @@ class PerceptionNode(Node):
             if frame is None:
                 continue
             try:
-                self._process(*frame)
+                with unless_shut_down(self):
+                    self._process(*frame)
             except (ImageError, PerceptionError) as err:
                 self.get_logger().warn(f"frame dropped: {err}", throttle_duration_sec=5.0)
 

@@ -8,13 +8,26 @@ as a one-line error with exit status 2, and the node always destroyed before rcl
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from rearrange_common.schema import ConfigError
+
+
+@contextmanager
+def unless_shut_down(node: Node) -> Iterator[None]:
+    """Run a block that publishes; an error it raises because the node's context shut down
+    meanwhile (Ctrl-C while a camera frame was rendered or an observation computed: "publisher's
+    context is invalid") is dropped, since nothing listens any more. Any other error is raised."""
+    try:
+        yield
+    except Exception:
+        if node.context.ok():
+            raise
 
 
 def spin_node(make_node: Callable[[], Node], label: str, num_threads: int = 4,

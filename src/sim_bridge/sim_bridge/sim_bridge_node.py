@@ -20,7 +20,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from rearrange_common import config
-from rearrange_common.node_main import spin_node
+from rearrange_common.node_main import spin_node, unless_shut_down
 from rearrange_common.ros_images import camera_info_msg, numpy_to_image
 from rearrange_interfaces.action import FollowJointTrajectory, Grasp, Move
 from rearrange_interfaces.srv import GetGroundTruth, LoadTask
@@ -119,23 +119,25 @@ class SimBridgeNode(Node):
 
     # ---- publishers -----------------------------------------------------------------------
     def publish_camera(self) -> None:
-        frame = self.sim.render()
-        stamp = self.get_clock().now().to_msg()
-        frame_id = self.cfg.camera.frame_id
-        depth_mm = self.sim.camera.depth_to_uint16_mm(frame.depth)
-        self.color_pub.publish(numpy_to_image(frame.color, "rgb8", stamp, frame_id))
-        self.depth_pub.publish(numpy_to_image(depth_mm, "16UC1", stamp, frame_id))
-        self.info_pub.publish(camera_info_msg(self.sim.camera.camera_info(), stamp))
-        self.frames_published += 1
+        with unless_shut_down(self):
+            frame = self.sim.render()
+            stamp = self.get_clock().now().to_msg()
+            frame_id = self.cfg.camera.frame_id
+            depth_mm = self.sim.camera.depth_to_uint16_mm(frame.depth)
+            self.color_pub.publish(numpy_to_image(frame.color, "rgb8", stamp, frame_id))
+            self.depth_pub.publish(numpy_to_image(depth_mm, "16UC1", stamp, frame_id))
+            self.info_pub.publish(camera_info_msg(self.sim.camera.camera_info(), stamp))
+            self.frames_published += 1
 
     def publish_joint_states(self) -> None:
-        names, q, qd = self.sim.joint_state()
-        msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = list(names)
-        msg.position = [float(v) for v in q]
-        msg.velocity = [float(v) for v in qd]
-        self.joint_pub.publish(msg)
+        with unless_shut_down(self):
+            names, q, qd = self.sim.joint_state()
+            msg = JointState()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.name = list(names)
+            msg.position = [float(v) for v in q]
+            msg.velocity = [float(v) for v in qd]
+            self.joint_pub.publish(msg)
 
     # ---- robot actions --------------------------------------------------------------------
     def follow_trajectory(self, goal_handle):
