@@ -273,3 +273,32 @@ def test_an_object_left_in_the_hand_is_let_go_before_a_push():
     assert not res.success and not refusals.is_refusal(res.message)
     assert "still in the hand" in res.message
     assert robot.widths[:2] == [0.0, push.motion.gripper.max_width]
+
+
+def test_the_way_back_to_observe_rises_over_a_tall_pushed_box():
+    """After a push onto its goal, the arm stands behind a 21 cm box: backed away and
+    lifted by ``push.lift`` only, the joint path back to the observation pose sweeps the
+    hand through the box (it knocked a cracker box over, tabletop-5). The way back rises
+    above it first and misses it."""
+    import math
+
+    from actor_node.motion import translate
+    from actor_node.pushing import pusher_pose
+    from rearrange_common import config
+
+    push = Push()
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    est = push.estimate(_perceived_box((0.53, 0.01), (0.06, 0.16, 0.21)), scene)
+    d = np.array([1.0, 0.0])
+    rng = np.random.default_rng(0)
+    T = pusher_pose(np.array([0.53 - 0.042, 0.01]), push.push_height(est, d), d,
+                    pitch=math.radians(push.cfg.tall_pitch_deg))
+    q = push.motion.ik(T, config.sim().arm.park, rng, "pushing")
+    box = push.object_scene(est)
+    backed = push.motion.ik(translate(T, [-push.cfg.backoff, 0.0, push.cfg.lift]), q, rng, "up")
+    assert push.motion.collision.path_collision(box, [backed, push.observe_q], 0.0)
+    robot = _StillRobot(q)
+    assert push._leave(robot, scene, rng, est)
+    assert np.allclose(robot.finals[-1], push.observe_q) and len(robot.finals) == 3
+    assert push.motion.pose(robot.finals[-2])[2, 3] > est.top
+    assert push.motion.collision.path_collision(box, robot.finals[-2:], 0.0) is None

@@ -325,10 +325,15 @@ class Push(PushPlanner):
     def _leave(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator,
                est: pc.ObjectEstimate) -> bool:
         """Back away from the object and up, then return to the observation pose (so the
-        camera sees the object)."""
+        camera sees the object). The pushed object is not in ``scene`` (the pusher touches
+        it), yet the way back must miss it where it stands now: where the joint path to the
+        observation pose would sweep through it, the hand first rises above its top, as
+        high as the approach came in (tabletop-5: the arm swinging back to observe knocked
+        over a 21 cm cracker box it had just pushed to within 2 cm of its goal)."""
         m = self.motion
         q = np.asarray(robot.joint_positions(), dtype=float)
         T = m.pose(q)
+        pushed = self.object_scene(est)
         try:
             away = -unit_2d(est.xy - T[:2, 3]) * self.cfg.backoff
             back = translate(T, [away[0], away[1], self.cfg.lift])
@@ -338,7 +343,18 @@ class Push(PushPlanner):
             if not ok:
                 return False
             q = np.asarray(robot.joint_positions(), dtype=float)
+            if m.collision.path_collision(pushed, [q, self.observe_q], 0.0):
+                T = m.pose(q)
+                rise = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target - T[2, 3]
+                if rise > 0.0:
+                    w = m.line(q, translate(T, [0.0, 0.0, rise]), rng, "leave upwards")
+                    m.clear(scene, [q, *w], 0.0, "leave upwards")
+                    ok, _ = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
+                    if not ok:
+                        return False
+                    q = np.asarray(robot.joint_positions(), dtype=float)
             m.clear(scene, [q, self.observe_q], 0.0, "return to observe")
+            m.clear(pushed, [q, self.observe_q], 0.0, "return past the pushed object")
             ok, _ = m.move(robot, [self.observe_q], None, "return")
             return ok
         except PlanningError:

@@ -156,13 +156,15 @@ class InProcessCell:
     def _truth_trace(self, before: dict[str, tuple[float, ...]]) -> dict:
         """For the record only (scoring and diagnosis; the system never sees it): each
         object that the action moved by more than 5 mm, with how far it moved and how far
-        from its goal it ended (m), from the simulator."""
+        from its goal it ended (m), and how far its up axis turned (degrees: a tall box
+        pushed over reads about 90), from the simulator."""
         after, errors = self.true_poses(), self.true_errors()
         moved = {}
         for name, pose in after.items():
             shift = float(np.linalg.norm(np.subtract(pose[:3], before[name][:3])))
             if shift > 0.005:
-                moved[name] = {"moved": round(shift, 4), "error": round(errors[name], 4)}
+                moved[name] = {"moved": round(shift, 4), "error": round(errors[name], 4),
+                               "tilted_deg": round(_up_turn_deg(before[name][3:], pose[3:]), 1)}
         return moved
 
     # ---- scoring (ground truth) -------------------------------------------------------------
@@ -179,6 +181,14 @@ class InProcessCell:
         return {oid: tuple(float(v) for part in p.getBasePositionAndOrientation(
                     body, physicsClientId=self.world.client) for v in part)
                 for oid, body in self.loaded.items()}
+
+
+def _up_turn_deg(q_before, q_after) -> float:
+    """The angle (degrees) between an object's up axis in two orientations (x, y, z, w)."""
+    from scipy.spatial.transform import Rotation
+
+    up = [Rotation.from_quat(q).apply([0.0, 0.0, 1.0]) for q in (q_before, q_after)]
+    return float(np.degrees(np.arccos(np.clip(np.dot(*up), -1.0, 1.0))))
 
 
 def true_object_of(points: np.ndarray, poses: dict[str, tuple[float, ...]]) -> str:
