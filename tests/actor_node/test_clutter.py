@@ -347,3 +347,27 @@ def test_an_elongated_object_is_placed_along_its_goal_a_squat_one_unturned():
     can = pc.estimate(_dense_box((0.40, -0.30), (0.066, 0.066, 0.10)))
     assert [t for t, _ in pick.place_turns(can, _dense_box((0.3, 0.1), (0.066, 0.066, 0.1)))] \
         == [0.0, np.pi / 2, -np.pi / 2, np.pi]
+
+
+def test_the_place_takes_only_the_turns_whose_footprint_is_free():
+    """A 16 x 6 cm box set down beside a low plate rim (1 cm: below the carried prism's
+    left-out bottom, so no descent check sees it): unturned it clears the rim, turned a
+    quarter it would stand on it. The goal is free, and only the unturned ways remain; a
+    lazy last turn stays unmade while an eager one fits."""
+    from actor_node.place_turns import TurnsThenLast, any_turn
+
+    box = _dense_box((0.40, 0.20), (0.16, 0.06, 0.21))
+    goal = np.array([0.45, -0.10, 0.0])
+    rim = _dense_box((goal[0], goal[1] + 0.03 + 0.01 + 0.02), (0.10, 0.04, 0.01))
+    _, _, others = _scenes({"plate": rim})
+    pp = PickPlace(Motion())
+    est = pc.estimate(box)
+    turns = ((0.0, np.zeros(2)), (np.pi / 2, np.zeros(2)), (np.pi, np.zeros(2)))
+    fits, why = pp.free_turns(est, goal, 0.0, others, turns=turns)
+    assert [t[0] for t in fits] == [0.0, np.pi] and "hits plate" in why
+    assert pp.goal_problem(est, goal, 0.0, others, turns=turns) is None
+    made = []
+    lazy = TurnsThenLast(turns[:1], lambda: made.append(1) or turns[1])
+    fits, _ = pp.free_turns(est, goal, 0.0, others, turns=lazy)
+    assert any_turn(fits) and made == []
+    assert [t[0] for t in fits] == [0.0] and made == [1]  # made when asked, and it hits

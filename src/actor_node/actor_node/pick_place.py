@@ -34,14 +34,15 @@ from actor_node import grasping
 from actor_node import pointcloud as pc
 from actor_node.action_result import ActionResult
 from actor_node.collision import Box, ConstraintScene, box_corners, swept_box_hits
-from actor_node.footprints import footprint_grid, goal_aims, support_under
+from actor_node.footprints import goal_aims, support_under
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
-from actor_node.place_turns import UNMATCHED_TURNS, Turns, place_turns
+from actor_node.place_goal import PlaceGoal
+from actor_node.place_turns import UNMATCHED_TURNS, Turns, any_turn
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config, rotations
-from rearrange_common.refusals import GOAL_OCCUPIED, NO_GRASP
+from rearrange_common.refusals import NO_GRASP
 
 _BACK = np.array([0.0, 0.0, -1.0])
 """The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
@@ -59,7 +60,7 @@ class PickPlacePlan:
 
 
 
-class PickPlace:
+class PickPlace(PlaceGoal):
     """Plans and runs pick-place decisions; ``policy`` 'gsp' ranks candidates by the GSP,
     'random' takes them in random order (the evaluation's baseline)."""
 
@@ -170,16 +171,17 @@ class PickPlace:
         target = np.asarray(target, dtype=float)
         place_support = self.place_support(support, est, target)
         turns = self.referenced(self.place_turns(est, goal_points), est, goal_points)
-        if others is not None:
+        if others is not None:  # only turns whose footprint meets no other object
             footprint = grasping.footprint_outline(est)
-            why = self.goal_problem(est, target, place_support, others, footprint, turns)
-            if why:
-                aims = goal_aims(target, self.cfg.goal_slack)[1:]
-                aim = next((a for a in aims if self.goal_problem(
-                    est, a, place_support, others, footprint, turns) is None), None)
-                if aim is None:
-                    raise PlanningError(why)
-                target = aim
+            fits, why = self.free_turns(est, target, place_support, others, footprint, turns)
+            for aim in goal_aims(target, self.cfg.goal_slack)[1:] if not any_turn(fits) else ():
+                fits = self.free_turns(est, aim, place_support, others, footprint, turns)[0]
+                if any_turn(fits):
+                    target = aim
+                    break
+            if not any_turn(fits):
+                raise PlanningError(why)
+            turns = fits
         cands, completed = self.candidates(est, rng, scene)
         if not cands:
             if self.candidates(est, rng)[0]:
@@ -206,64 +208,6 @@ class PickPlace:
         raise PlanningError(f"no reachable collision-free grasp among the "
                             f"{min(len(ranked), self.max_plan_tries)} best candidates "
                             f"({summary}; first {examples[order[0][0]]})")
-
-    def place_support(self, scene: ConstraintScene, est: pc.ObjectEstimate,
-                      target: np.ndarray) -> float:
-        """Support height at the goal: the median constraint top under the footprint."""
-        for grow in (0.0, 0.02, 0.04):  # the footprint, else around it if it was not seen
-            grown = pc.ObjectEstimate(est.centre, est.bottom, est.top, est.axes,
-                                      est.half + grow, est.points)
-            heights = scene.known_heights(footprint_grid(grown, target[:2], 7))
-            if len(heights):
-                return float(np.median(heights))
-        return scene.table_height
-
-    def place_turns(self, est: pc.ObjectEstimate, goal_points: np.ndarray | None
-                    ) -> Turns:
-        """``place_turns.place_turns`` with this actor's settings."""
-        return place_turns(est, goal_points, self.cfg, self.motion.cfg.points)
-
-    def referenced(self, turns: Turns, est: pc.ObjectEstimate,
-                   goal_points: np.ndarray | None) -> Turns:
-        """The turns' shifts for ``grasp.place_reference``: "rectangle" puts the footprint
-        rectangle's centre on the target; "area" (given the goal's points) adds what puts the
-        object's ``pointcloud.area_centre`` where the goal's is instead, each turn turning
-        the object's own offset between the two centres."""
-        if self.cfg.place_reference != "area" or goal_points is None or len(goal_points) < 5:
-            return turns
-        try:
-            goal = pc.estimate(goal_points, settings=self.motion.cfg.points)
-        except ValueError:
-            return turns
-        d_goal = pc.area_centre(goal.points) - goal.xy
-        d_obj = pc.area_centre(est.points) - est.xy
-        out = []
-        for yaw, shift in turns:
-            out.append((yaw, shift + d_goal - rotations.planar(yaw) @ d_obj))
-        return tuple(out)
-
-    def goal_problem(self, est: pc.ObjectEstimate, target: np.ndarray, place_support: float,
-                     others: ConstraintScene, footprint: np.ndarray | None = None,
-                     turns: Turns = UNMATCHED_TURNS) -> str | None:
-        """Why the object cannot be set down at ``target``: in each of the ``turns``
-        placing may take, the prism it is carried as (``grasping.carried_outline``,
-        the geometry the place check tests) meets another object. None if one turn fits.
-        Testing less here (the bare points) let goals pass that every candidate's descent
-        then hit, refused as "no reachable grasp" instead of naming the occupant to move.
-        ``footprint``: ``grasping.footprint_outline(est)``, where the caller tests many goals."""
-        hits = []
-        lo = place_support + self.cfg.goal_clear_above  # a tray's floor is another object too
-        hi = place_support + est.height + grasping.CARRY_PAD
-        if footprint is None:
-            footprint = grasping.footprint_outline(est)
-        for yaw, shift in turns:
-            outline = grasping.carried_outline(est, np.asarray(target)[:2] + shift, yaw,
-                                               outline=footprint)
-            hit = others.collide_prism("the footprint at the goal", outline, lo, hi)
-            if hit is None:
-                return None
-            hits.append(hit)
-        return f"{GOAL_OCCUPIED}: {hits[0]}"
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,

@@ -51,6 +51,13 @@ class TurnsThenLast:
 Turns = tuple[Turn, ...] | TurnsThenLast
 
 
+def any_turn(turns: Turns) -> bool:
+    """Whether ``turns`` holds one, making a lazy last turn only when no other is there."""
+    if isinstance(turns, TurnsThenLast) and turns.turns:
+        return True
+    return len(turns) > 0
+
+
 def _apart(yaw: float, turns, near: float) -> bool:
     """Whether ``yaw`` is at least ``near`` (rad) from every one of ``turns`` (rad), round
     the circle."""
