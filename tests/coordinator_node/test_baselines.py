@@ -444,3 +444,26 @@ def test_benchmark_failures_groups_the_reasons_per_object_left_away(tmp_path, ca
     assert "mug 20.0 cm: 2x push" in capsys.readouterr().out
     assert out["answers"] == [(f"push: {occupied}", 2), (f"push (aside): {occupied}", 1)]
     assert json.loads((tmp_path / "f.json").read_text())["failed"] == 1
+
+
+def test_benchmark_failures_lists_the_actions_that_tipped_an_object(tmp_path, capsys):
+    from coordinator_node import benchmark_failures as bf
+
+    def act(step, moved, truth):
+        return {"step": step, "truth_object": moved, "action": "pick_place", "success": True,
+                "message": "placed", "truth": truth}
+
+    rec = {"scene": "bins", "method": "hetgnn", "trial": 2, "success": False, "message": "x",
+           "errors": {"bottle": 0.8}, "actions": [
+               act(3, "mug", {"mug": {"moved": 0.2, "error": 0.01, "tilted_deg": 12.0}}),
+               act(9, "bottle", {"bottle": {"moved": 1.0, "error": 0.8, "tilted_deg": 89.9},
+                                 "sugar_box": {"moved": 0.19, "error": 0.19,
+                                               "tilted_deg": 90.0}}),
+               act(10, "mug", {"mug": {"moved": 0.1, "error": 0.02}})]}  # an older record
+    log = tmp_path / "b.episodes.jsonl"
+    log.write_text(json.dumps(rec) + "\n")
+    out = bf.main([str(log)])
+    assert [(t["step"], t["tilted"], t["tilted_deg"]) for t in out["tipped"]] == \
+        [(9, "bottle", 89.9), (9, "sugar_box", 90.0)]
+    assert "sugar_box (knocked) 90 deg, 19.0 cm" in capsys.readouterr().out
+    assert bf.main([str(log), "--tilt-deg", "5"])["tipped"][0]["tilted"] == "mug"

@@ -4,7 +4,9 @@ For every failed episode of a benchmark log: the objects left away from their go
 error), and for each of them what the actors answered when it was chosen (the most frequent
 refusals and failures, with counts), so a person can see which capability the failures
 point at (a goal that stays occupied, a push with no pusher pose, a drop in the carry).
-Ends with the reasons over all failed episodes, most frequent first.
+Ends with the reasons over all failed episodes, most frequent first, and the actions of
+every episode that turned an object's up axis by more than ``--tilt-deg`` (set down on its
+side, knocked over: the records' ``truth.<object>.tilted_deg``).
 """
 
 from __future__ import annotations
@@ -50,11 +52,28 @@ def episode_failures(rec: dict, tau: float, top: int = 3) -> dict:
             "answers": {k: c.most_common(top) for k, c in answers.items()}}
 
 
+def tipped(rec: dict, min_deg: float) -> list[dict]:
+    """The actions of an episode that turned an object's up axis by more than ``min_deg``:
+    step, action, the object acted on and the one that turned (the same one, or a neighbour
+    it knocked), how far, and where that object ended from its goal (cm)."""
+    out = []
+    for act in rec.get("actions", []):
+        for name, t in (act.get("truth") or {}).items():
+            if t.get("tilted_deg", 0.0) > min_deg:
+                out.append({"step": act["step"], "action": act.get("action"),
+                            "moved": act.get("truth_object"), "tilted": name,
+                            "tilted_deg": t["tilted_deg"],
+                            "error_cm": round(100 * t.get("error", 0.0), 1)})
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path, help="a benchmark's OUT.episodes.jsonl")
     ap.add_argument("--method", default=None, help="only this method's episodes")
     ap.add_argument("--json", type=Path, default=None, help="also write the report here")
+    ap.add_argument("--tilt-deg", type=float, default=30.0,
+                    help="list actions that turned an object's up axis by more than this")
     args = ap.parse_args(argv)
     if not args.log.is_file():
         ap.error(f"{args.log}: no such file (a benchmark writes OUT.episodes.jsonl)")
@@ -78,8 +97,18 @@ def main(argv: list[str] | None = None) -> dict:
           "away, most frequent first:")
     for why, n in totals.most_common(15):
         print(f"  {n:4d}  {why}")
+    tips = [{"scene": r["scene"], "method": r["method"], "trial": r["trial"],
+             "success": bool(r.get("success")), **t}
+            for r in records if args.method is None or r["method"] == args.method
+            for t in tipped(r, args.tilt_deg)]
+    print(f"\n{len(tips)} actions turned an object by more than {args.tilt_deg:g} degrees:")
+    for t in tips:
+        who = t["tilted"] if t["tilted"] == t["moved"] else f"{t['tilted']} (knocked)"
+        print(f"  {t['scene']} {t['method']} trial {t['trial']} step {t['step']} "
+              f"{t['action']} {t['moved']}: {who} {t['tilted_deg']:.0f} deg, "
+              f"{t['error_cm']} cm from its goal{'' if t['success'] else ' (episode failed)'}")
     out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
-           "episodes_failed": report, "answers": totals.most_common()}
+           "episodes_failed": report, "answers": totals.most_common(), "tipped": tips}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
