@@ -174,13 +174,14 @@ class PickPlace(PlaceGoal):
         if others is not None:  # only turns whose footprint meets no other object
             footprint = grasping.footprint_outline(est)
             fits, why = self.free_turns(est, target, place_support, others, footprint, turns)
-            for aim in goal_aims(target, self.cfg.goal_slack)[1:] if not any_turn(fits) else ():
-                fits = self.free_turns(est, aim, place_support, others, footprint, turns)[0]
-                if any_turn(fits):
-                    target = aim
-                    break
-            if not any_turn(fits):
-                raise PlanningError(why)
+            if not any_turn(fits):  # taken: a free spot within grasp.goal_slack of it
+                for aim in goal_aims(target, self.cfg.goal_slack)[1:]:
+                    fits = self.free_turns(est, aim, place_support, others, footprint, turns)[0]
+                    if any_turn(fits):
+                        target = aim
+                        break
+                else:
+                    raise PlanningError(why)
             turns = fits
         cands, completed = self.candidates(est, rng, scene)
         if not cands:

@@ -268,7 +268,7 @@ class Push(PushPlanner):
                   ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
         """The way above the pusher start and down to it: (q above, descent, pusher pose)."""
         m = self.motion
-        high = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
+        high = self._above(est)
         beyond, touched = -math.inf, None
         while True:  # further back while the arm's descent would touch the object
             try:
@@ -322,14 +322,20 @@ class Push(PushPlanner):
             scored.append((cost, abs(a), tuple(d)))
         return [np.array(d) for _, _, d in sorted(scored)]
 
+    def _above(self, est: pc.ObjectEstimate) -> float:
+        """The grasp-frame height the hand comes down from and rises back to: its fingertips
+        ``push.lift`` above the object's top."""
+        return est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
+
     def _leave(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator,
                est: pc.ObjectEstimate) -> bool:
         """Back away from the object and up, then return to the observation pose (so the
         camera sees the object). The pushed object is not in ``scene`` (the pusher touches
         it), yet the way back must miss it where it stands now: where the joint path to the
-        observation pose would sweep through it, the hand first rises above its top, as
-        high as the approach came in (tabletop-5: the arm swinging back to observe knocked
-        over a 21 cm cracker box it had just pushed to within 2 cm of its goal)."""
+        observation pose would sweep through it, the hand first rises above its top
+        (``_above``, as high as the approach came in; tabletop-5: the arm swinging back to
+        observe knocked over a 21 cm cracker box it had just pushed to within 2 cm of its
+        goal)."""
         m = self.motion
         q = np.asarray(robot.joint_positions(), dtype=float)
         T = m.pose(q)
@@ -345,7 +351,7 @@ class Push(PushPlanner):
             q = np.asarray(robot.joint_positions(), dtype=float)
             if m.collision.path_collision(pushed, [q, self.observe_q], 0.0):
                 T = m.pose(q)
-                rise = est.top + self.cfg.lift + self.grasp_cfg.finger_below_target - T[2, 3]
+                rise = self._above(est) - T[2, 3]
                 if rise > 0.0:
                     w = m.line(q, translate(T, [0.0, 0.0, rise]), rng, "leave upwards")
                     m.clear(scene, [q, *w], 0.0, "leave upwards")

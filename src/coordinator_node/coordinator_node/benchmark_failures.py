@@ -79,8 +79,8 @@ def main(argv: list[str] | None = None) -> dict:
         ap.error(f"{args.log}: no such file (a benchmark writes OUT.episodes.jsonl)")
     tau = config.task().success.tau_m
     records = [json.loads(line) for line in args.log.read_text().splitlines() if line.strip()]
-    failed = [r for r in records if not r.get("success")
-              and (args.method is None or r["method"] == args.method)]
+    chosen = [r for r in records if args.method is None or r["method"] == args.method]
+    failed = [r for r in chosen if not r.get("success")]
     report, totals = [], Counter()
     for rec in sorted(failed, key=lambda r: (r["scene"], r["method"], r["trial"])):
         f = episode_failures(rec, tau)
@@ -99,8 +99,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  {n:4d}  {why}")
     tips = [{"scene": r["scene"], "method": r["method"], "trial": r["trial"],
              "success": bool(r.get("success")), **t}
-            for r in records if args.method is None or r["method"] == args.method
-            for t in tipped(r, args.tilt_deg)]
+            for r in chosen for t in tipped(r, args.tilt_deg)]
     print(f"\n{len(tips)} actions turned an object by more than {args.tilt_deg:g} degrees:")
     for t in tips:
         who = t["tilted"] if t["tilted"] == t["moved"] else f"{t['tilted']} (knocked)"
