@@ -15,6 +15,8 @@ model:
   edge_path_features: false   # true: the object relations' attention also reads six push-path
                               # distances (edge_geometry); validation 0.927 / 0.923 but held out
                               # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17): off
+  goal_cross_edges: false     # true: HetGNN also reads every current object -> every goal and back
+                              # (graph.CROSS_EDGE_TYPES, beyond the paper's correspondence edges)
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)

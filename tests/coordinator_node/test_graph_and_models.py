@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from coordinator_node.graph import (
+    ALL_EDGE_TYPES,
     CONSTRAINT,
     CURRENT,
-    EDGE_TYPES,
     GOAL,
     GraphError,
     GraphInputs,
@@ -40,7 +40,9 @@ def test_known_scene_edges():
     assert _edges(data, (GOAL, "from", CURRENT)) == [(0, 1), (2, 0)]
     assert len(_edges(data, (CONSTRAINT, "holds", CURRENT))) == 6
     assert len(_edges(data, (GOAL, "in", CONSTRAINT))) == 6
-    assert set(data.edge_types) == set(EDGE_TYPES)
+    assert len(_edges(data, (CURRENT, "over", GOAL))) == 9
+    assert _edges(data, (GOAL, "under", CURRENT))[:3] == [(0, 0), (0, 1), (0, 2)]
+    assert set(data.edge_types) == set(ALL_EDGE_TYPES)
 
 
 def test_graph_rejects_bad_inputs():

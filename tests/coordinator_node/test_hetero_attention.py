@@ -19,21 +19,24 @@ def _graphs(rng: np.random.Generator):
             for n, c in sizes]
 
 
-def _variant(heads: int, edge_scale: float = 0.0, path: bool = False):
+def _variant(heads: int, edge_scale: float = 0.0, path: bool = False, cross: bool = False):
     """The shipped configuration with ``heads`` attention heads, edge offsets in units of
-    ``edge_scale`` metres (0: none) and, with ``path``, the object relations' path features
-    (the test graphs' locations are N(0, 1): at a 1 m scale few of them are clipped)."""
+    ``edge_scale`` metres (0: none), with ``path``, the object relations' path features
+    (the test graphs' locations are N(0, 1): at a 1 m scale few of them are clipped) and,
+    with ``cross``, the every-object-to-every-goal relations."""
     import dataclasses
 
     from rearrange_common import config
 
     cfg = config.coordinator()
     return dataclasses.replace(cfg, model=dataclasses.replace(
-        cfg.model, heads=heads, edge_offset_scale_m=edge_scale, edge_path_features=path))
+        cfg.model, heads=heads, edge_offset_scale_m=edge_scale, edge_path_features=path,
+        goal_cross_edges=cross))
 
 
-VARIANTS = [(1, 0.0, False), (4, 0.0, False), (1, 0.1, False), (4, 0.1, False),
-            (1, 1.0, True), (4, 1.0, True)]
+VARIANTS = [(1, 0.0, False, False), (4, 0.0, False, False), (1, 0.1, False, False),
+            (4, 0.1, False, False), (1, 1.0, True, False), (4, 1.0, True, False),
+            (1, 0.1, False, True), (4, 1.0, True, True)]
 
 
 def _both(model: HetGNN, data):
@@ -45,10 +48,10 @@ def _both(model: HetGNN, data):
     return fused, reference
 
 
-@pytest.mark.parametrize(("heads", "edge_scale", "path"), VARIANTS)
-def test_fused_pass_equals_heteroconv(heads, edge_scale, path):
+@pytest.mark.parametrize(("heads", "edge_scale", "path", "cross"), VARIANTS)
+def test_fused_pass_equals_heteroconv(heads, edge_scale, path, cross):
     torch.manual_seed(0)
-    model = make_model("hetgnn", _variant(heads, edge_scale, path)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale, path, cross)).eval()
     assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
     graphs = _graphs(np.random.default_rng(0))
     batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
@@ -63,10 +66,12 @@ def test_fused_pass_equals_heteroconv(heads, edge_scale, path):
             assert torch.allclose(pa_f, pa_r, atol=1e-5)
 
 
-@pytest.mark.parametrize(("edge_scale", "path"), [(0.0, False), (0.1, False), (1.0, True)])
-def test_fused_pass_gradients_equal_heteroconv(edge_scale, path):
+@pytest.mark.parametrize(("edge_scale", "path", "cross"),
+                         [(0.0, False, False), (0.1, False, False), (1.0, True, False),
+                          (0.1, False, True)])
+def test_fused_pass_gradients_equal_heteroconv(edge_scale, path, cross):
     torch.manual_seed(1)
-    model = make_model("hetgnn", _variant(1, edge_scale, path)).train()
+    model = make_model("hetgnn", _variant(1, edge_scale, path, cross)).train()
     data = next(iter(DataLoader(_graphs(np.random.default_rng(1)), batch_size=4)))
     grads = []
     for fused in (True, False):
@@ -91,10 +96,11 @@ def test_other_convolutions_use_heteroconv(conv):
     assert not make_model("hetgnn", cfg).fused
 
 
-@pytest.mark.parametrize(("heads", "edge_scale", "path"), VARIANTS)
-def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, edge_scale, path):
+@pytest.mark.parametrize(("heads", "edge_scale", "path", "cross"), VARIANTS)
+def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, edge_scale, path,
+                                                                       cross):
     torch.manual_seed(2)
-    model = make_model("hetgnn", _variant(heads, edge_scale, path)).eval()
+    model = make_model("hetgnn", _variant(heads, edge_scale, path, cross)).eval()
     graphs = _graphs(np.random.default_rng(2))
     with torch.no_grad():
         for conv in model.convs:

@@ -6,7 +6,10 @@ the feature x = [E_phi(V) (12), z (3)]. Edges:
   edges whose source and destination types match),
 - current -> goal by the current-goal correspondence, and goal -> current back along it, so
   the goal's information reaches the current nodes where the heads sit,
-- every constraint to and from every current and every goal node.
+- every constraint to and from every current and every goal node,
+- and, beyond the paper (``CROSS_EDGE_TYPES``, read by HetGNN only with
+  ``model.goal_cross_edges``), every current object to every goal and back: a goal can then
+  weigh directly which object stands on it, and an object which goal it stands on.
 Every graph carries every node and edge type (empty edge_index where there are none) so that
 graphs batch together; the current nodes' order is the caller's order.
 """
@@ -33,6 +36,11 @@ EDGE_TYPES = (
     (CONSTRAINT, "holds", GOAL),
     (GOAL, "in", CONSTRAINT),
 )
+CROSS_EDGE_TYPES = (
+    (CURRENT, "over", GOAL),
+    (GOAL, "under", CURRENT),
+)
+ALL_EDGE_TYPES = EDGE_TYPES + CROSS_EDGE_TYPES
 
 
 class GraphError(ValueError):
@@ -118,6 +126,8 @@ def build_graph(inputs: GraphInputs, feature_dim: int = 15) -> HeteroData:
         (CURRENT, "in", CONSTRAINT): _bipartite(n, c),
         (CONSTRAINT, "holds", GOAL): _bipartite(c, m),
         (GOAL, "in", CONSTRAINT): _bipartite(m, c),
+        (CURRENT, "over", GOAL): _bipartite(n, m),
+        (GOAL, "under", CURRENT): _bipartite(m, n),
     }
     for edge_type, index in edges.items():
         data[edge_type].edge_index = index.long()

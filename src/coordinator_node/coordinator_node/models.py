@@ -32,7 +32,14 @@ from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
 from coordinator_node.edge_geometry import PATH_FEATURES, path_features
-from coordinator_node.graph import CONSTRAINT, CURRENT, EDGE_TYPES, GOAL, NODE_TYPES
+from coordinator_node.graph import (
+    CONSTRAINT,
+    CROSS_EDGE_TYPES,
+    CURRENT,
+    EDGE_TYPES,
+    GOAL,
+    NODE_TYPES,
+)
 from coordinator_node.hetero_attention import (
     RelationPlan,
     fused_hetero_gatv2,
@@ -166,9 +173,10 @@ class HetGNN(_CurrentHeads):
         self.edge_scale = cfg.edge_offset_scale_m
         self.path_features = cfg.edge_path_features
         edge = edge_options(cfg, location_dim)
+        self.edge_types = EDGE_TYPES + (CROSS_EDGE_TYPES if cfg.goal_cross_edges else ())
         # Only the current nodes' final embeddings reach the heads, so the last layer keeps
         # just the message functions into current nodes (same outputs, fewer calls).
-        self.layer_edges = [[et for et in EDGE_TYPES
+        self.layer_edges = [[et for et in self.edge_types
                              if layer < cfg.layers - 1 or et[2] == CURRENT]
                             for layer in range(cfg.layers)]
         with warnings.catch_warnings():  # PyG warns that the last layer skips goal and
@@ -186,7 +194,7 @@ class HetGNN(_CurrentHeads):
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
-        all_edges = {et: data[et].edge_index for et in EDGE_TYPES}
+        all_edges = {et: data[et].edge_index for et in self.edge_types}
         sizes = {t: v.size(0) for t, v in x.items()}
         pos = scaled_locations(data, self.location_dim, self.edge_scale)
         extra = (graph_path_features(data, self.location_dim, self.edge_scale)

@@ -24,6 +24,7 @@ class CoordinatorModel:
     conv: str = "gatv2"
     edge_offset_scale_m: float = bounded(0.0, 10.0, default=0.0)
     edge_path_features: bool = False
+    goal_cross_edges: bool = False
 
     def check(self, where: str) -> None:
         if self.conv not in ("gat", "gatv2"):
