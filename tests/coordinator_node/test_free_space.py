@@ -469,9 +469,7 @@ def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
 
 
 def test_no_spot_aside_lies_on_a_goal_it_must_free():
-    from matplotlib.path import Path
-
-    from coordinator_node.free_space import aside_spots
+    from coordinator_node.free_space import BOUNDARY_STEP, aside_spots, outline_gaps
 
     scene, goal = _flat_box_beside_a_bin(with_points=True)
     box = scene.objects[0]
@@ -479,13 +477,11 @@ def test_no_spot_aside_lies_on_a_goal_it_must_free():
     waiting_goal = box.outline + (first[0][:2] - box.z[:2])  # a goal right on the first spot
     spots = aside_spots(scene, goal, 0, must_free=[waiting_goal])
     assert spots and not any(np.allclose(s, first[0]) for s in spots)
-    assert not Path(waiting_goal).contains_points(np.array([s[:2] for s in spots])).any()
+    gaps = outline_gaps(box.outline, box.z, np.array([s[:2] for s in spots]), [waiting_goal])
+    assert (gaps > BOUNDARY_STEP).all()
     # unlike keep_free, where every spot lies on such a goal, there is none
     everywhere = [np.array([[0.0, -1.0], [1.0, -1.0], [1.0, 1.0], [0.0, 1.0]])]
     assert aside_spots(scene, goal, 0, must_free=everywhere) == []
-    # a goal the mover would only overlap at its edge (its centre outside) rules nothing out
-    edge = waiting_goal + np.array([0.8 * np.ptp(box.outline[:, 0]), 0.0])
-    assert any(np.allclose(s, first[0]) for s in aside_spots(scene, goal, 0, must_free=[edge]))
 
 
 def test_the_push_back_from_a_spot_is_blocked_by_a_goal_on_its_way_or_behind_it():
