@@ -630,8 +630,7 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
     asked = []
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None,
-                   must_free=()):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
         asked.append((scene.objects[index].id, cover))
         return [np.array([0.45, 0.15, 0.02])] if cover else []
 
@@ -908,8 +907,7 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     spot = {key: (0.30 + 0.02 * k, 0.30) for k, key in enumerate(order)}
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None,
-                   must_free=()):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
         asked.append((any_level, cover, which, len(keep_clear)))
         return [np.array([*spot[(any_level, cover, which)], 0.02])]
 
@@ -1026,8 +1024,7 @@ def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(
     kept = []
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None,
-                   must_free=()):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None):
         kept.append([np.asarray(o) for o in keep_free])
         return [np.array([0.30, -0.30, 0.02])]
 
@@ -1049,44 +1046,3 @@ def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(
     assert kept and len(kept[0]) == 2
     assert any(np.allclose(o, goal.objects[0].outline) for o in kept[0])  # o0 waits for o1
     assert any(np.allclose(o, goal.objects[2].outline) for o in kept[0])  # o2 is on o1's goal
-
-
-@pytest.mark.parametrize("width", [0.04, 0.16])
-def test_an_occupant_set_aside_never_lands_on_the_goal_of_a_push_only_object_waiting(
-        monkeypatch, width):
-    # o1 stands on o0's goal and o2 on o1's, so o1 is set aside. A push-only o0 (wider than
-    # the gripper takes) has no turn to fit beside o1 there: o1's spots must clear that goal
-    # entirely (must_free); a narrow o0, which a pick-place may set down turned, only keeps
-    # it free where it can (keep_free).
-    import coordinator_node.recovery as recovery
-
-    o0_goal = SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0], 0,
-                          width, _square((0.45, 0.10), width / 2))
-    goal = Scene([o0_goal, _boxed("o1", 1, (0.60, -0.20)), _boxed("o2", 2, (0.35, 0.25))])
-    start = [SceneObject("o0", np.zeros(12), np.array([0.45, -0.15, 0.02]), np.eye(10)[0], 0,
-                         width, _square((0.45, -0.15), width / 2)), _boxed("o1", 1, (0.45, 0.10)),
-             _boxed("o2", 2, (0.60, -0.20))]
-    asked = []
-
-    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None,
-                   must_free=()):
-        asked.append([np.asarray(o) for o in must_free])
-        return [np.array([0.30, -0.30, 0.02])]
-
-    monkeypatch.setattr(recovery, "aside_spots", fake_spots)
-
-    def refuse(d, done):
-        for other, o in cell.objects.items():
-            if other != d.object_id and np.linalg.norm(o.z[:2] - d.target[:2]) < 0.05:
-                return ("refused: goal occupied by another object: the footprint at the goal "
-                        f"hits {other}")
-        return None
-
-    cell = OutlineCell(start, refuse)
-    run_episode(goal, cell, FirstMovable(), max_steps=1)
-    assert asked
-    if width > push_only_width():
-        assert len(asked[0]) == 1 and np.allclose(asked[0][0], o0_goal.outline)
-    else:
-        assert asked[0] == []

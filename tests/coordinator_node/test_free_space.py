@@ -463,29 +463,6 @@ def test_the_goals_kept_free_are_those_of_the_objects_waiting_for_the_mover():
                    for k in range(3)])
     kept = waiting_goals(goals, 1, {0: 1, 2: 0})  # goal 0 waits for 1, goal 2 for 0
     assert len(kept) == 1 and np.allclose(kept[0], goals.objects[0].outline)
-    wide = Scene([SceneObject(g.id, g.code, g.z, g.match, width=0.05 + 0.1 * k,
-                              outline=g.outline) for k, g in enumerate(goals.objects)])
-    assert len(waiting_goals(wide, 1, {0: 1, 2: 1}, wider_than=0.10)) == 1  # goal 2's only
-
-
-def test_no_spot_aside_lies_on_a_goal_it_must_free():
-    from matplotlib.path import Path
-
-    from coordinator_node.free_space import aside_spots
-
-    scene, goal = _flat_box_beside_a_bin(with_points=True)
-    box = scene.objects[0]
-    first = aside_spots(scene, goal, 0)
-    waiting_goal = box.outline + (first[0][:2] - box.z[:2])  # a goal right on the first spot
-    spots = aside_spots(scene, goal, 0, must_free=[waiting_goal])
-    assert spots and not any(np.allclose(s, first[0]) for s in spots)
-    assert not Path(waiting_goal).contains_points(np.array([s[:2] for s in spots])).any()
-    # unlike keep_free, where every spot lies on such a goal, there is none
-    everywhere = [np.array([[0.0, -1.0], [1.0, -1.0], [1.0, 1.0], [0.0, 1.0]])]
-    assert aside_spots(scene, goal, 0, must_free=everywhere) == []
-    # a goal the mover would only overlap at its edge (its centre outside) rules nothing out
-    edge = waiting_goal + np.array([0.8 * np.ptp(box.outline[:, 0]), 0.0])
-    assert any(np.allclose(s, first[0]) for s in aside_spots(scene, goal, 0, must_free=[edge]))
 
 
 def test_the_push_back_from_a_spot_is_blocked_by_a_goal_on_its_way_or_behind_it():

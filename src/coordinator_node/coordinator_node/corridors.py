@@ -68,11 +68,8 @@ def path_first(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
     return None
 
 
-def waiting_goals(goal: Scene, index_goal: int, waiting: dict[int, int],
-                  wider_than: float | None = None) -> list[np.ndarray]:
+def waiting_goals(goal: Scene, index_goal: int, waiting: dict[int, int]) -> list[np.ndarray]:
     """The goal outlines of the objects that wait for the object on goal ``index_goal``: a
-    spot aside on one of them would keep that object waiting. ``wider_than``: only the
-    goals of objects wider than this (as the goal shows them)."""
+    spot aside on one of them would keep that object waiting."""
     return [goal.objects[g].outline for g, o in waiting.items()
-            if o == index_goal and goal.objects[g].outline is not None
-            and (wider_than is None or goal.objects[g].width > wider_than)]
+            if o == index_goal and goal.objects[g].outline is not None]

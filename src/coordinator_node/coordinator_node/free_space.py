@@ -252,7 +252,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 refused: Sequence[np.ndarray] = (), which: str = "all",
                 keep_free: Sequence[np.ndarray] = (),
                 candidates: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
-                home=None, must_free: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
+                home=None) -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -279,23 +279,13 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     (too wide to grasp): within each of those orders, spots from which that push back
     (``return_blocked``) crosses no other goal come first (bins: a flat box pushed aside to
     make way for a bowl stopped 2.5 cm from the bowl's goal, and once the bowl was there the
-    pusher had no room behind the box for the last four steps). ``must_free``: outlines no
-    spot may stand in (the mover's centre inside), the goals of push-only objects waiting
-    for this one: such an object has no turn to fit beside it, so a spot on its goal frees
-    nothing (a plate pushed "aside" 6 cm, still on a flat box's goal, twice, in
-    tabletop-5). A spot over such a goal's edge stays, after the others as ``keep_free``'s:
-    ruled out too, a flat box in a swap with a tray had no spot at all and the episode
-    stalled (tabletop-7), where the edge spot let it move on two steps later."""
+    pusher had no room behind the box for the last four steps)."""
     settings = config.coordinator().free_space
     me = scene.objects[index]
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
     clear, crowded = candidates if candidates is not None else aside_candidates(
         scene, goal, index, keep_clear, any_level, cover_corridors)
     spots = {"all": clear + crowded, "clear": clear, "crowded": crowded}[which]
-    hard = [Path(np.asarray(o, dtype=float)) for o in must_free
-            if o is not None and len(o) >= 3]
-    if spots and hard:
-        spots = [sp for sp in spots if not any(h.contains_point(sp[:2]) for h in hard)]
     if spots and me.outline is not None and len(me.outline) >= 3:  # stable: the order within
         waiting = [np.asarray(o, dtype=float) for o in keep_free
                    if o is not None and len(o) >= 3]

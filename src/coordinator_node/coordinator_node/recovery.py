@@ -129,8 +129,7 @@ def occupant_named(log: tuple[list, list, Callable | None], first: int, object_i
 def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
               corr: np.ndarray, index: int, log, costs, keep_clear: list[np.ndarray],
               tried: list[np.ndarray], keep_free: Sequence[np.ndarray] = (),
-              cover_corridors: bool = True, must_free: Sequence[np.ndarray] = ()
-              ) -> tuple[ActResult | None, float]:
+              cover_corridors: bool = True) -> tuple[ActResult | None, float]:
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``act`` does), then, carried, spots on any level (a bowl on the
@@ -141,9 +140,8 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     arm last moved, skipped, with those refused now added. ``cover_corridors`` False: never
     on ``keep_clear`` (an object in the way of a push, whose corridor is what it moves off).
     An object that can come back only by a push (no grasp fits it) gets spots with a clear
-    push back to its goal first (``aside_spots``' ``home``). ``must_free``: goal outlines
-    no spot may overlap (``aside_spots``). Returns (the last answer, or None where there
-    was no spot, and the cost)."""
+    push back to its goal first (``aside_spots``' ``home``). Returns (the last answer, or
+    None where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
@@ -171,7 +169,7 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
         pushed_back = not graspable or scene.objects[index].width > push_only_width()
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
                                 keep_free, candidates[any_level, cover],
-                                home=target if pushed_back else None, must_free=must_free):
+                                home=target if pushed_back else None):
             if any(np.allclose(spot[:2], t[:2]) for t in tried):
                 continue
             tried.append(spot)
@@ -240,9 +238,7 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         moved, spent = set_aside(cell, chosen, scene, goal, corr, index, log, costs,
                                  waiting_corridors(scene, goal, corr, index, waits.waiting),
                                  waits.refused_aside.setdefault(int(corr[index]), []),
-                                 keep_free, must_free=waiting_goals(
-                                     goal, int(corr[index]), waits.waiting,
-                                     wider_than=push_only_width()))
+                                 keep_free)
         cost += spent
         if moved is not None and (moved.success or not refusals.is_refusal(moved.message)):
             if landed_off:  # back only after the one it made way for: it would land off again
