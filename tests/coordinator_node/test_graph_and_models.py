@@ -11,6 +11,7 @@ from coordinator_node.graph import (
     ALL_EDGE_TYPES,
     CONSTRAINT,
     CURRENT,
+    EDGE_TYPES,
     GOAL,
     GraphError,
     GraphInputs,
@@ -40,9 +41,36 @@ def test_known_scene_edges():
     assert _edges(data, (GOAL, "from", CURRENT)) == [(0, 1), (2, 0)]
     assert len(_edges(data, (CONSTRAINT, "holds", CURRENT))) == 6
     assert len(_edges(data, (GOAL, "in", CONSTRAINT))) == 6
-    assert len(_edges(data, (CURRENT, "over", GOAL))) == 9
-    assert _edges(data, (GOAL, "under", CURRENT))[:3] == [(0, 0), (0, 1), (0, 2)]
-    assert set(data.edge_types) == set(ALL_EDGE_TYPES)
+    assert set(data.edge_types) == set(EDGE_TYPES)  # the cross relations only when asked
+    crossed = build_graph(inputs, cross_edges=True)
+    assert len(_edges(crossed, (CURRENT, "over", GOAL))) == 9
+    assert _edges(crossed, (GOAL, "under", CURRENT))[:3] == [(0, 0), (0, 1), (0, 2)]
+    assert set(crossed.edge_types) == set(ALL_EDGE_TYPES)
+    for et in EDGE_TYPES:
+        assert _edges(crossed, et) == _edges(data, et)
+
+
+def test_cross_edges_follow_the_model_config():
+    """Only a HetGNN trained with goal_cross_edges asks for the cross relations, and given a
+    graph without them it says so instead of failing inside PyG."""
+    import dataclasses
+
+    from coordinator_node.models import reads_cross_edges
+
+    cfg = config.coordinator()
+    crossed = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, goal_cross_edges=True))
+    assert not reads_cross_edges(ARCHS, cfg)
+    assert reads_cross_edges(("hetgnn",), crossed) and reads_cross_edges(ARCHS, crossed)
+    assert not reads_cross_edges(("gnn", "nerp"), crossed)
+    rng = np.random.default_rng(3)
+    inputs = GraphInputs(rng.normal(size=(3, 15)), rng.normal(size=(3, 15)),
+                         rng.normal(size=(1, 15)), [0, 1, 2])
+    model = make_model("hetgnn", crossed).eval()
+    with pytest.raises(GraphError, match="cross_edges"):
+        model(build_graph(inputs))
+    with torch.no_grad():
+        p_o, _ = model(build_graph(inputs, cross_edges=True))
+    assert p_o.shape == (3,)
 
 
 def test_graph_rejects_bad_inputs():

@@ -12,10 +12,11 @@ from coordinator_node.hetgnn_inference import numpy_forward
 from coordinator_node.models import HetGNN, make_model
 
 
-def _graphs(rng: np.random.Generator):
+def _graphs(rng: np.random.Generator, cross: bool = False):
     sizes = [(7, 3), (4, 0), (1, 2), (5, 1)]  # no constraints, and a lone object
     return [build_graph(GraphInputs(rng.normal(size=(n, 15)), rng.normal(size=(n, 15)),
-                                    rng.normal(size=(c, 15)), rng.permutation(n)))
+                                    rng.normal(size=(c, 15)), rng.permutation(n)),
+                        cross_edges=cross)
             for n, c in sizes]
 
 
@@ -53,7 +54,7 @@ def test_fused_pass_equals_heteroconv(heads, edge_scale, path, cross):
     torch.manual_seed(0)
     model = make_model("hetgnn", _variant(heads, edge_scale, path, cross)).eval()
     assert model.fused, "the shipped configuration (GATv2) should use the fused pass"
-    graphs = _graphs(np.random.default_rng(0))
+    graphs = _graphs(np.random.default_rng(0), cross)
     batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
     with torch.no_grad():
         # weights that make every attention coefficient matter
@@ -72,7 +73,7 @@ def test_fused_pass_equals_heteroconv(heads, edge_scale, path, cross):
 def test_fused_pass_gradients_equal_heteroconv(edge_scale, path, cross):
     torch.manual_seed(1)
     model = make_model("hetgnn", _variant(1, edge_scale, path, cross)).train()
-    data = next(iter(DataLoader(_graphs(np.random.default_rng(1)), batch_size=4)))
+    data = next(iter(DataLoader(_graphs(np.random.default_rng(1), cross), batch_size=4)))
     grads = []
     for fused in (True, False):
         model.zero_grad()
@@ -101,7 +102,7 @@ def test_numpy_decision_pass_equals_heteroconv_and_follows_new_weights(heads, ed
                                                                        cross):
     torch.manual_seed(2)
     model = make_model("hetgnn", _variant(heads, edge_scale, path, cross)).eval()
-    graphs = _graphs(np.random.default_rng(2))
+    graphs = _graphs(np.random.default_rng(2), cross)
     with torch.no_grad():
         for conv in model.convs:
             for c in conv.convs.values():

@@ -20,9 +20,10 @@ import torch
 from coordinator_node.graph import CURRENT, GOAL, GraphInputs, build_graph
 from coordinator_node.graph_data import load_graphs
 from coordinator_node.hetgnn_inference import clear_plan_cache
-from coordinator_node.models import ARCHS, decide
+from coordinator_node.models import ARCHS, decide, reads_cross_edges
 from coordinator_node.policy import LearnedPolicy
 from coordinator_node.training import evaluate
+from rearrange_common import config
 
 
 def latency_ms(policy: LearnedPolicy, graphs, n: int = 200, warm: bool = False) -> float:
@@ -38,7 +39,7 @@ def latency_ms(policy: LearnedPolicy, graphs, n: int = 200, warm: bool = False) 
         if not warm:
             clear_plan_cache(policy.model)
         t0 = time.perf_counter()
-        data = build_graph(inputs)
+        data = build_graph(inputs, cross_edges=reads_cross_edges((policy.arch,), policy.cfg))
         data[CURRENT].pixels = g[CURRENT].pixels
         decide(policy.model, data, policy.cfg.decision.push_threshold)
         times.append(time.perf_counter() - t0)
@@ -52,11 +53,13 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--archs", default=",".join(ARCHS))
     parser.add_argument("--models", type=Path, help="folder of ARCH.pt (default: shipped)")
     args = parser.parse_args(argv)
-    graphs = load_graphs(args.data)
+    archs = args.archs.split(",")
+    cross = reads_cross_edges(archs, config.coordinator())
+    graphs = load_graphs(args.data, cross_edges=cross)
     scenes = sorted({g.scene for g in graphs})
     report: dict = {"data": str(args.data), "graphs": len(graphs), "scenes": scenes,
                     "archs": {}}
-    for arch in args.archs.split(","):
+    for arch in archs:
         weights = args.models / f"{arch}.pt" if args.models else None
         policy = LearnedPolicy(arch, weights)
         torch.set_num_threads(2)

@@ -7,11 +7,14 @@ the feature x = [E_phi(V) (12), z (3)]. Edges:
 - current -> goal by the current-goal correspondence, and goal -> current back along it, so
   the goal's information reaches the current nodes where the heads sit,
 - every constraint to and from every current and every goal node,
-- and, beyond the paper (``CROSS_EDGE_TYPES``, read by HetGNN only with
-  ``model.goal_cross_edges``), every current object to every goal and back: a goal can then
-  weigh directly which object stands on it, and an object which goal it stands on.
-Every graph carries every node and edge type (empty edge_index where there are none) so that
-graphs batch together; the current nodes' order is the caller's order.
+- and, beyond the paper, only where asked (``cross_edges``, for a HetGNN trained with
+  ``model.goal_cross_edges``): every current object to every goal and back
+  (``CROSS_EDGE_TYPES``): a goal can then weigh directly which object stands on it, and an
+  object which goal it stands on. Graphs for a model that does not read them do not carry
+  their 2 x N x M edges.
+Every graph carries every node type and the paper's edge types (empty edge_index where there
+are none) so that graphs built the same way batch together; the current nodes' order is the
+caller's order.
 """
 
 from __future__ import annotations
@@ -97,8 +100,10 @@ def _features(name: str, array: np.ndarray, dim: int, allow_empty: bool) -> torc
     return torch.from_numpy(x)
 
 
-def build_graph(inputs: GraphInputs, feature_dim: int = 15) -> HeteroData:
-    """The HeteroData graph of one scene pair; raises GraphError on unusable inputs."""
+def build_graph(inputs: GraphInputs, feature_dim: int = 15,
+                cross_edges: bool = False) -> HeteroData:
+    """The HeteroData graph of one scene pair; raises GraphError on unusable inputs.
+    ``cross_edges`` adds ``CROSS_EDGE_TYPES`` (pass the model config's ``goal_cross_edges``)."""
     data = HeteroData()
     data[CURRENT].x = _features(CURRENT, inputs.current, feature_dim, allow_empty=False)
     data[GOAL].x = _features(GOAL, inputs.goal, feature_dim, allow_empty=False)
@@ -126,9 +131,10 @@ def build_graph(inputs: GraphInputs, feature_dim: int = 15) -> HeteroData:
         (CURRENT, "in", CONSTRAINT): _bipartite(n, c),
         (CONSTRAINT, "holds", GOAL): _bipartite(c, m),
         (GOAL, "in", CONSTRAINT): _bipartite(m, c),
-        (CURRENT, "over", GOAL): _bipartite(n, m),
-        (GOAL, "under", CURRENT): _bipartite(m, n),
     }
+    if cross_edges:
+        edges[(CURRENT, "over", GOAL)] = _bipartite(n, m)
+        edges[(GOAL, "under", CURRENT)] = _bipartite(m, n)
     for edge_type, index in edges.items():
         data[edge_type].edge_index = index.long()
     data[CURRENT].matched = torch.from_numpy(matched)

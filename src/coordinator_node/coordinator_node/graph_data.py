@@ -91,13 +91,16 @@ def group_features(group, perception) -> dict[str, np.ndarray]:
             "constraints": cons.astype(np.float32)}
 
 
-def group_graphs(group, features: dict[str, np.ndarray]) -> list[HeteroData]:
-    """One labelled graph per pair of a dataset group (correspondence: identity)."""
+def group_graphs(group, features: dict[str, np.ndarray],
+                 cross_edges: bool = False) -> list[HeteroData]:
+    """One labelled graph per pair of a dataset group (correspondence: identity);
+    ``cross_edges`` as ``graph.build_graph``."""
     objects, cons = features["objects"], features["constraints"]
     graphs = []
     for p, (a, b) in enumerate(group["pair"]):
         cur, goal = objects[a], objects[b]
-        data = build_graph(GraphInputs(cur, goal, cons, np.arange(len(cur))))
+        data = build_graph(GraphInputs(cur, goal, cons, np.arange(len(cur))),
+                           cross_edges=cross_edges)
         data[CURRENT].pixels = torch.as_tensor(group["pixels"][a].astype(np.int64))
         attach_labels(data, group["select"][p], group["push"][p])
         # The expert's per-object facts behind the labels (training.aux_targets)
@@ -150,8 +153,9 @@ def featurise(root: str | Path, workers: int = 2, limit_groups: int | None = Non
 
 
 def load_graphs(root: str | Path, limit_groups: int | None = None,
-                progress: bool = True) -> list[HeteroData]:
-    """Every pair of the dataset under ``root`` as a labelled graph (cached features)."""
+                progress: bool = True, cross_edges: bool = False) -> list[HeteroData]:
+    """Every pair of the dataset under ``root`` as a labelled graph (cached features);
+    ``cross_edges`` as ``graph.build_graph`` (the model config's ``goal_cross_edges``)."""
     from perception_node.pipeline import Perception
     from sim_bridge.dataset import Dataset
 
@@ -168,7 +172,7 @@ def load_graphs(root: str | Path, limit_groups: int | None = None,
             perception = perception or Perception(threads=None)
             features = group_features(group, perception)
             save_features(cache / (path.stem + ".pt"), group, features)
-        graphs.extend(group_graphs(group, features))
+        graphs.extend(group_graphs(group, features, cross_edges))
         group.close()
     return graphs
 

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from coordinator_node.edge_geometry import PATH_RELATIONS, path_features
-from coordinator_node.graph import ALL_EDGE_TYPES, CONSTRAINT, CURRENT, GOAL, NODE_TYPES
+from coordinator_node.graph import CONSTRAINT, CURRENT, GOAL, NODE_TYPES
 from coordinator_node.hetero_attention import (
     EdgeType,
     fused_weights,
@@ -222,5 +222,5 @@ def numpy_forward(model: HetGNN, data: HeteroData) -> tuple[np.ndarray, np.ndarr
     if cached is None or cached[0] != key:
         cached = model.__dict__["_numpy_engine"] = (key, NumpyHetGNN(model))
     x = {t: data[t].x.numpy() for t in NODE_TYPES}
-    edges = {et: data[et].edge_index.numpy() for et in ALL_EDGE_TYPES}
+    edges = {et: data[et].edge_index.numpy() for et in model.edge_types}
     return cached[1](x, edges)

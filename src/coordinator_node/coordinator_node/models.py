@@ -39,6 +39,7 @@ from coordinator_node.graph import (
     EDGE_TYPES,
     GOAL,
     NODE_TYPES,
+    GraphError,
 )
 from coordinator_node.hetero_attention import (
     RelationPlan,
@@ -194,6 +195,10 @@ class HetGNN(_CurrentHeads):
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
+        missing = [et for et in self.edge_types if "edge_index" not in data[et]]
+        if missing:
+            raise GraphError(f"this HetGNN reads relations the graph lacks: {missing} (build "
+                             f"it with cross_edges=model.goal_cross_edges)")
         all_edges = {et: data[et].edge_index for et in self.edge_types}
         sizes = {t: v.size(0) for t, v in x.items()}
         pos = scaled_locations(data, self.location_dim, self.edge_scale)
@@ -343,6 +348,13 @@ def _knn_edges(pos: torch.Tensor, batch: torch.Tensor, k: int) -> torch.Tensor:
 def _batch_of(store, n: int) -> torch.Tensor:
     batch = getattr(store, "batch", None)
     return batch if batch is not None else torch.zeros(n, dtype=torch.long)
+
+
+def reads_cross_edges(archs, cfg: config.CoordinatorConfig) -> bool:
+    """Whether graphs for any of ``archs`` must carry ``graph.CROSS_EDGE_TYPES``: only a
+    HetGNN configured with ``model.goal_cross_edges`` reads them (the GNN baseline reads the
+    paper's relations, NeRP+Push none)."""
+    return cfg.model.goal_cross_edges and "hetgnn" in tuple(archs)
 
 
 def make_model(arch: str, cfg: config.CoordinatorConfig | None = None) -> nn.Module:

@@ -10,7 +10,7 @@ import torch
 
 from coordinator_node.episode import Scene
 from coordinator_node.graph import CURRENT, GraphInputs, build_graph
-from coordinator_node.models import decide, make_model
+from coordinator_node.models import decide, make_model, reads_cross_edges
 from rearrange_common import config
 from rearrange_common.dead_weights import zero_dead_weights
 
@@ -39,8 +39,10 @@ def weights_path(arch: str) -> Path:
     return installed if installed.is_file() else SOURCE_MODELS / f"{arch}.pt"
 
 
-def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray):
-    """The task graph of a perceived scene pair (features [code, z])."""
+def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray,
+                cross_edges: bool = False):
+    """The task graph of a perceived scene pair (features [code, z]); ``cross_edges`` as
+    ``graph.build_graph``."""
     def feats(objs) -> np.ndarray:
         return np.stack([np.concatenate([o.code, o.z]) for o in objs]) if objs else np.zeros(
             (0, 15))
@@ -48,7 +50,7 @@ def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray):
     cons = np.stack([np.concatenate([c, z]) for c, z in scene.constraints]) \
         if scene.constraints else np.zeros((0, 15))
     data = build_graph(GraphInputs(feats(scene.objects), feats(goal.objects), cons,
-                                   correspondence))
+                                   correspondence), cross_edges=cross_edges)
     data[CURRENT].pixels = torch.tensor([o.pixels for o in scene.objects])
     return data
 
@@ -82,7 +84,8 @@ class LearnedPolicy:
 
     def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
                movable: np.ndarray) -> tuple[int, bool, float, float]:
-        data = scene_graph(scene, goal, correspondence)
+        data = scene_graph(scene, goal, correspondence,
+                           reads_cross_edges((self.arch,), self.cfg))
         d = decide(self.model, data, self.cfg.decision.push_threshold,
                    movable=torch.as_tensor(movable, dtype=torch.bool))
         return d.index, d.push, d.p_o, d.p_a

@@ -24,7 +24,7 @@ from coordinator_node.graph_data import (
     load_graphs,
     split_by_group,
 )
-from coordinator_node.models import ARCHS, make_model
+from coordinator_node.models import ARCHS, make_model, reads_cross_edges
 from coordinator_node.policy import SOURCE_MODELS, models_dir
 from coordinator_node.training import evaluate, train
 from rearrange_common import config
@@ -62,9 +62,10 @@ def main(argv: list[str] | None = None) -> dict:
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=args.epochs))
     if args.feature_workers > 1:
         featurise(args.data, args.feature_workers, args.groups)
-    graphs = load_graphs(args.data, limit_groups=args.groups)
-    train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     archs = ARCHS if args.arch == "all" else (args.arch,)
+    graphs = load_graphs(args.data, limit_groups=args.groups,
+                         cross_edges=reads_cross_edges(archs, cfg))
+    train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     summary = {}
     for arch in archs:
         out = args.out if args.out and len(archs) == 1 else SOURCE_MODELS / f"{arch}.pt"
