@@ -103,6 +103,18 @@ def test_model_clears_an_occupied_goal_before_using_it():
     assert any("free space" in n for n in notes) and any("to its goal" in n for n in notes)
 
 
+def test_model_moves_only_objects_the_loop_offers():
+    """With b (on a's goal) withheld by the loop, Model must not insist on b: it takes a, the
+    only object offered, to its goal (the actor may refuse; the loop then spends the step)."""
+    task = _task(BLOCKED)
+    scene, goal, corr = _perceived(task, ORDER)  # scene index 0 is b, 1 is a
+    for seed in range(8):
+        policy = bl.ModelPolicy(FakeTruth(task, _start_poses(task)), seed)
+        index, _, _, _ = policy.choose(scene, goal, corr, np.array([False, True]))
+        assert index == 1 and "not offered" in policy.history[-1]["note"]
+        np.testing.assert_allclose(policy.target_for(scene, goal, corr, index), goal.objects[0].z)
+
+
 def test_model_is_seeded():
     task = _task(BLOCKED)
     scene, goal, corr = _perceived(task, ORDER)

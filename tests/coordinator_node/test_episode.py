@@ -128,6 +128,28 @@ def test_a_refused_object_is_not_chosen_again_until_something_succeeds():
     assert not result.success and result.steps == 6 and result.refused == 12
 
 
+class Insisting:
+    """Always chooses object 0, offered or not (as a baseline that ignores the mask)."""
+
+    def choose(self, scene, goal, corr, movable):
+        return 0, True, 1.0, 1.0
+
+
+def test_a_choice_the_loop_did_not_offer_spends_the_step():
+    """o0 is refused every time; a policy that picks it anyway must not spin in one step
+    (the model baseline did, 632 refusals to the 600 s timeout): each step is spent after
+    its refusals and the episode ends at 2N steps."""
+    rng = np.random.default_rng(4)
+    goal = Scene(_objects(rng, 3, 0.0))
+    cell = RefusingCell(_away(goal), lambda d, _: "refused: test double"
+                        if d.object_id == "o0" else None)
+    result = run_episode(goal, cell, Insisting(), timeout_s=20.0)
+    assert "step limit" in result.message and result.steps == 6
+    # o0 is refused in step 0 (push, then pick-place) and withheld after that; every later
+    # choice of it spends its step with nothing sent
+    assert result.refused == 2 and [d.step for d in result.decisions] == [0, 0]
+
+
 def test_a_step_goes_on_until_the_arm_acts():
     rng = np.random.default_rng(8)
     goal = Scene(_objects(rng, 4, 0.0))

@@ -370,9 +370,12 @@ class ModelPolicy(_TruthPolicy):
         def offered(k: int) -> bool:
             return bool(current[k] >= 0 and movable[current[k]])
 
+        # Only objects the loop offers: it withholds one the actor refused until the scene
+        # changes, and insisting on it (bins: an object whose goal the actor found taken,
+        # free by the meshes) spun one step through 632 refusals to the episode's timeout.
         away = [k for k in range(n) if _away(objs[k], now.tau)]
-        pool = [k for k in away if offered(k)] or away \
-            or [k for k in range(n) if offered(k)] or list(range(n))
+        pool = [k for k in away if offered(k)] or [k for k in range(n) if offered(k)] \
+            or away or list(range(n))
         clearance = geometry.cfg.block_clearance
         # One random target per step; the permutation only matters when the loop withholds
         # the object the first draw would move (its last action failed).
@@ -385,11 +388,16 @@ class ModelPolicy(_TruthPolicy):
                 plans.append((next((j for j in occupants if offered(j)), occupants[0]), k))
             else:
                 plans.append((k, k))
-        mover, target_of = next((p for p in plans if offered(p[0])), plans[0])
+        mover, target_of = next((p for p in plans if offered(p[0])),
+                                (plans[0][1], plans[0][1]))
         i = int(current[mover])
         if mover == target_of:
+            free = not any(ea.occupies(here[j], there[mover], clearance)
+                           for j in range(n) if j != mover)
             return self._to_goal(now, geometry, mover, i, int(goals[mover]), goal,
-                                 f"{objs[mover].id}: goal free, to its goal")
+                                 f"{objs[mover].id}: goal free, to its goal" if free else
+                                 f"{objs[mover].id}: its goal's occupant is not offered, to its "
+                                 "goal")
         spot = self._free_spot(geometry, mover, here, there[target_of])
         if spot is None:  # nowhere to put it: try its own goal instead
             return self._to_goal(now, geometry, mover, i, int(goals[mover]), goal,

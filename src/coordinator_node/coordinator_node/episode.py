@@ -36,7 +36,8 @@ margin, which an action got no closer, counts as placed (as near as the actors s
 something knocks it out of tau.
 A refusal moves nothing, so the scene the policy saw still holds: the policy chooses
 again in the same step among the objects not yet refused in it (its next-best object), until
-the arm acts or every object has been refused.
+the arm acts or every object has been refused. A policy that chooses an object it was not
+offered spends the step without acting (nothing is sent): a step never spins on one object.
 Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
 actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
 planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
@@ -231,6 +232,9 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 break
             t0 = time.perf_counter()
             index, push, p_o, p_a = policy.choose(scene, goal, corr, offered)
+            if not offered[index]:  # withheld or refused in this step: it would spin
+                times.append(time.perf_counter() - t0)
+                break
             first = path_first(scene, goal, corr, index, offered)
             if first is not None:  # too wide to grasp: pushed, whatever the policy's p_a
                 index, _, p_o, p_a = policy.choose(scene, goal, corr,
