@@ -57,3 +57,19 @@ def test_features_are_cached_and_labels_follow_the_group_file(data, monkeypatch)
     torch.save({**saved, "images": "other"}, cache)
     with pytest.raises(AssertionError, match="recomputed"):
         gd.load_graphs(data, limit_groups=1, progress=False)
+
+
+def test_pooled_folders_keep_their_groups_apart(data, tmp_path):
+    """Two dataset folders (here the same sample twice) pool into one training set whose
+    group ids differ between folders, so validation still takes whole groups of one."""
+    from coordinator_node.train_coordinator import pooled_graphs
+
+    second = tmp_path / "second"
+    shutil.copytree(data, second)
+    one = pooled_graphs([data], 1, 1, False)
+    both = pooled_graphs([data, second], 1, 1, False)
+    assert len(both) == 2 * len(one)
+    assert len({g.group for g in both}) == 2 * len({g.group for g in one})
+    assert [g.group for g in both[:len(one)]] == [g.group for g in one]  # the first unchanged
+    train, val = gd.split_by_group(both, 0.5, 0)
+    assert {g.group for g in train}.isdisjoint({g.group for g in val}) and train and val

@@ -1,9 +1,9 @@
-"""train_coordinator --data DIR --arch hetgnn|gnn|nerp|all [--out FILE]
+"""train_coordinator --data DIR [DIR ...] --arch hetgnn|gnn|nerp|all [--out FILE]
 
-Trains a coordinator network on the expert's dataset (sim_bridge.generate_dataset): whole
-groups held out for validation, early stopping, and writes the weights plus a model card
-(data, seed, metrics, time, the command) into the package's models/ folder, which installs to
-share/coordinator_node/models.
+Trains a coordinator network on the expert's dataset (sim_bridge.generate_dataset; several
+folders, e.g. made with different seeds, are pooled): whole groups held out for validation,
+early stopping, and writes the weights plus a model card (data, seed, metrics, time, the
+command) into the package's models/ folder, which installs to share/coordinator_node/models.
 """
 
 from __future__ import annotations
@@ -43,14 +43,34 @@ def write_card(path: Path, card: dict) -> None:
         f"|---|---|\n{rows}\n\nReproduce: `{card['command']}`\n")
 
 
+GROUP_STRIDE = 1_000_000  # group ids of the k-th folder start at k x this (kept apart)
+
+
+def pooled_graphs(roots: list[Path], groups: int | None, feature_workers: int,
+                  cross_edges: bool) -> list:
+    """The labelled graphs of every folder in ``roots``, group ids made distinct across
+    folders so that validation still takes whole groups (a layout never on both sides)."""
+    graphs = []
+    for k, root in enumerate(roots):
+        if feature_workers > 1:
+            featurise(root, feature_workers, groups)
+        part = load_graphs(root, limit_groups=groups, cross_edges=cross_edges)
+        for g in part:
+            g.group = int(g.group) + k * GROUP_STRIDE
+        graphs.extend(part)
+    return graphs
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="dataset folder")
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="dataset folder(s); several are pooled, each group kept whole")
     parser.add_argument("--arch", default="hetgnn", choices=[*ARCHS, "all"])
     parser.add_argument("--out", type=Path, help="weights file (default models/ARCH.pt)")
     parser.add_argument("--epochs", type=int, help="override coordinator.yaml train.epochs")
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
-    parser.add_argument("--groups", type=int, help="use only the first N dataset groups")
+    parser.add_argument("--groups", type=int,
+                        help="use only the first N groups of each dataset folder")
     parser.add_argument("--feature-workers", type=int, default=2,
                         help="processes that fill the feature cache first (1: in this one)")
     args = parser.parse_args(argv)
@@ -60,11 +80,9 @@ def main(argv: list[str] | None = None) -> dict:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=args.epochs))
-    if args.feature_workers > 1:
-        featurise(args.data, args.feature_workers, args.groups)
     archs = ARCHS if args.arch == "all" else (args.arch,)
-    graphs = load_graphs(args.data, limit_groups=args.groups,
-                         cross_edges=reads_cross_edges(archs, cfg))
+    graphs = pooled_graphs(args.data, args.groups, args.feature_workers,
+                           reads_cross_edges(archs, cfg))
     train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     summary = {}
     for arch in archs:
@@ -78,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
         val = evaluate(model, arch, val_g, cfg)
         torch.save({"model": model.state_dict(), "arch": arch}, out)
         card = {
-            "arch": arch, "weights": out.name, "data": str(args.data),
+            "arch": arch, "weights": out.name, "data": " ".join(map(str, args.data)),
             "encoder": encoder_digest(), "features": features_digest(),
             "groups_used": args.groups or "all",
             "groups": len({g.group for g in graphs}),
