@@ -195,7 +195,7 @@ class HetGNN(_CurrentHeads):
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
-        missing = [et for et in self.edge_types if "edge_index" not in data[et]]
+        missing = [et for et in self.edge_types if et not in data.edge_types]
         if missing:
             raise GraphError(f"this HetGNN reads relations the graph lacks: {missing} (build "
                              f"it with cross_edges=model.goal_cross_edges)")
