@@ -82,8 +82,11 @@ def test_fused_pass_gradients_equal_heteroconv(edge_scale, path, cross):
         (p_o.square().sum() + p_a.sum()).backward()
         grads.append([p.grad.clone() for p in model.parameters() if p.grad is not None])
     assert len(grads[0]) == len(grads[1])
-    for a, b in zip(*grads, strict=True):  # sums of ~100 terms in another order: float32
-        assert torch.allclose(a, b, atol=1e-5, rtol=1e-4)
+    # With the cross relations, float32 sums of ~100 terms in another order differ by 1e-4
+    # relative; the paper's relations keep torch's default bound.
+    rtol = 1e-4 if cross else 1e-5
+    for a, b in zip(*grads, strict=True):
+        assert torch.allclose(a, b, atol=1e-5, rtol=rtol)
 
 
 @pytest.mark.parametrize("conv", ["gat"])
