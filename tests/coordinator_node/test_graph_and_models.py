@@ -68,6 +68,8 @@ def test_cross_edges_follow_the_model_config():
     model = make_model("hetgnn", crossed).eval()
     with pytest.raises(GraphError, match="cross_edges"):
         model(build_graph(inputs))
+    with pytest.raises(GraphError, match="cross_edges"):  # the decision's numpy pass too
+        decide(model, build_graph(inputs))
     with torch.no_grad():
         p_o, _ = model(build_graph(inputs, cross_edges=True))
     assert p_o.shape == (3,)

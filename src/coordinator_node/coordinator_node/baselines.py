@@ -388,16 +388,16 @@ class ModelPolicy(_TruthPolicy):
                 plans.append((next((j for j in occupants if offered(j)), occupants[0]), k))
             else:
                 plans.append((k, k))
-        mover, target_of = next((p for p in plans if offered(p[0])),
-                                (plans[0][1], plans[0][1]))
+        chosen = next((p for p in plans if offered(p[0])), None)
+        # No drawn occupant is offered: the first target itself, to its goal (taken where
+        # its plan names another mover)
+        blocked = chosen is None and plans[0][0] != plans[0][1]
+        mover, target_of = chosen or (plans[0][1], plans[0][1])
         i = int(current[mover])
         if mover == target_of:
-            free = not any(ea.occupies(here[j], there[mover], clearance)
-                           for j in range(n) if j != mover)
             return self._to_goal(now, geometry, mover, i, int(goals[mover]), goal,
-                                 f"{objs[mover].id}: goal free, to its goal" if free else
                                  f"{objs[mover].id}: its goal's occupant is not offered, to its "
-                                 "goal")
+                                 "goal" if blocked else f"{objs[mover].id}: goal free, to its goal")
         spot = self._free_spot(geometry, mover, here, there[target_of])
         if spot is None:  # nowhere to put it: try its own goal instead
             return self._to_goal(now, geometry, mover, i, int(goals[mover]), goal,

@@ -39,7 +39,7 @@ def latency_ms(policy: LearnedPolicy, graphs, n: int = 200, warm: bool = False) 
         if not warm:
             clear_plan_cache(policy.model)
         t0 = time.perf_counter()
-        data = build_graph(inputs, cross_edges=reads_cross_edges((policy.arch,), policy.cfg))
+        data = build_graph(inputs, cross_edges=policy.cross_edges)
         data[CURRENT].pixels = g[CURRENT].pixels
         decide(policy.model, data, policy.cfg.decision.push_threshold)
         times.append(time.perf_counter() - t0)

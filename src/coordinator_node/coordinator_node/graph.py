@@ -141,6 +141,16 @@ def build_graph(inputs: GraphInputs, feature_dim: int = 15,
     return data
 
 
+def require_relations(data: HeteroData, edge_types: Sequence[tuple[str, str, str]]) -> None:
+    """Raise GraphError naming the relations of ``edge_types`` that ``data`` lacks (a graph
+    built without ``cross_edges`` for a model that reads them), instead of a KeyError or
+    AttributeError deep inside a forward pass."""
+    missing = [et for et in edge_types if et not in data.edge_types]
+    if missing:
+        raise GraphError(f"the model reads relations the graph lacks: {missing} (build it "
+                         f"with cross_edges=model.goal_cross_edges)")
+
+
 def attach_labels(data: HeteroData, object_labels: Sequence[float],
                   action_labels: Sequence[float]) -> HeteroData:
     """Training targets on the current nodes: 1 for an optimal first object, 1 for push."""

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from coordinator_node.edge_geometry import PATH_RELATIONS, path_features
-from coordinator_node.graph import CONSTRAINT, CURRENT, GOAL, NODE_TYPES
+from coordinator_node.graph import CONSTRAINT, CURRENT, GOAL, NODE_TYPES, require_relations
 from coordinator_node.hetero_attention import (
     EdgeType,
     fused_weights,
@@ -221,6 +221,7 @@ def numpy_forward(model: HetGNN, data: HeteroData) -> tuple[np.ndarray, np.ndarr
     cached = model.__dict__.get("_numpy_engine")
     if cached is None or cached[0] != key:
         cached = model.__dict__["_numpy_engine"] = (key, NumpyHetGNN(model))
+    require_relations(data, model.edge_types)
     x = {t: data[t].x.numpy() for t in NODE_TYPES}
     edges = {et: data[et].edge_index.numpy() for et in model.edge_types}
     return cached[1](x, edges)

@@ -39,7 +39,7 @@ from coordinator_node.graph import (
     EDGE_TYPES,
     GOAL,
     NODE_TYPES,
-    GraphError,
+    require_relations,
 )
 from coordinator_node.hetero_attention import (
     RelationPlan,
@@ -195,10 +195,7 @@ class HetGNN(_CurrentHeads):
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""
         x = {t: nn.functional.elu(self.embed[t](self.norm(data[t].x, t))) for t in NODE_TYPES}
-        missing = [et for et in self.edge_types if et not in data.edge_types]
-        if missing:
-            raise GraphError(f"this HetGNN reads relations the graph lacks: {missing} (build "
-                             f"it with cross_edges=model.goal_cross_edges)")
+        require_relations(data, self.edge_types)
         all_edges = {et: data[et].edge_index for et in self.edge_types}
         sizes = {t: v.size(0) for t, v in x.items()}
         pos = scaled_locations(data, self.location_dim, self.edge_scale)

@@ -63,6 +63,7 @@ class LearnedPolicy:
         self.cfg = cfg or config.coordinator()
         self.arch = arch
         self.model = make_model(arch, self.cfg)
+        self.cross_edges = reads_cross_edges((arch,), self.cfg)  # what its graphs must carry
         path = Path(weights) if weights else weights_path(arch)
         if not path.is_file():
             raise FileNotFoundError(f"no {arch} weights at {path}: train them with "
@@ -84,8 +85,7 @@ class LearnedPolicy:
 
     def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
                movable: np.ndarray) -> tuple[int, bool, float, float]:
-        data = scene_graph(scene, goal, correspondence,
-                           reads_cross_edges((self.arch,), self.cfg))
+        data = scene_graph(scene, goal, correspondence, self.cross_edges)
         d = decide(self.model, data, self.cfg.decision.push_threshold,
                    movable=torch.as_tensor(movable, dtype=torch.bool))
         return d.index, d.push, d.p_o, d.p_a
