@@ -17,6 +17,9 @@ model:
                               # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17): off
   goal_cross_edges: false     # true: HetGNN also reads every current object -> every goal and back
                               # (graph.CROSS_EDGE_TYPES, beyond the paper's correspondence edges)
+  members: 3                  # networks trained alike from seeds train.seed + k (coordinator_node.ensemble);
+                              # the decision averages their scores and push logits: held out 0.896 / 0.930
+                              # for one, 0.912 / 0.933 for three (2026-12-24)
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)

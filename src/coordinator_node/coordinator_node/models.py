@@ -32,6 +32,7 @@ from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
 from coordinator_node.edge_geometry import PATH_FEATURES, path_features
+from coordinator_node.ensemble import Ensemble, mean_outputs
 from coordinator_node.graph import (
     CONSTRAINT,
     CROSS_EDGE_TYPES,
@@ -355,6 +356,7 @@ def reads_cross_edges(archs, cfg: config.CoordinatorConfig) -> bool:
 
 
 def make_model(arch: str, cfg: config.CoordinatorConfig | None = None) -> nn.Module:
+    """One network of ``arch`` (an ensemble's member: ``ensemble.Ensemble`` holds several)."""
     cfg = cfg or config.coordinator()
     in_dim = cfg.graph.shape_code_dim + cfg.graph.location_dim
     if arch == "hetgnn":
@@ -376,16 +378,23 @@ class Decision:
     push: bool
 
 
+def network_outputs(model: nn.Module, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
+    """(p_o, push logit) per current node for one decision: HetGNNs (one, or an ensemble's
+    members all at once) through the numpy pass, the same function at a third of the cost;
+    other networks through torch (an ensemble's: the members' mean)."""
+    members = list(model.members) if isinstance(model, Ensemble) else [model]
+    if all(isinstance(m, HetGNN) and m.fused for m in members):
+        return tuple(torch.from_numpy(v) for v in numpy_forward(model, data))
+    with torch.inference_mode():
+        return mean_outputs([m(data) for m in members])
+
+
 def decide(model: nn.Module, data: HeteroData, push_threshold: float = 0.5,
            movable: torch.Tensor | None = None) -> Decision:
     """object = argmax p_o (over ``movable`` current objects if given); push if p_a > 0.5."""
     if model.training:  # eval() walks every module: a few ms a decision on this CPU
         model.eval()
-    if isinstance(model, HetGNN) and model.fused:  # the same function, a third of the cost
-        p_o, logit = (torch.from_numpy(v) for v in numpy_forward(model, data))
-    else:
-        with torch.inference_mode():
-            p_o, logit = model(data)
+    p_o, logit = network_outputs(model, data)
     scores = p_o.clone()
     if movable is not None:
         scores[~movable] = -torch.inf

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from coordinator_node.ensemble import Ensemble, member_states
 from coordinator_node.episode import Scene
 from coordinator_node.graph import CURRENT, GraphInputs, build_graph
 from coordinator_node.models import decide, make_model, reads_cross_edges
@@ -55,6 +56,20 @@ def scene_graph(scene: Scene, goal: Scene, correspondence: np.ndarray,
     return data
 
 
+def load_network(arch: str, state: dict, cfg: config.CoordinatorConfig) -> torch.nn.Module:
+    """The network of a weights file: one of ``arch``, or an ensemble of its members."""
+    states = member_states(state)
+    if states is None:
+        model = make_model(arch, cfg)
+        model.load_state_dict(state["model"] if "model" in state else state)
+        return model
+    members = []
+    for member_state in states:
+        members.append(make_model(arch, cfg))
+        members[-1].load_state_dict(member_state)
+    return Ensemble(members)
+
+
 class LearnedPolicy:
     """object = argmax p_o over the movable objects, push if p_a > threshold."""
 
@@ -62,14 +77,13 @@ class LearnedPolicy:
                  cfg: config.CoordinatorConfig | None = None) -> None:
         self.cfg = cfg or config.coordinator()
         self.arch = arch
-        self.model = make_model(arch, self.cfg)
         self.cross_edges = reads_cross_edges((arch,), self.cfg)  # what its graphs must carry
         path = Path(weights) if weights else weights_path(arch)
         if not path.is_file():
             raise FileNotFoundError(f"no {arch} weights at {path}: train them with "
                                     f"`train_coordinator --arch {arch}`")
         state = torch.load(path, map_location="cpu", weights_only=True)
-        self.model.load_state_dict(state["model"] if "model" in state else state)
+        self.model = load_network(arch, state, self.cfg)
         zero_dead_weights(self.model)
         self.model.eval()
         card = path.with_suffix(".json")

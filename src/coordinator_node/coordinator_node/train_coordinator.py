@@ -9,6 +9,7 @@ command) into the package's models/ folder, which installs to share/coordinator_
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import shlex
 import sys
@@ -24,11 +25,11 @@ from coordinator_node.graph_data import (
     load_graphs,
     split_by_group,
 )
-from coordinator_node.models import ARCHS, make_model, reads_cross_edges
-from coordinator_node.policy import SOURCE_MODELS, models_dir
-from coordinator_node.training import evaluate, train
+from coordinator_node.member_training import fingerprint, train_members
+from coordinator_node.models import ARCHS, reads_cross_edges
+from coordinator_node.policy import SOURCE_MODELS, load_network, models_dir
+from coordinator_node.training import evaluate
 from rearrange_common import config
-from rearrange_common.dead_weights import zero_dead_weights
 
 
 def write_card(path: Path, card: dict) -> None:
@@ -38,9 +39,20 @@ def write_card(path: Path, card: dict) -> None:
         f"# {card['arch']} coordinator\n\nTrained on `{card['data']}` ({card['train_graphs']} "
         f"train / {card['val_graphs']} validation graphs from {card['groups']} groups, "
         "validation = whole held-out groups), "
-        f"seed {card['seed']}, {card['epochs_run']} epochs (best {card['best_epoch']}), "
-        f"{card['train_seconds']:.0f} s on this CPU.\n\n| validation metric | value |\n"
+        f"{members_text(card)}, {card['train_seconds']:.0f} s of training on this CPU."
+        "\n\n| validation metric | value |\n"
         f"|---|---|\n{rows}\n\nReproduce: `{card['command']}`\n")
+
+
+def members_text(card: dict) -> str:
+    """How the weights were trained, for the model card."""
+    rows = card.get("member_summaries") or [card]
+    seeds = ", ".join(str(m["seed"]) for m in rows)
+    epochs = ", ".join(f"{m['epochs_run']} (best {m['best_epoch']})" for m in rows)
+    if len(rows) == 1:
+        return f"seed {seeds}, {epochs} epochs"
+    return (f"an ensemble of {len(rows)} networks (mean of their outputs), seeds {seeds}, "
+            f"epochs {epochs}")
 
 
 GROUP_STRIDE = 1_000_000  # group ids of the k-th folder start at k x this (kept apart)
@@ -71,6 +83,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
     parser.add_argument("--groups", type=int,
                         help="use only the first N groups of each dataset folder")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes that train an ensemble's members in parallel")
+    parser.add_argument("--work", type=Path, default=Path("out/coordinator/members"),
+                        help="members' checkpoints (an interrupted run resumes from them)")
     parser.add_argument("--feature-workers", type=int, default=2,
                         help="processes that fill the feature cache first (1: in this one)")
     args = parser.parse_args(argv)
@@ -85,27 +101,38 @@ def main(argv: list[str] | None = None) -> dict:
                            reads_cross_edges(archs, cfg))
     train_g, val_g = split_by_group(graphs, cfg.train.val_fraction, cfg.train.seed)
     summary = {}
+    data = " ".join(map(str, args.data))
+    loader = functools.partial(pooled_graphs, args.data, args.groups, 1,
+                               reads_cross_edges(archs, cfg))
     for arch in archs:
         out = args.out if args.out and len(archs) == 1 else SOURCE_MODELS / f"{arch}.pt"
         out.parent.mkdir(parents=True, exist_ok=True)
-        torch.manual_seed(cfg.train.seed)
-        model = make_model(arch, cfg)
         t0 = time.monotonic()
-        result = train(model, arch, train_g, val_g, cfg)
-        zero_dead_weights(model)
+        fps = [fingerprint(arch, k, cfg, data, features_digest(), args.groups)
+               for k in range(cfg.model.members)]
+        members = train_members(arch, cfg, args.work, fps, train_g, val_g, loader,
+                                args.workers, args.threads)
+        states = [m["model"] for m in members]
+        model = load_network(arch, {"members": states} if len(states) > 1
+                             else {"model": states[0]}, cfg)
         val = evaluate(model, arch, val_g, cfg)
-        torch.save({"model": model.state_dict(), "arch": arch}, out)
+        torch.save({"members": states, "arch": arch} if len(states) > 1
+                   else {"model": states[0], "arch": arch}, out)
+        first = members[0]["summary"]
         card = {
-            "arch": arch, "weights": out.name, "data": " ".join(map(str, args.data)),
+            "arch": arch, "weights": out.name, "data": data,
             "encoder": encoder_digest(), "features": features_digest(),
             "groups_used": args.groups or "all",
             "groups": len({g.group for g in graphs}),
             "train_graphs": len(train_g), "val_graphs": len(val_g),
-            "seed": cfg.train.seed, "epochs_run": result.epochs_run,
-            "best_epoch": result.best_epoch, "train_seconds": round(time.monotonic() - t0, 1),
+            "seed": cfg.train.seed, "members": len(members),
+            "epochs_run": first["epochs_run"], "best_epoch": first["best_epoch"],
+            "train_seconds": round(sum(m["summary"]["train_seconds"] for m in members), 1),
+            "wall_seconds_this_run": round(time.monotonic() - t0, 1),
             "parameters": int(sum(p.numel() for p in model.parameters())),
             "validation": {k: round(v, 4) if isinstance(v, float) else v
                            for k, v in val.items()},
+            "member_summaries": [m["summary"] for m in members],
             "hyper_parameters": {"model": cfg.model.__dict__, "loss": cfg.loss.__dict__,
                                  "train": cfg.train.__dict__},
             "command": "train_coordinator " + shlex.join(

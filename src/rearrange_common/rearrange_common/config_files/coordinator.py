@@ -25,6 +25,7 @@ class CoordinatorModel:
     edge_offset_scale_m: float = bounded(0.0, 10.0, default=0.0)
     edge_path_features: bool = False
     goal_cross_edges: bool = False
+    members: int = bounded(1, 16, default=1)
 
     def check(self, where: str) -> None:
         if self.conv not in ("gat", "gatv2"):
