@@ -18,8 +18,8 @@ model:
   goal_cross_edges: false     # true: HetGNN also reads every current object -> every goal and back
                               # (graph.CROSS_EDGE_TYPES, beyond the paper's correspondence edges)
   members: 3                  # networks trained alike from seeds train.seed + k (coordinator_node.ensemble);
-                              # the decision averages their scores and push logits: held out 0.896 / 0.930
-                              # for one, 0.912 / 0.933 for three (2026-12-24)
+                              # the decision averages their scores and push logits: HetGNN held out
+                              # 0.896 / 0.930 for one network, 0.909 / 0.936 for three (2026-12-24)
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)

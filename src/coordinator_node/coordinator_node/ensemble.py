@@ -2,12 +2,12 @@
 
 Why: a single HetGNN's object choice on held-out layouts flattens with more data (0.885 ->
 0.896 for twice the pairs, docs/coordinator.md), but networks trained from different seeds
-err on different graphs, and the mean of three members' scores chooses better than any one
-of them. The numpy decision pass runs the members' arithmetic in one batched pass
-(``hetgnn_inference``), so a decision costs little more than one network's.
-``model.members`` in coordinator.yaml sets how many are trained;
-member k uses ``train.seed + k`` for its initialisation, batch order and code jitter, and all
-share one validation split (``train.seed``), so the ensemble's validation figures are clean.
+err on different graphs: three members' mean chose 0.909 held out. The numpy decision pass
+runs the members stacked along a leading axis (``hetgnn_inference``): one pass's operations,
+with the members' arithmetic. ``model.members`` in coordinator.yaml sets how many are
+trained; member k uses ``train.seed + k`` for its initialisation, batch order and code
+jitter, and all share one validation split (``train.seed``), so that the ensemble's
+validation figures are clean.
 
 Weights file: ``{"arch": ..., "members": [state_dict, ...]}``; a single network's file keeps
 ``{"model": state_dict}`` and loads as before.

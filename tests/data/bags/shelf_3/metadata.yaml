@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 68067788985
+    nanoseconds: 76007116002
   files:
   - duration:
-      nanoseconds: 68067788985
-    message_count: 154
+      nanoseconds: 76007116002
+    message_count: 167
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1798078243639912794
-  message_count: 154
+      nanoseconds_since_epoch: 1798089902225605918
+  message_count: 167
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1798078243639912794
+    nanoseconds_since_epoch: 1798089902225605918
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 127
+  - message_count: 141
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -75,7 +75,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 3
+  - message_count: 2
     topic_metadata:
       name: /coordinator/decision
       offered_qos_profiles: ''

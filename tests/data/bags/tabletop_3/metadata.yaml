@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 183440234937
+    nanoseconds: 211436848489
   files:
   - duration:
-      nanoseconds: 183440234937
-    message_count: 372
+      nanoseconds: 211436848489
+    message_count: 416
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1798078031860411064
-  message_count: 372
+      nanoseconds_since_epoch: 1798089664169132181
+  message_count: 416
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1798078031860411064
+    nanoseconds_since_epoch: 1798089664169132181
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 8
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 341
+  - message_count: 385
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
