@@ -102,6 +102,10 @@ def test_member_training_resumes_from_matching_checkpoints_only(tmp_path):
     assert (tmp_path / "hetgnn-member1.pt").stat().st_mtime_ns == stamp  # resumed, not retrained
     assert torch.equal(again[1]["model"]["embed.current.weight"],
                        first[1]["model"]["embed.current.weight"])
+    fresh = train_members("hetgnn", cfg, tmp_path, fps, graphs, graphs, loader, 1, 1,
+                          fresh=True)
+    assert (tmp_path / "hetgnn-member1.pt").stat().st_mtime_ns != stamp  # trained again
+    assert fresh[1]["summary"]["seed"] == cfg.train.seed + 1
     other = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, lr=1e-3))
     fps_other = [fingerprint("hetgnn", k, other, "toy", "f", None) for k in range(2)]
     assert set(fps_other).isdisjoint(fps)  # a changed recipe trains afresh

@@ -85,13 +85,14 @@ def _worker(job) -> int:
 
 def train_members(arch: str, cfg: config.CoordinatorConfig, folder: Path, fps: list[str],
                   train_g, val_g, loader: Callable[[], list], workers: int,
-                  threads: int) -> list[dict]:
+                  threads: int, fresh: bool = False) -> list[dict]:
     """Every member's saved dict, training those without a matching checkpoint in
-    ``folder``: here with the graphs given, or with ``workers`` > 1 in that many processes
-    that load the graphs through ``loader`` (a picklable callable)."""
+    ``folder`` (every one with ``fresh``: the fingerprint does not see code changes): here
+    with the graphs given, or with ``workers`` > 1 in that many processes that load the
+    graphs through ``loader`` (a picklable callable)."""
     paths = [folder / f"{arch}-member{k}.pt" for k in range(len(fps))]
     todo = [k for k, (p, fp) in enumerate(zip(paths, fps, strict=True))
-            if checkpoint(p, fp) is None]
+            if fresh or checkpoint(p, fp) is None]
     if todo:
         print(f"{arch}: training member(s) {todo} of {len(fps)} into {folder} "
               f"({len(fps) - len(todo)} resumed)")

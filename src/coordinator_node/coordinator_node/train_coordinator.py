@@ -87,6 +87,9 @@ def main(argv: list[str] | None = None) -> dict:
                         help="processes that train an ensemble's members in parallel")
     parser.add_argument("--work", type=Path, default=Path("out/coordinator/members"),
                         help="members' checkpoints (an interrupted run resumes from them)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="train every member again (after a code change: the checkpoints' "
+                             "fingerprints cover data and configuration only)")
     parser.add_argument("--feature-workers", type=int, default=2,
                         help="processes that fill the feature cache first (1: in this one)")
     args = parser.parse_args(argv)
@@ -111,7 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
         fps = [fingerprint(arch, k, cfg, data, features_digest(), args.groups)
                for k in range(cfg.model.members)]
         members = train_members(arch, cfg, args.work, fps, train_g, val_g, loader,
-                                args.workers, args.threads)
+                                args.workers, args.threads, args.fresh)
         states = [m["model"] for m in members]
         model = load_network(arch, {"members": states} if len(states) > 1
                              else {"model": states[0]}, cfg)
