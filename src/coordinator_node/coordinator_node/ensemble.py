@@ -31,13 +31,8 @@ class Ensemble(nn.Module):
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
         outs = [m(data) for m in self.members]
-        return mean_outputs(outs)
-
-
-def mean_outputs(outs) -> tuple[torch.Tensor, torch.Tensor]:
-    """Average (p_o, logit) pairs member by member."""
-    return (torch.stack([o[0] for o in outs]).mean(0),
-            torch.stack([o[1] for o in outs]).mean(0))
+        return (torch.stack([o[0] for o in outs]).mean(0),
+                torch.stack([o[1] for o in outs]).mean(0))
 
 
 def member_states(state: dict) -> list[dict] | None:

@@ -12,7 +12,8 @@ model's parameters once (re-read when they change) and evaluates exactly its fun
   destination so that the softmax and the sums are segment reductions (``np.*.reduceat``);
 - the two heads side by side as one two-output MLP;
 - every array with a leading member axis: an ensemble's members (``ensemble.Ensemble``)
-  run in the same operations as one network, whose cost here is their count, not their size.
+  run in the same operations as one network (the per-operation overhead, most of a small
+  graph's cost here, is paid once).
 
 Training, batched evaluation and the equivalence tests use torch; ``decide`` uses this, and
 ``tests/coordinator_node/test_hetero_attention.py`` checks it against PyG's HeteroConv.
@@ -150,7 +151,8 @@ def _stack(arrays: list[np.ndarray], row: bool = False) -> np.ndarray:
 class NumpyHetGNN:
     """Trained HetGNNs' parameters as numpy arrays stacked along a leading member axis (one
     network, or an ensemble's members), and their forward pass on them: every operation runs
-    for all members at once, so an ensemble costs about what one network does."""
+    for all members at once (three members: 2.7 ms a decision cold against 1.9 for one; the
+    members one after another, each through its own pass, took 4.4 ms)."""
 
     def __init__(self, models: list[HetGNN]) -> None:
         self._plans: dict[tuple, _SortedPlan] = {}

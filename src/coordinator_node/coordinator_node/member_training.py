@@ -91,8 +91,8 @@ def train_members(arch: str, cfg: config.CoordinatorConfig, folder: Path, fps: l
     with the graphs given, or with ``workers`` > 1 in that many processes that load the
     graphs through ``loader`` (a picklable callable)."""
     paths = [folder / f"{arch}-member{k}.pt" for k in range(len(fps))]
-    todo = [k for k, (p, fp) in enumerate(zip(paths, fps, strict=True))
-            if fresh or checkpoint(p, fp) is None]
+    members = [None if fresh else checkpoint(p, fp) for p, fp in zip(paths, fps, strict=True)]
+    todo = [k for k, m in enumerate(members) if m is None]
     if todo:
         print(f"{arch}: training member(s) {todo} of {len(fps)} into {folder} "
               f"({len(fps) - len(todo)} resumed)")
@@ -100,11 +100,11 @@ def train_members(arch: str, cfg: config.CoordinatorConfig, folder: Path, fps: l
         jobs = [(arch, k, loader, cfg, threads, paths[k], fps[k]) for k in todo]
         with multiprocessing.get_context("spawn").Pool(min(workers, len(todo))) as pool:
             for k in pool.imap_unordered(_worker, jobs):
+                members[k] = checkpoint(paths[k], fps[k])
                 print(f"{arch}: member {k} done")
     else:
         for k in todo:
-            train_one(arch, k, train_g, val_g, cfg, paths[k], fps[k])
-    members = [checkpoint(p, fp) for p, fp in zip(paths, fps, strict=True)]
+            members[k] = train_one(arch, k, train_g, val_g, cfg, paths[k], fps[k])
     missing = [k for k, m in enumerate(members) if m is None]
     if missing:
         raise RuntimeError(f"{arch}: member(s) {missing} did not save a checkpoint")

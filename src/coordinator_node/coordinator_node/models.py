@@ -32,7 +32,7 @@ from torch_geometric.data import HeteroData
 from torch_geometric.nn import GATConv, GATv2Conv, GraphConv, HeteroConv
 
 from coordinator_node.edge_geometry import PATH_FEATURES, path_features
-from coordinator_node.ensemble import Ensemble, mean_outputs
+from coordinator_node.ensemble import Ensemble
 from coordinator_node.graph import (
     CONSTRAINT,
     CROSS_EDGE_TYPES,
@@ -381,12 +381,12 @@ class Decision:
 def network_outputs(model: nn.Module, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
     """(p_o, push logit) per current node for one decision: HetGNNs (one, or an ensemble's
     members all at once) through the numpy pass, the same function at a third of the cost;
-    other networks through torch (an ensemble's: the members' mean)."""
+    other networks through torch (an ensemble's forward: the members' mean)."""
     members = list(model.members) if isinstance(model, Ensemble) else [model]
     if all(isinstance(m, HetGNN) and m.fused for m in members):
         return tuple(torch.from_numpy(v) for v in numpy_forward(model, data))
     with torch.inference_mode():
-        return mean_outputs([m(data) for m in members])
+        return model(data)
 
 
 def decide(model: nn.Module, data: HeteroData, push_threshold: float = 0.5,

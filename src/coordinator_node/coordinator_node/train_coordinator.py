@@ -116,11 +116,10 @@ def main(argv: list[str] | None = None) -> dict:
         members = train_members(arch, cfg, args.work, fps, train_g, val_g, loader,
                                 args.workers, args.threads, args.fresh)
         states = [m["model"] for m in members]
-        model = load_network(arch, {"members": states} if len(states) > 1
-                             else {"model": states[0]}, cfg)
+        weights = {"members": states} if len(states) > 1 else {"model": states[0]}
+        model = load_network(arch, weights, cfg)
         val = evaluate(model, arch, val_g, cfg)
-        torch.save({"members": states, "arch": arch} if len(states) > 1
-                   else {"model": states[0], "arch": arch}, out)
+        torch.save({**weights, "arch": arch}, out)
         first = members[0]["summary"]
         card = {
             "arch": arch, "weights": out.name, "data": data,
