@@ -52,6 +52,9 @@ decision:
   grasp_width_tolerance_m: 0.01  # an object seen wider than the gripper grasps (cell.yaml usable_width less
                               # grasp_margin) by more than this can only be pushed: its push's corridor is
                               # kept free of goals the policy would fill first (corridors.path_first)
+  hidden_goal_fraction: 0.35  # the episode's message names each goal shown with less than this of its object's
+                              # largest view in the scene (apparent areas): located from what shows, it may be
+                              # centimetres off (a tuna can behind a cracker box, 8 %: 3.7 cm; goal_visibility)
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);

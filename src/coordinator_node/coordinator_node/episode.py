@@ -53,6 +53,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from coordinator_node.corridors import path_first
+from coordinator_node.goal_visibility import hidden_goals, hidden_note, largest_views
 from coordinator_node.loop_types import (  # re-exported: the loop's types are imported from here
     PICK_PLACE,
     PUSH,
@@ -172,8 +173,11 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
     def timed_out() -> bool:
         return timeout_s > 0.0 and time.monotonic() - start > timeout_s
 
+    views: dict[int, float] = {}  # goal index -> its object's largest view (goal_visibility)
+
     def finish(success: bool, message: str, scene: Scene, corr: np.ndarray) -> EpisodeResult:
         errors = perceived_errors(scene, goal, corr)
+        message += hidden_note(hidden_goals(goal, views))
         refused = sum(not r.success and refusals.is_refusal(r.message) for r in outcomes)
         return EpisodeResult(success, message, steps, cost, decisions,
                              [o.id for o in scene.objects], [float(e) for e in errors], times,
@@ -186,6 +190,7 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
                 break
             scene = cell.observe()
         corr = match_objects(scene.objects, goal.objects)
+        largest_views(views, scene, corr)
         disagree = (f"the scene shows {len(scene.objects)} objects but the goal {n}: the goal "
                     "and the scene disagree")
         # Before the first action a count mismatch means a wrong goal; later it is usually

@@ -46,6 +46,8 @@ class CoordinatorLoss:
     action_weight: float = bounded(0.0, 100.0)
     aux_weight: float = bounded(0.0, 100.0, default=0.0)
     aux_targets: tuple[str, ...] = bounded(choices=AUX_TARGETS, default=())
+    listwise_weight: float = bounded(0.0, 100.0, default=0.0)
+    listwise_temperature: float = bounded(0.0, 10.0, lo_open=True, default=0.1)
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,7 @@ class CoordinatorDecision:
     stop_margin_m: float = bounded(0.0, 0.02)
     min_progress_m: float = bounded(0.0, 0.1, default=0.0)
     grasp_width_tolerance_m: float = bounded(0.0, 0.05, default=0.01)
+    hidden_goal_fraction: float = bounded(0.0, 1.0, default=0.35)
 
 
 @dataclass(frozen=True)
