@@ -23,6 +23,8 @@ model:
 loss:
   huber_delta: 1.15           # object-selection head
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)
+  listwise_weight: 0.0        # > 0: + this x -log of the softmax mass (scores / listwise_temperature, over the
+  listwise_temperature: 0.1   # objects not at their goal) on the expert's optimal first objects (training.listwise_loss)
   aux_weight: 0.0             # > 0: + this x BCE of a training-only head on the current nodes that
   aux_targets: []             # predicts the expert's facts named here (direct, occupant, graspable:
                               # a free straight push, standing on another's goal, graspable)

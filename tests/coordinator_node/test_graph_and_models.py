@@ -208,3 +208,28 @@ def test_auxiliary_targets_train_a_head_that_is_not_saved():
     row = train(make_model("hetgnn", plain), "hetgnn", graphs, graphs, dataclasses.replace(
         plain, train=dataclasses.replace(plain.train, epochs=1)), progress=False).history[0]
     assert "train_aux_loss" not in row
+
+
+def test_listwise_term_rewards_ranking_an_optimal_object_first():
+    """loss.listwise_weight: -log of the softmax mass on the optimal objects among those not
+    at their goal. Near zero where an optimal object leads by far, large where a wrong one
+    does, log(n movable) for equal scores; objects at their goal take no mass."""
+    from torch_geometric.loader import DataLoader
+
+    from coordinator_node.training import listwise_loss
+
+    rng = np.random.default_rng(7)
+    graphs = [_toy(rng, n=4) for _ in range(3)]
+    for g in graphs:
+        g[CURRENT].at_goal = torch.tensor([False, False, False, True])
+        g[CURRENT].y_object = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    batch = next(iter(DataLoader(graphs, batch_size=3)))
+    y = batch[CURRENT].y_object
+    assert float(listwise_loss(3.0 * y, batch, 0.1)) < 1e-6
+    assert float(listwise_loss(3.0 * (1.0 - y), batch, 0.1)) > 10.0
+    even = torch.zeros_like(y)
+    assert float(listwise_loss(even, batch, 0.1)) == pytest.approx(np.log(3.0), abs=1e-5)
+    # the object at its goal, scored highest, changes nothing
+    at_goal = batch[CURRENT].at_goal.float()
+    assert float(listwise_loss(even + 9.0 * at_goal, batch, 0.1)) == pytest.approx(
+        np.log(3.0), abs=1e-5)

@@ -42,10 +42,35 @@ def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
                cfg: config.CoordinatorLoss) -> torch.Tensor:
     cur = batch[CURRENT]
     loss = nn.functional.huber_loss(p_o, cur.y_object, delta=cfg.huber_delta)
+    if cfg.listwise_weight > 0:
+        loss = loss + cfg.listwise_weight * listwise_loss(p_o, batch, cfg.listwise_temperature)
     if arch != "nerp":
         loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
             p_a, cur.y_action)
     return loss
+
+
+def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
+    """Mean over graphs of -log of the softmax mass (scores over ``temperature``, among the
+    objects not yet at their goal) on the expert's optimal first objects. The paper's Huber
+    term scores each object on its own; the decision is an argmax within a graph, and this
+    term asks for exactly that ranking (any optimal object may win)."""
+    cur = batch[CURRENT]
+    g = _graph_index(batch)
+    n_graphs = int(g.max()) + 1 if len(g) else 0
+    at_goal = getattr(cur, "at_goal", None)
+    movable = ~at_goal if at_goal is not None else torch.ones_like(p_o, dtype=torch.bool)
+    s = torch.where(movable, p_o / temperature, torch.full_like(p_o, -torch.inf))
+    top = scatter(s, g, dim=0, dim_size=n_graphs, reduce="max").detach()
+    e = torch.exp(s - top[g])
+    best = movable & (cur.y_object > 0.5)
+    mass_all = scatter(e, g, dim=0, dim_size=n_graphs, reduce="sum")
+    mass_best = scatter(torch.where(best, e, torch.zeros_like(e)), g, dim=0,
+                        dim_size=n_graphs, reduce="sum")
+    has = scatter(best.float(), g, dim=0, dim_size=n_graphs, reduce="sum") > 0
+    if not bool(has.any()):
+        return p_o.sum() * 0.0
+    return -(torch.log(mass_best[has]) - torch.log(mass_all[has])).mean()
 
 
 def aux_loss(aux: torch.Tensor, batch, cfg: config.CoordinatorLoss) -> torch.Tensor:
