@@ -407,6 +407,27 @@ def test_benchmark_reads_task_files_one_trial_per_task(tmp_path):
     assert len(benchmark._task_items(args, parser)) == 1
 
 
+def test_the_episode_pool_runs_each_episode_in_a_process_forked_from_a_preloaded_server():
+    """benchmark.episode_pool: a job reaches a worker whose cell was built by the pool's
+    initializer; a task the sampler could not draw comes back as a failed episode naming
+    the sampler's error; two jobs run in two processes (one per episode)."""
+    from coordinator_node import benchmark
+
+    jobs = [("tabletop-5", "expert", k, k, f"no task drawn {k}") for k in range(2)]
+    with benchmark.episode_pool(1, None) as pool:
+        recs = pool.map(benchmark._episode, jobs)
+        pids = pool.map(_pid, range(2))
+    assert [r["trial"] for r in recs] == [0, 1]
+    assert all(not r["success"] and "no task drawn" in r["message"] for r in recs)
+    assert len(set(pids)) == 2
+
+
+def _pid(_: int) -> int:
+    import os
+
+    return os.getpid()
+
+
 def test_a_resumed_benchmark_names_the_commits_its_episodes_ran_at(tmp_path):
     import json
 

@@ -56,6 +56,25 @@ LEARNED = {"hetgnn": "hetgnn", "gnn": "gnn", "nerp_push": "nerp"}
 METHODS = ("model", "plan", "gnn", "nerp_push", "hetgnn", "expert")  # the paper's columns
 PAPER_TRIALS = 51  # trials per scene and method in the paper (Sec. V-A)
 
+PRELOAD = ("torch", "torch_geometric", "pybullet", "scipy.spatial", "cv2",
+           "actor_node.executor", "perception_node.pipeline", "coordinator_node.policy",
+           "coordinator_node.sim_episode", "sim_bridge.world", "sim_bridge.camera",
+           "sim_bridge.sampler", "sim_bridge.tasks")
+"""What the episodes' fork server imports once (``episode_pool``): a spawned process spent
+~5 s of every episode importing these (7 s beside two trainings)."""
+
+
+def episode_pool(workers: int, renderer: str | None):
+    """A pool that starts one process per episode (``maxtasksperchild=1``: an episode's
+    result does not depend on which worker ran what before it), each forked from a server
+    that has imported ``PRELOAD`` and done nothing else, so every episode starts from the
+    same state without paying for the imports; each then builds its own cell
+    (``_setup_worker``, ~1.3 s)."""
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(PRELOAD))
+    return ctx.Pool(workers, initializer=_setup_worker, initargs=(renderer,),
+                    maxtasksperchild=1)
+
 _worker: dict = {}
 
 
@@ -322,11 +341,7 @@ def main(argv: list[str] | None = None) -> dict:
             if (s, m, i, seed) not in have]
     commit = git_commit()  # the code the workers load now (a commit made mid-run is not it)
     if jobs:
-        # One process per episode (~6 s to start, load the models and the cell): an
-        # episode's result does not depend on which worker ran what before it.
-        with log.open("a") as sink, mp.get_context("spawn").Pool(
-                args.workers, initializer=_setup_worker, initargs=(args.renderer,),
-                maxtasksperchild=1) as pool:
+        with log.open("a") as sink, episode_pool(args.workers, args.renderer) as pool:
             for rec in tqdm(pool.imap_unordered(_episode, jobs), total=len(jobs),
                             desc="episodes"):
                 rec["commit"] = commit
