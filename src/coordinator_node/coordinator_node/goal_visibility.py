@@ -7,8 +7,9 @@ there), and the loop then places the object, and declares success, by a wrong go
 only benchmark task whose episodes succeeded as perceived and failed in truth (tabletop-5,
 seed 2: 7 runs of it since 2026-12-22, 3.2-4.1 cm off). Of the 252 goals of the 42 tasks of
 seeds 0-5, 5 show under 35 % of their object's view in the scene, 3 of them located 2.3-3.7
-cm off; of the others none more than 2.2 cm. The loop cannot see behind the occluder, but
-it can say so:
+cm off; of the others none more than 2.2 cm (the other two are tall bottles whose tops show,
+located within 4 mm: the note says how a goal was located, not that it is wrong). The loop
+cannot see behind the occluder, but it can say so:
 each matched object whose goal view shows less than ``decision.hidden_goal_fraction`` of the
 area it shows in the scene (pixel counts scaled by the squared distance from the camera, so
 that a goal farther away is not taken for a hidden one) is named in the episode's message.
