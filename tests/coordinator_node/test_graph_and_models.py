@@ -233,3 +233,13 @@ def test_listwise_term_rewards_ranking_an_optimal_object_first():
     at_goal = batch[CURRENT].at_goal.float()
     assert float(listwise_loss(even + 9.0 * at_goal, batch, 0.1)) == pytest.approx(
         np.log(3.0), abs=1e-5)
+    # a graph with every object at its goal adds nothing and keeps the gradients finite
+    done = _toy(rng, n=4)
+    done[CURRENT].at_goal = torch.ones(4, dtype=torch.bool)
+    done[CURRENT].y_object = torch.zeros(4)
+    mixed = next(iter(DataLoader([*graphs, done], batch_size=4)))
+    scores = torch.zeros(len(mixed[CURRENT].y_object), requires_grad=True)
+    loss = listwise_loss(scores, mixed, 0.1)
+    loss.backward()
+    assert float(loss) == pytest.approx(np.log(3.0), abs=1e-5)
+    assert torch.isfinite(scores.grad).all()

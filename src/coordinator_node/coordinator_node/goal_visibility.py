@@ -1,8 +1,8 @@
 """Goals the goal image shows too little of to be located well.
 
 Perception locates an object by its visible points. In a goal image where another object
-hides most of one (a tuna can behind a cracker box: 175 pixels of the ~2,400 it shows
-unoccluded), the centre of what is left lies centimetres from the object's centre (3.7 cm
+hides most of one (a tuna can behind a cracker box: 175 pixels, 8 % of its apparent area in
+the scene), the centre of what is left lies centimetres from the object's centre (3.7 cm
 there), and the loop then places the object, and declares success, by a wrong goal: the
 only benchmark task whose episodes succeeded as perceived and failed in truth (tabletop-5,
 seed 2: 7 runs of it since 2026-12-22, 3.2-4.1 cm off). Of the 252 goals of the 42 tasks of
