@@ -10,8 +10,10 @@ from coordinator_node import benchmark_tasks
 from sim_bridge.sampler import sample_task
 
 # Seeds found by drawing: bins seed 1 has a tuna can that sits against a bin wall (no pusher
-# pose behind it toward its goal); tabletop seed 0 has only open-table pushes.
+# pose behind it toward its goal); tabletop seed 0 has only open-table pushes; the shelf
+# draw of seed 4 that passes the actors' test has no expert plan at all.
 BINS_UNPUSHABLE_SEED = 1
+SHELF_UNSOLVABLE_SEED = 4
 
 
 def test_a_push_only_object_against_a_bin_wall_makes_the_task_unachievable():
@@ -62,3 +64,15 @@ def test_benchmark_tasks_are_drawn_once_and_reused(tmp_path):
     path.write_text(json.dumps(stored))
     again = benchmark_tasks.fill_tasks(items, scenes, tmp_path, workers=1)
     assert again[0][3]["meta"]["marker"] == 1
+
+
+def test_a_task_the_expert_cannot_solve_is_drawn_again():
+    from sim_bridge.expert import astar, build_problem
+
+    first = sample_task("shelf", 6, "test", seed=SHELF_UNSOLVABLE_SEED, accept=unpushable)
+    assert benchmark_tasks.expert_unsolvable(first).startswith("expert: no move sequence")
+    task = benchmark_tasks.sample_achievable_task("shelf", 6, SHELF_UNSOLVABLE_SEED)
+    assert task.to_dict()["objects"] != first.to_dict()["objects"]
+    assert benchmark_tasks.expert_unsolvable(task) is None
+    assert astar(build_problem(task).problem).cost < float("inf")
+    assert task.meta["sampler"]["configuration_rejections"]["unachievable"] >= 1

@@ -1,13 +1,15 @@
 """The benchmark's sampled tasks: drawn once per scene and trial, kept, and shared by methods.
 
-Trial i of a scene is ``sample_task(scene, N, "test", seed S + i)`` with the actors'
-achievability test (``actor_node.achievability.unpushable``): a draw in which a push-only
-object could not be pushed to its goal even alone among the constraints (a plate in a bin) is
-re-initialised, as the paper re-initialises a rearrangement that is not achievable
-(Sec. V-A). The test reads the true geometry, as the sampler does; it decides which tasks are
-posed, never how one is solved. Such a draw takes up to a minute in the bins, so each task is
-drawn once, in parallel, and kept in ``OUT.tasks/`` (a rerun reuses the files: delete the
-folder with the episodes log when the sampler or its config changes).
+Trial i of a scene is ``sample_task(scene, N, "test", seed S + i)`` with two achievability
+tests: a draw in which a push-only object could not be pushed to its goal even alone among
+the constraints (a plate in a bin; ``actor_node.achievability.unpushable``), or for which the
+expert's search finds no move sequence at all (``expert_unsolvable``: the shelf task of seed
+4 had none, and HetGNN failed it in all 12 runs of it, 2026-12-22 to 24), is re-initialised,
+as the paper re-initialises a rearrangement that is not achievable (Sec. V-A; its expert
+succeeds in every trial). The tests read the true geometry, as the sampler does; they decide
+which tasks are posed, never how one is solved. Such a draw takes up to a minute in the
+bins, so each task is drawn once, in parallel, and kept in ``OUT.tasks/`` (a rerun reuses
+the files: delete the folder with the episodes log when the sampler or its config changes).
 """
 
 from __future__ import annotations
@@ -21,12 +23,30 @@ from tqdm import tqdm
 Item = tuple[str, int, int, dict | None]  # (scene key, trial, seed, task dict or None)
 
 
+def expert_unsolvable(task) -> str | None:
+    """Why the expert's optimal search (full state, the paper's costs) finds no sequence of
+    moves that brings every object of ``task`` to its goal, or None where it finds one
+    (a fifth of a second for six objects)."""
+    from sim_bridge.expert import astar, build_problem
+
+    if astar(build_problem(task).problem).cost < float("inf"):
+        return None
+    return "expert: no move sequence brings every object to its goal"
+
+
+def _achievable(task) -> str | None:
+    """Why ``task`` is not achievable (the actors' test first, it names the object), or
+    None."""
+    from actor_node.achievability import unpushable
+
+    return unpushable(task) or expert_unsolvable(task)
+
+
 def sample_achievable_task(scene: str, n_objects: int, seed: int):
     """The achievable task of a scene, N objects and seed (identical for every caller)."""
-    from actor_node.achievability import unpushable
     from sim_bridge.sampler import sample_task
 
-    return sample_task(scene, n_objects, "test", seed=seed, accept=unpushable)
+    return sample_task(scene, n_objects, "test", seed=seed, accept=_achievable)
 
 
 def _sample(job: tuple[str, int, str, int, int, str]) -> tuple[str, int, dict | str]:
