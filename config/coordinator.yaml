@@ -57,6 +57,8 @@ decision:
   hidden_goal_fraction: 0.35  # the episode's message names each goal shown with less than this of its object's
                               # largest view in the scene (apparent areas): located from what shows, it may be
                               # centimetres off (a tuna can behind a cracker box, 8 %: 3.7 cm; goal_visibility)
+  hidden_goal_top_fraction: 0.5  # ... and with less than this of its top: a bottle whose cap shows is located
+                              # well however much of it is hidden (11 %: 1 mm)
 nerp:
   k_neighbours: 3             # k-GNN over object centres
   push_mask_pixels: 5500      # push an object whose mask is larger than this (else pick-place);

@@ -72,6 +72,7 @@ class CoordinatorDecision:
     min_progress_m: float = bounded(0.0, 0.1, default=0.0)
     grasp_width_tolerance_m: float = bounded(0.0, 0.05, default=0.01)
     hidden_goal_fraction: float = bounded(0.0, 1.0, default=0.35)
+    hidden_goal_top_fraction: float = bounded(0.0, 1.0, default=0.5)
 
 
 @dataclass(frozen=True)
