@@ -25,11 +25,12 @@ Item = tuple[str, int, int, dict | None]  # (scene key, trial, seed, task dict o
 
 def expert_unsolvable(task) -> str | None:
     """Why the expert's optimal search (full state, the paper's costs) finds no sequence of
-    moves that brings every object of ``task`` to its goal, or None where it finds one
-    (a fifth of a second for six objects)."""
-    from sim_bridge.expert import astar, build_problem
+    moves that brings every object of ``task`` to its goal (none exists, or none within
+    ``planner.max_expansions``, where the expert baseline would find none either), or None
+    where it finds one (a fifth of a second for six objects)."""
+    from sim_bridge.expert import INF, astar, build_problem
 
-    if astar(build_problem(task).problem).cost < float("inf"):
+    if astar(build_problem(task).problem).cost < INF:
         return None
     return "expert: no move sequence brings every object to its goal"
 

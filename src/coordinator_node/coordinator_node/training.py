@@ -58,8 +58,7 @@ def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
     cur = batch[CURRENT]
     g = _graph_index(batch)
     n_graphs = int(g.max()) + 1 if len(g) else 0
-    at_goal = getattr(cur, "at_goal", None)
-    movable = ~at_goal if at_goal is not None else torch.ones_like(p_o, dtype=torch.bool)
+    movable = _movable(cur)
     s = torch.where(movable, p_o / temperature, torch.full_like(p_o, -torch.inf))
     top = scatter(s, g, dim=0, dim_size=n_graphs, reduce="max").detach()
     e = torch.exp(s - top[g])
@@ -119,6 +118,13 @@ def jitter_codes(batch, sigma: float, code_std: torch.Tensor, generator: torch.G
     return out
 
 
+def _movable(cur) -> torch.Tensor:
+    """The current nodes not yet at their goal (all of them where the data has no
+    ``at_goal``): as live, the only objects offered to the policy."""
+    at_goal = getattr(cur, "at_goal", None)
+    return ~at_goal if at_goal is not None else torch.ones(cur.num_nodes, dtype=torch.bool)
+
+
 def _graph_index(batch) -> torch.Tensor:
     b = getattr(batch[CURRENT], "batch", None)
     return b if b is not None else torch.zeros(batch[CURRENT].num_nodes, dtype=torch.long)
@@ -132,8 +138,7 @@ def score_batch(p_o: torch.Tensor, p_a: torch.Tensor, batch,
     n_graphs = int(g.max()) + 1 if len(g) else 0
     # As live: objects already within tau of their goal are not offered to the policy, and
     # have no action to score.
-    at_goal = getattr(cur, "at_goal", None)
-    movable = ~at_goal if at_goal is not None else torch.ones(len(p_o), dtype=torch.bool)
+    movable = _movable(cur)
     p_o = torch.where(movable, p_o, torch.full_like(p_o, -torch.inf))
     best = scatter(p_o, g, dim=0, dim_size=n_graphs, reduce="max")
     # the first node reaching its graph's maximum is the choice (argmax per graph)
