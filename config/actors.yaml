@@ -151,7 +151,9 @@ push:
   detour_side: [0.04, 0.08, 0.12, 0.16]      # ... this far to either side (objects in the way are 4-10 cm across)
   via_tolerance: 0.015       # a via point is reached this close (the next leg is re-planned from there)
   max_legs: 3                # legs of one push decision (a detour, and one more if the object came off it)
-  max_pose_searches: 4       # paths passing the path checks whose pusher poses are searched per route (IK costs seconds)
+  max_pose_searches: 4       # paths passing the path checks whose pusher poses are searched per route for the straight aims (IK costs seconds) ...
+  max_detour_searches: 12    # ... and for the two-leg detours (both legs' poses each)
+  same_start_deg: 10.0       # a push direction whose pusher start fits no mode rules out the aims and first legs this close to it
   tip_friction: 0.5          # object-on-support friction for the tipping rule (facts: floor 0.5 x object 1.0)
 
 train:

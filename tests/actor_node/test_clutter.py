@@ -149,6 +149,26 @@ def test_a_push_blocked_by_another_object_goes_around_it(push):
     assert push.path_problem(pc.moved(est, via - est.xy), target, support, others) is None
 
 
+def test_a_push_whose_pusher_cannot_come_down_behind_the_object_starts_from_the_side(push):
+    """A box 5 cm behind the object leaves the pusher no room for any mode, whatever aim
+    around the goal: the straight aims rule their direction out, and the detours, on a
+    budget of their own, push the object aside first, from where the pusher fits."""
+    arm, support, others = _scenes({"box": _dense_box((0.48, 0.155), (0.06, 0.06, 0.08))})
+    est = push.estimate(_dense_box((0.45, 0.05), (0.05, 0.05, 0.06)), support)
+    target = np.array([0.45, -0.15])
+    park = config.sim().arm.park
+    assert push.path_problem(est, target, support, others) is None
+    mode, why = push.choose_mode(est, target, arm, np.random.default_rng(0), park)
+    assert mode is None and "box" in why and "at the path's start" in why
+    legs, why = push.route(est, target, support, others, arm, np.random.default_rng(0), park)
+    assert legs is not None and len(legs) == 2, why
+    first, straight = legs[0] - est.xy, target - est.xy
+    cos = first @ straight / np.linalg.norm(first) / np.linalg.norm(straight)
+    assert cos < np.cos(np.radians(config.actors().push.same_start_deg))  # another side
+    there = pc.moved(est, legs[0] - est.xy)
+    assert push.choose_mode(there, target, arm, np.random.default_rng(0), park)[0] is not None
+
+
 def test_a_goal_overlapped_by_a_few_millimetres_is_aimed_beside(push):
     """The goal's footprint meets a neighbour by 3 mm: a spot within grasp.goal_slack
     is free."""

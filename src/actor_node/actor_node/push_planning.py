@@ -143,19 +143,41 @@ class PushPlanner:
         """The push's legs: ([target], "") when the straight push is possible, else
         ([via, target], "") for the shortest detour that is (see the module doc), else
         (None, why the straight one is not). ``support`` and ``others`` as in
-        ``path_problem``; ``arm``: everything the arm must miss."""
+        ``path_problem``; ``arm``: everything the arm must miss.
+
+        The straight aims and the detours search pusher poses on budgets of their own
+        (``push.max_pose_searches``, ``push.max_detour_searches``): where the pusher
+        cannot come down behind the object (a neighbour stands there), every aim around the
+        goal fails alike, and on one budget they left the detours, which come at the object
+        from other sides, no search.
+        A direction whose start fits no mode rules out, unsearched, the other aims and the
+        first legs within ``push.same_start_deg`` of it: the start depends on the direction
+        alone."""
         target = np.asarray(target, dtype=float)[:2]
         why, searches, occupied, occupant = None, 0, True, None
+        blocked: list[np.ndarray] = []  # directions whose pusher start fits no mode
+        same = math.cos(math.radians(self.cfg.same_start_deg))
+
+        def start_ruled_out(frm: pc.ObjectEstimate, to: np.ndarray) -> bool:
+            return frm is est and any(float(unit_2d(to - est.xy) @ b) > same for b in blocked)
+
+        def pose_search(frm: pc.ObjectEstimate, to: np.ndarray) -> str | None:
+            mode, reason, at_start = self._choose_mode(frm, to, arm, rng, q_seed)
+            if mode is None and at_start and frm is est:
+                blocked.append(unit_2d(to - est.xy))
+            return None if mode is not None else reason
+
         # the goal, else a free spot within grasp.goal_slack of it
         for aim in goal_aims(target, self.grasp_cfg.goal_slack):
             problem = self.path_problem(est, aim, support, others)
             at_occupant = problem is not None and problem.startswith(GOAL_OCCUPIED)
             occupied &= at_occupant
             occupant = occupant or (problem if at_occupant else None)
-            if problem is None and searches < self.cfg.max_pose_searches:
+            if problem is None and searches < self.cfg.max_pose_searches \
+                    and not start_ruled_out(est, aim):
                 searches += 1
-                mode, reason = self.choose_mode(est, aim, arm, rng, q_seed)
-                if mode is not None:
+                reason = pose_search(est, aim)
+                if reason is None:
                     return [aim], ""
                 problem = f"no pusher pose fits: {reason}"
             why = why or problem
@@ -167,18 +189,20 @@ class PushPlanner:
         if occupied or np.linalg.norm(target) > self.cfg.max_distance_from_base:
             return None, why  # no detour leads to an occupied or too distant goal
         ws = config.cell().workspace
+        searches = 0
         for via in self.detour_points(est, target):
             if not (ws.x[0] <= via[0] <= ws.x[1] and ws.y[0] <= via[1] <= ws.y[1]):
+                continue
+            if start_ruled_out(est, via):
                 continue
             there = pc.moved(est, via - est.xy)
             if self.path_problem(est, via, support, others) is not None \
                     or self.path_problem(there, target, support, others) is not None:
                 continue
-            if searches >= self.cfg.max_pose_searches:
+            if searches >= self.cfg.max_detour_searches:
                 break
             searches += 1
-            if self.choose_mode(est, via, arm, rng, q_seed)[0] is None \
-                    or self.choose_mode(there, target, arm, rng, q_seed)[0] is None:
+            if pose_search(est, via) is not None or pose_search(there, target) is not None:
                 continue
             return [via, target], ""
         return None, f"{why}; no two-leg detour around it either"
@@ -231,40 +255,52 @@ class PushPlanner:
                     ) -> tuple[tuple[bool, bool, float] | None, str]:
         """The first pusher mode that reaches the path's start, middle and end without
         touching a constraint: (mode, "") or (None, why not)."""
-        reasons = []
-        for mode, why in self.fitting_modes(est, target, scene, rng, q_seed):
+        mode, why, _ = self._choose_mode(est, target, scene, rng, q_seed)
+        return mode, why
+
+    def _choose_mode(self, est, target, scene, rng, q_seed=None):
+        """``choose_mode`` and whether every mode failed at the path's start."""
+        reasons, at_start = [], True
+        for mode, why, where in self._mode_checks(est, target, scene, rng, q_seed):
             if why is None:
-                return mode, ""
+                return mode, "", False
             reasons.append(why)
-        return None, "; ".join(dict.fromkeys(reasons))
+            at_start &= where == "start"
+        return None, "; ".join(dict.fromkeys(reasons)), at_start
 
     def fitting_modes(self, est: pc.ObjectEstimate, target: np.ndarray,
                       scene: ConstraintScene, rng: np.random.Generator, q_seed=None):
         """(mode, None) for each pusher mode, in order, that reaches the path's start,
         middle and end without touching a constraint, (mode, why not) for the others."""
+        for mode, why, _ in self._mode_checks(est, target, scene, rng, q_seed):
+            yield mode, why
+
+    def _mode_checks(self, est, target, scene, rng, q_seed=None):
+        """``fitting_modes`` with where each mode failed: "start", "middle", "end" or None."""
         d = unit_2d(target - est.xy)
         z = self.push_height(est, d)
         for mode in self.modes(est, d):
             try:
                 start, _ = self.start_pose(est, d, mode, rng, q_seed)
             except PlanningError as err:
-                yield mode, str(err)
+                yield mode, str(err), "start"
                 continue
             back = est.xy - start
-            why = None
+            why, where = None, None
             q = q_seed
             for what, xy in (("start", est.xy - back), ("middle", (est.xy + target) / 2 - back),
                              ("end", target - back)):
                 res = self.motion.kin.ik(se3(pusher_pose(xy, z, d, *mode)), seed=q, rng=rng)
                 if not res.success:
                     why = f"unreachable at the path's {what} {np.round(xy, 3).tolist()}"
+                    where = what
                     break
                 hit = self.motion.collision.collision(scene, res.q, 0.0)
                 if hit:
-                    why = f"{hit} at the path's {what}"
+                    why, where = f"{hit} at the path's {what}", what
                     break
                 q = res.q
-            yield mode, why
+            yield mode, why, where
 
     def modes(self, est: pc.ObjectEstimate, direction: np.ndarray
               ) -> list[tuple[bool, bool, float]]:

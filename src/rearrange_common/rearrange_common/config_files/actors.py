@@ -132,6 +132,8 @@ class ActorPush:
     via_tolerance: float = bounded(0.0, 0.1, lo_open=True)
     max_legs: int = bounded(1, 10)
     max_pose_searches: int = bounded(1, 100)
+    max_detour_searches: int = bounded(0, 100)
+    same_start_deg: float = bounded(0.0, 90.0)
     tip_friction: float = bounded(0.0, 5.0)
 
 
