@@ -62,6 +62,32 @@ def test_stops_at_success_with_cost_and_decisions():
     assert max(result.final_errors) < 0.03
 
 
+class DetourCell(DirectMoveCell):
+    """Test double: moves objects directly and answers every push of ``around`` as pushed
+    around an obstacle (through a via point)."""
+
+    def __init__(self, objects, around):
+        super().__init__(objects)
+        self.around = around
+
+    def execute(self, decision, scene, goal):
+        result = super().execute(decision, scene, goal)
+        return ActResult(result.success, result.message,
+                         decision.action == PUSH and decision.object_id in self.around)
+
+
+def test_a_push_around_an_obstacle_costs_as_the_papers_indirect_push():
+    rng = np.random.default_rng(0)
+    goal = Scene(_objects(rng, 4, 0.0))
+    cell = DetourCell([SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects],
+                      {"o0"})
+    seen = []
+    result = run_episode(goal, cell, FirstMovable(), on_decision=seen.append)
+    assert result.success and [(d.object_id, d.action) for d in seen] == [
+        ("o0", PUSH), ("o1", PICK_PLACE), ("o2", PUSH), ("o3", PICK_PLACE)]
+    assert result.planning_cost == 3 + 3 + 1 + 3  # o0's push went around: 3, as the expert's
+
+
 def test_stops_at_two_n_steps():
     rng = np.random.default_rng(1)
     goal = Scene(_objects(rng, 3, 0.0))

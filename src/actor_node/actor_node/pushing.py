@@ -81,6 +81,7 @@ class Push(PushPlanner):
             return ActionResult(False, f"refused: {why}", "planning",
                                 time.perf_counter() - t0)
         planning = time.perf_counter() - t0
+        detour = len(legs) > 1  # around an obstacle: the paper's cost of an indirect push
         n_full = len(est.points)
         goal = None if goal_points is None else pc.clean(goal_points)
         segments, pushes, message, done_legs = 0, 0, "", 0
@@ -136,9 +137,11 @@ class Push(PushPlanner):
                                    robot.joint_positions())
             if legs is None:
                 message = f"after the detour's first leg: {why}"
+            else:
+                detour |= len(legs) > 1
         error = float(np.linalg.norm(target - est.xy))
         details = {"pushes": pushes, "segments": segments, "legs": done_legs,
-                   "final_error_estimate": error}
+                   "detour": detour, "final_error_estimate": error}
         exec_s = time.perf_counter() - exec_t0
         if error <= config.task().success.tau_m:
             return ActionResult(True, f"pushed to within {error * 1000:.0f} mm", "done",

@@ -259,7 +259,7 @@ class CoordinatorNode(Node):
         if result is None:
             handle.cancel_goal_async()
             return ActResult(False, why)
-        return ActResult(result.result.success, result.result.message)
+        return ActResult(result.result.success, result.result.message, result.result.detour)
 
     # ---- /rearrange -------------------------------------------------------------------------
     def rearrange(self, request: Rearrange.Request, response: Rearrange.Response):

@@ -56,6 +56,7 @@ class StepDecision:
 class ActResult:
     success: bool
     message: str = ""
+    detour: bool = False  # a push around an obstacle: costs.ungraspable_no_direct_path, not push
 
 
 class Cell(Protocol):

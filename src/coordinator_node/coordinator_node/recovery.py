@@ -90,10 +90,19 @@ def act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
         outcomes.append(result)
         acted = result.success or not refusals.is_refusal(result.message)
         if acted:  # the arm moved: the action counts, whatever came of it
-            cost += costs.push if action == PUSH else costs.pick_place
+            cost += action_cost(action, result, costs)
         if acted:
             break
     return result, cost
+
+
+def action_cost(action: str, result: ActResult, costs) -> float:
+    """The paper's cost of an action the arm carried out: a push 1, a pick-place 3, and a
+    push routed around an obstacle (``ActResult.detour``) what the paper charges an
+    ungraspable object with no direct path, 3 (the expert's plans are charged the same)."""
+    if action != PUSH:
+        return costs.pick_place
+    return costs.ungraspable_no_direct_path if result.detour else costs.push
 
 
 def occupant_goal(result: ActResult, scene: Scene, corr: np.ndarray) -> int | None:
