@@ -169,6 +169,37 @@ def test_a_push_whose_pusher_cannot_come_down_behind_the_object_starts_from_the_
     assert push.choose_mode(there, target, arm, np.random.default_rng(0), park)[0] is not None
 
 
+def test_a_detour_goes_straight_to_the_goal_once_that_fits(monkeypatch):
+    """The box behind the object sends its push round a via point beside it; the object
+    stops halfway there (3 cm short: not reached), where the pusher already fits behind it
+    for the straight push, so the next push goes to the goal, not on to the via point."""
+    push = Push(Motion())
+    target = np.array([0.45, -0.15])
+    arm, support, others = _scenes({"box": _dense_box((0.48, 0.155), (0.06, 0.06, 0.08))})
+    seen = {"points": _dense_box((0.45, 0.05), (0.05, 0.05, 0.06))}
+    legs, _ = push.route(push.estimate(seen["points"], support), target, support, others,
+                         arm, np.random.default_rng(0), config.sim().arm.park)
+    assert len(legs) == 2
+    aims = []
+
+    def scripted_push(robot, observe, est, leg, *args):
+        """Moves the object halfway to the leg's end; the goal itself, all the way."""
+        aims.append(np.asarray(leg, dtype=float))
+        share = 1.0 if np.allclose(leg, target) else 0.5
+        seen["points"] = seen["points"] + np.append(share * (leg - est.xy), 0.0)
+        return 3, pc.estimate(seen["points"])
+
+    monkeypatch.setattr(push, "_one_push", scripted_push)
+    monkeypatch.setattr(push, "_leave", lambda *args: True)
+    monkeypatch.setattr(push, "_look", lambda robot, observe: observe())
+    robot = type("Arm", (), {"joint_positions": lambda self: config.sim().arm.park})()
+    res = push.run(robot, lambda: seen["points"], target, arm, np.random.default_rng(0),
+                   points=seen["points"], support=support, others=others)
+    assert len(aims) == 2 and np.allclose(aims[0], legs[0])
+    assert np.allclose(aims[1], target), "the second push still went for the via point"
+    assert res.success and res.details["detour"] and res.details["legs"] == 2
+
+
 def test_a_goal_overlapped_by_a_few_millimetres_is_aimed_beside(push):
     """The goal's footprint meets a neighbour by 3 mm: a spot within grasp.goal_slack
     is free."""

@@ -64,7 +64,9 @@ class Push(PushPlanner):
         to the target). ``scene`` is everything the arm must miss; ``support`` (the
         constraints alone, default ``scene``) and ``others`` (the other objects, when told
         apart) are what the path is checked against. Refuses, with the reason, a push it
-        finds no straight or two-leg path for.
+        finds no straight or two-leg path for. A detour goes straight to the goal as soon
+        as that fits; a leg whose next push finds no pusher pose after the object has moved
+        is re-routed from where the object is, up to ``push.max_legs`` legs in all.
         """
         t0 = time.perf_counter()
         target = np.asarray(target, dtype=float)[:2]
@@ -89,7 +91,7 @@ class Push(PushPlanner):
         while legs:
             leg, final = legs[0], len(legs) == 1
             tolerance = self.cfg.goal_tolerance if final else self.cfg.via_tolerance
-            stop = False
+            stop, replan, straight = False, False, False
             while pushes < self.cfg.max_pushes and segments < self.cfg.max_segments:
                 if np.linalg.norm(leg - est.xy) <= tolerance:
                     break
@@ -107,9 +109,11 @@ class Push(PushPlanner):
                     if pushes == 1 and done_legs == 0:  # the arm has not moved yet
                         return ActionResult(False, f"refused: {err}", "planning",
                                             time.perf_counter() - t0)
+                    # The object has moved: from where it is now another route may fit (the
+                    # pusher came down beside a neighbour for the next push along a leg).
                     message = f"push {pushes}: {err}"
                     self._leave(robot, scene, rng, est)
-                    stop = True
+                    replan = True
                     break
                 except PlanningError as err:
                     message = f"push {pushes}: {err}"
@@ -129,14 +133,25 @@ class Push(PushPlanner):
                     message = f"object lost from view: {err}"
                     stop = True
                     break
+                # A via point is only a way round: once the straight push to the goal fits
+                # from where the object is, it goes there (reaching the via point exactly
+                # took more pushes, each another pusher pose among the neighbours).
+                if not final and self._straight_fits(est, target, support, others, scene,
+                                                     rng, robot.joint_positions()):
+                    straight = True
+                    break
             done_legs += 1
-            if stop or final or done_legs >= self.cfg.max_legs:
+            if stop or done_legs >= self.cfg.max_legs or (final and not replan):
                 break
+            if straight:
+                legs = [target]
+                continue
             # The next leg from where the object is now (it need not be on the via point).
             legs, why = self.route(est, target, support, others, scene, rng,
                                    robot.joint_positions())
             if legs is None:
-                message = f"after the detour's first leg: {why}"
+                message = f"{message}; " if message else ""
+                message += f"after leg {done_legs}: {why}"
             else:
                 detour |= len(legs) > 1
         error = float(np.linalg.norm(target - est.xy))
@@ -148,6 +163,14 @@ class Push(PushPlanner):
                                 planning, exec_s, details)
         return ActionResult(False, message or f"budget spent {error * 1000:.0f} mm from the "
                             "goal", "push", planning, exec_s, details)
+
+    def _straight_fits(self, est: pc.ObjectEstimate, target: np.ndarray,
+                       support: ConstraintScene, others: ConstraintScene | None,
+                       scene: ConstraintScene, rng: np.random.Generator, q_seed) -> bool:
+        """Whether the straight push from the object to ``target`` passes the path checks
+        and fits a pusher pose (one pose search)."""
+        return self.path_problem(est, target, support, others) is None \
+            and self.choose_mode(est, target, scene, rng, q_seed)[0] is not None
 
     def _look(self, robot: Robot, observe: Observe) -> np.ndarray:
         """A fresh view of the object without the arm's own points (see
