@@ -38,10 +38,11 @@ A refusal moves nothing, so the scene the policy saw still holds: the policy cho
 again in the same step among the objects not yet refused in it (its next-best object), until
 the arm acts or every object has been refused. A policy that chooses an object it was not
 offered spends the step without acting (nothing is sent): a step never spins on one object.
-Planning cost is the paper's "number of actions taken" (push 1, pick-place 3): an action the
-actor refused before moving costs nothing (``refused`` counts them). The 2N limit counts
-planning steps: a step ends when the arm acts (whatever came of it) or when the actor has
-refused every object offered in it.
+Planning cost is the paper's "number of actions taken" (push 1, pick-place 3, a push the actor
+routed around an obstacle 3, as the paper's ungraspable object with no direct path and as the
+expert's plans are charged): an action the actor refused before moving costs nothing
+(``refused`` counts them). The 2N limit counts planning steps: a step ends when the arm acts
+(whatever came of it) or when the actor has refused every object offered in it.
 """
 
 from __future__ import annotations

@@ -177,9 +177,11 @@ def document(report: dict, command: str, commit: str, notes: str = "",
               "at most 2N planning steps (a step ends when the arm acts; a decision the actor "
               "refuses before moving is followed, in the same step, by the coordinator's next "
               "choice, until every object has been refused). Planning cost: "
-              "push 1, pick-place 3 for every action taken, failed episodes included; a "
-              "decision the actor refused before moving costs nothing (column refused: "
-              "refusals per episode).", "", tables(rows),
+              "push 1, pick-place 3, a push routed around an obstacle 3 (the paper's "
+              "ungraspable object with no direct path, as the expert's plans are charged) for "
+              "every action taken, failed episodes included; a decision the actor refused "
+              "before moving costs nothing (column refused: refusals per episode).", "",
+              tables(rows),
               "### Acceptance (issue 8)", "", "| check | met | figures |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else 'no'} | {why} |"
               for name, ok, why in acceptance(rows)]
