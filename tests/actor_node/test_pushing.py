@@ -298,7 +298,38 @@ def test_the_way_back_to_observe_rises_over_a_tall_pushed_box():
     backed = push.motion.ik(translate(T, [-push.cfg.backoff, 0.0, push.cfg.lift]), q, rng, "up")
     assert push.motion.collision.path_collision(box, [backed, push.observe_q], 0.0)
     robot = _StillRobot(q)
-    assert push._leave(robot, scene, rng, est)
+    assert push._leave(robot, scene, rng, est) is None
     assert np.allclose(robot.finals[-1], push.observe_q) and len(robot.finals) == 3
     assert push.motion.pose(robot.finals[-2])[2, 3] > est.top
     assert push.motion.collision.path_collision(box, robot.finals[-2:], 0.0) is None
+
+
+def test_where_rising_would_touch_a_neighbour_the_hand_backs_off_level(monkeypatch):
+    """Shelf: rising behind a pushed bowl brought link 5 onto a taller neighbour, which
+    ended the push, while the way back from 1.5 cm behind the bowl was clear. Where every
+    rising retreat is refused, the hand backs off level and returns from there."""
+    from actor_node.pushing import pusher_pose
+    from actor_node.trajectories import PlanningError
+    from rearrange_common import config
+
+    push = Push()
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    est = push.estimate(_perceived_box((0.50, 0.0), (0.06, 0.06, 0.08)), scene)
+    d = np.array([1.0, 0.0])
+    rng = np.random.default_rng(0)
+    T = pusher_pose(np.array([0.50 - 0.06, 0.0]), push.push_height(est, d), d)
+    q = push.motion.ik(T, config.sim().arm.park, rng, "pushing")
+    real_clear = push.motion.clear
+
+    def neighbour_above(scene_, qs, width, label):
+        if label == "leave" and push.motion.pose(qs[-1])[2, 3] > T[2, 3] + 0.01:
+            raise PlanningError("leave: collision, panda_link5 hits a neighbour (test double)")
+        return real_clear(scene_, qs, width, label)
+
+    monkeypatch.setattr(push.motion, "clear", neighbour_above)
+    robot = _StillRobot(q)
+    assert push._leave(robot, scene, rng, est) is None
+    retreat = push.motion.pose(robot.finals[0])
+    assert abs(retreat[2, 3] - T[2, 3]) < 0.005  # level
+    assert np.isclose(np.linalg.norm(retreat[:2, 3] - T[:2, 3]), push.cfg.backoff, atol=0.003)
+    assert np.allclose(robot.finals[-1], push.observe_q)

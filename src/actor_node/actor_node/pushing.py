@@ -121,9 +121,9 @@ class Push(PushPlanner):
                     stop = True
                     break
                 segments += used
-                ok = self._leave(robot, scene, rng, est)
-                if not ok:
-                    message = "could not return to the observation pose"
+                why_not = self._leave(robot, scene, rng, est)
+                if why_not is not None:
+                    message = f"could not return to the observation pose: {why_not}"
                     stop = True
                     break
                 try:
@@ -354,26 +354,37 @@ class Push(PushPlanner):
         return est.top + self.cfg.lift + self.grasp_cfg.finger_below_target
 
     def _leave(self, robot: Robot, scene: ConstraintScene, rng: np.random.Generator,
-               est: pc.ObjectEstimate) -> bool:
+               est: pc.ObjectEstimate) -> str | None:
         """Back away from the object and up, then return to the observation pose (so the
-        camera sees the object). The pushed object is not in ``scene`` (the pusher touches
-        it), yet the way back must miss it where it stands now: where the joint path to the
-        observation pose would sweep through it, the hand first rises above its top
-        (``_above``, as high as the approach came in; tabletop-5: the arm swinging back to
-        observe knocked over a 21 cm cracker box it had just pushed to within 2 cm of its
-        goal)."""
+        camera sees the object); None, or why the arm could not. The pushed object is not in
+        ``scene`` (the pusher touches it), yet the way back must miss it where it stands
+        now: where the joint path to the observation pose would sweep through it, the hand
+        first rises above its top (``_above``, as high as the approach came in; tabletop-5:
+        the arm swinging back to observe knocked over a 21 cm cracker box it had just pushed
+        to within 2 cm of its goal). Where backing off and rising together would touch a
+        neighbour, the hand backs off level, else only rises (shelf: rising behind a bowl
+        brought link 5 onto a taller neighbour, which ended the push, while the way back
+        from 1.5 cm behind the bowl was clear)."""
         m = self.motion
         q = np.asarray(robot.joint_positions(), dtype=float)
         T = m.pose(q)
         pushed = self.object_scene(est)
+        away = -unit_2d(est.xy - T[:2, 3]) * self.cfg.backoff
+        why = "no retreat"
+        for offset in ([away[0], away[1], self.cfg.lift], [away[0], away[1], 0.0],
+                       [0.0, 0.0, self.cfg.lift]):
+            try:
+                w = m.line(q, translate(T, offset), rng, "leave")
+                m.clear(scene, [q, *w], 0.0, "leave")
+                break
+            except PlanningError as err:
+                why = str(err)
+        else:
+            return why
         try:
-            away = -unit_2d(est.xy - T[:2, 3]) * self.cfg.backoff
-            back = translate(T, [away[0], away[1], self.cfg.lift])
-            w = m.line(q, back, rng, "leave")
-            m.clear(scene, [q, *w], 0.0, "leave")
-            ok, _ = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
+            ok, why = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
             if not ok:
-                return False
+                return why or "the move away failed"
             q = np.asarray(robot.joint_positions(), dtype=float)
             if m.collision.path_collision(pushed, [q, self.observe_q], 0.0):
                 T = m.pose(q)
@@ -381,13 +392,13 @@ class Push(PushPlanner):
                 if rise > 0.0:
                     w = m.line(q, translate(T, [0.0, 0.0, rise]), rng, "leave upwards")
                     m.clear(scene, [q, *w], 0.0, "leave upwards")
-                    ok, _ = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
+                    ok, why = m.move(robot, w, self.grasp_cfg.approach_speed, "leave")
                     if not ok:
-                        return False
+                        return why or "the move up failed"
                     q = np.asarray(robot.joint_positions(), dtype=float)
             m.clear(scene, [q, self.observe_q], 0.0, "return to observe")
             m.clear(pushed, [q, self.observe_q], 0.0, "return past the pushed object")
-            ok, _ = m.move(robot, [self.observe_q], None, "return")
-            return ok
-        except PlanningError:
-            return False
+            ok, why = m.move(robot, [self.observe_q], None, "return")
+            return None if ok else why or "the move back failed"
+        except PlanningError as err:
+            return str(err)
