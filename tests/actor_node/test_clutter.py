@@ -190,7 +190,7 @@ def test_a_detour_goes_straight_to_the_goal_once_that_fits(monkeypatch):
         return 3, pc.estimate(seen["points"])
 
     monkeypatch.setattr(push, "_one_push", scripted_push)
-    monkeypatch.setattr(push, "_leave", lambda *args: True)
+    monkeypatch.setattr(push, "_leave", lambda *args: None)
     monkeypatch.setattr(push, "_look", lambda robot, observe: observe())
     robot = type("Arm", (), {"joint_positions": lambda self: config.sim().arm.park})()
     res = push.run(robot, lambda: seen["points"], target, arm, np.random.default_rng(0),
