@@ -149,10 +149,9 @@ class PushPlanner:
         (``push.max_pose_searches``, ``push.max_detour_searches``): where the pusher
         cannot come down behind the object (a neighbour stands there), every aim around the
         goal fails alike, and on one budget they left the detours, which come at the object
-        from other sides, no search.
-        A direction whose start fits no mode rules out, unsearched, the other aims and the
-        first legs within ``push.same_start_deg`` of it: the start depends on the direction
-        alone."""
+        from other sides, no search. A direction whose start fits no mode rules out,
+        unsearched, the other aims and the first legs within ``push.same_start_deg`` of it:
+        the start depends on the direction alone."""
         target = np.asarray(target, dtype=float)[:2]
         why, searches, occupied, occupant = None, 0, True, None
         blocked: list[np.ndarray] = []  # directions whose pusher start fits no mode
@@ -258,7 +257,9 @@ class PushPlanner:
         mode, why, _ = self._choose_mode(est, target, scene, rng, q_seed)
         return mode, why
 
-    def _choose_mode(self, est, target, scene, rng, q_seed=None):
+    def _choose_mode(self, est: pc.ObjectEstimate, target: np.ndarray,
+                     scene: ConstraintScene, rng: np.random.Generator, q_seed=None
+                     ) -> tuple[tuple[bool, bool, float] | None, str, bool]:
         """``choose_mode`` and whether every mode failed at the path's start."""
         reasons, at_start = [], True
         for mode, why, where in self._mode_checks(est, target, scene, rng, q_seed):
@@ -275,7 +276,8 @@ class PushPlanner:
         for mode, why, _ in self._mode_checks(est, target, scene, rng, q_seed):
             yield mode, why
 
-    def _mode_checks(self, est, target, scene, rng, q_seed=None):
+    def _mode_checks(self, est: pc.ObjectEstimate, target: np.ndarray,
+                     scene: ConstraintScene, rng: np.random.Generator, q_seed=None):
         """``fitting_modes`` with where each mode failed: "start", "middle", "end" or None."""
         d = unit_2d(target - est.xy)
         z = self.push_height(est, d)
