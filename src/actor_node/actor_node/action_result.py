@@ -15,3 +15,9 @@ class ActionResult:
     planning_seconds: float = 0.0
     execution_seconds: float = 0.0
     details: dict = field(default_factory=dict)
+
+    @property
+    def detour(self) -> bool:
+        """A push routed around an obstacle (``Push.run``'s details): the paper charges it
+        as an ungraspable object with no direct path."""
+        return bool(self.details.get("detour", False))

@@ -272,7 +272,7 @@ class ActorNode(Node):
                 result.success, result.message = out.success, out.message
                 result.planning_seconds = float(out.planning_seconds)
                 result.execution_seconds = float(out.execution_seconds)
-                result.detour = bool(out.details.get("detour", False))
+                result.detour = out.detour
             if goal_handle.is_cancel_requested:
                 goal_handle.canceled()
             elif result.success:

@@ -157,8 +157,8 @@ class PushPlanner:
         blocked: list[np.ndarray] = []  # directions whose pusher start fits no mode
         same = math.cos(math.radians(self.cfg.same_start_deg))
 
-        def start_ruled_out(frm: pc.ObjectEstimate, to: np.ndarray) -> bool:
-            return frm is est and any(float(unit_2d(to - est.xy) @ b) > same for b in blocked)
+        def start_ruled_out(to: np.ndarray) -> bool:
+            return any(float(unit_2d(to - est.xy) @ b) > same for b in blocked)
 
         def pose_search(frm: pc.ObjectEstimate, to: np.ndarray) -> str | None:
             mode, reason, at_start = self._choose_mode(frm, to, arm, rng, q_seed)
@@ -173,7 +173,7 @@ class PushPlanner:
             occupied &= at_occupant
             occupant = occupant or (problem if at_occupant else None)
             if problem is None and searches < self.cfg.max_pose_searches \
-                    and not start_ruled_out(est, aim):
+                    and not start_ruled_out(aim):
                 searches += 1
                 reason = pose_search(est, aim)
                 if reason is None:
@@ -192,7 +192,7 @@ class PushPlanner:
         for via in self.detour_points(est, target):
             if not (ws.x[0] <= via[0] <= ws.x[1] and ws.y[0] <= via[1] <= ws.y[1]):
                 continue
-            if start_ruled_out(est, via):
+            if start_ruled_out(via):
                 continue
             there = pc.moved(est, via - est.xy)
             if self.path_problem(est, via, support, others) is not None \

@@ -143,7 +143,7 @@ class InProcessCell:
                              "aside": not np.allclose(decision.target, goal.z),
                              "named": self._named_truth(out.message, obs, before),
                              "truth": self._truth_trace(before)})
-        return ActResult(out.success, out.message, bool(out.details.get("detour", False)))
+        return ActResult(out.success, out.message, out.detour)
 
     @staticmethod
     def _named_truth(message: str, obs, before: dict[str, tuple[float, ...]]) -> dict:
