@@ -940,6 +940,37 @@ def test_an_object_no_grasp_fits_is_not_carried_to_the_other_spots_aside():
                      ("o1", "pick_place"), ("o1", "push"), ("o1", "push")]
 
 
+def test_an_occupant_chosen_for_a_pick_place_that_no_grasp_takes_is_pushed_aside():
+    # o1 stands on o0's goal; the policy calls a pick-place for it, and no grasp takes it
+    # where it stands (an open hand meets its neighbours), for any target; nor does a push
+    # reach its goal. It is pushed aside, on its level, in the same step (shelf: a plate
+    # the policy called a pick-place was refused every carried spot, never pushed aside)
+    goal, start, o1_start = _o1_on_o0s_goal()
+    no_open_hand = ("refused: no grasp candidate whose open hand clears the constraints and "
+                    "the other objects on the way in (test double)")
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if d.object_id == "o1" and np.allclose(o1, o1_start):
+            if d.action == PICK_PLACE:
+                return no_open_hand
+            if _o1_home_from_start(d, o1, goal, o1_start):
+                return "refused: no pusher pose fits (test double)"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
+                     (0, "o1", "push"), (0, "o1", "push"), (1, "o0", "push"),
+                     (2, "o1", "pick_place")]
+    aside = result.decisions[4].target[:2]
+    assert min(np.linalg.norm(aside - g.z[:2]) for g in goal.objects) >= 0.12
+
+
 def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypatch):
     # o1 stands on o0's goal and cannot reach its own; o0 waits for it. The spots aside are
     # asked for in passes: clear ones pushed, then carried; then those covering a goal,

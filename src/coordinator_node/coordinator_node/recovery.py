@@ -142,20 +142,25 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     """Move object ``index`` to the first free spot the actor accepts (a refusal moves
     nothing, so the next is tried in the same step): spots on its own level first (pushed,
     else carried, as ``act`` does), then, carried, spots on any level (a bowl on the
-    pantry's upper board had no free spot there, and the table was free); clear spots
+    pantry's upper board had no free spot there, and the table was free); where the policy
+    chose a pick-place, carried spots first, then pushed ones on its level; clear spots
     first, then spots that cover a goal, both off the corridors in ``keep_clear``, then
     spots on them; within each, spots on ``keep_free`` (the goals of those waiting for it,
     and of the object on its own goal) last. ``tried``: the spots refused for it since the
-    arm last moved, skipped, with those refused now added. ``cover_corridors`` False: never
+    arm last moved, skipped, with those refused now added (a spot refused to one action in
+    this call is still offered to the other). ``cover_corridors`` False: never
     on ``keep_clear`` (an object in the way of a push, whose corridor is what it moves off).
     An object that can come back only by a push (no grasp fits it) gets spots with a clear
     push back to its goal first (``aside_spots``' ``home``). Returns (the last answer, or
     None where there was no spot, and the cost)."""
     result, cost = None, 0.0
     target = goal.objects[corr[index]]
+    # The policy's action first; then the other one: a pushed object may be carried to any
+    # level, and a carried one that no grasp takes where it stands is pushed on its level
+    # (shelf: a plate the policy called a pick-place, its goal and a flat box's each taken
+    # by the other, was refused every carried spot for eight steps and never pushed aside).
     passes = [(chosen.action, chosen.action == PICK_PLACE)]
-    if chosen.action != PICK_PLACE:
-        passes.append((PICK_PLACE, True))
+    passes.append((PICK_PLACE, True) if chosen.action != PICK_PLACE else (PUSH, False))
     # Clear spots first, pushed or carried, then spots covering a goal, and only then spots
     # on the corridors of the pushes that wait for it: a tray pushed aside onto a flat box's
     # goal and the box then onto a plate's, each waiting for the next, moved aside four times
@@ -169,6 +174,8 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
                         and refusals.ungraspable_here(r.message)
                         for d, r in zip(log[0], log[1], strict=True))  # refusals.NO_GRASP
     candidates: dict[tuple[bool, bool], tuple] = {}  # the grid's gaps, once per level and cover
+    earlier = list(tried)  # refused in the steps before, since the arm last moved
+    asked: set[tuple[str, float, float]] = set()  # (action, spot) sent in this call
     for action, any_level, cover, which in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
@@ -179,13 +186,17 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
                                 keep_free, candidates[any_level, cover],
                                 home=target if pushed_back else None):
-            if any(np.allclose(spot[:2], t[:2]) for t in tried):
+            if any(np.allclose(spot[:2], t[:2]) for t in earlier) \
+                    or _asked(action, spot) in asked:
                 continue
             tried.append(spot)
             first = len(log[1])
             result, spent = act(cell, replace(chosen, object_id=me, action=action,
                                               target=spot),
-                                scene, target, log, costs, pick=graspable, push=False)
+                                scene, target, log, costs,
+                                pick=graspable and _asked(PICK_PLACE, spot) not in asked,
+                                push=False)
+            asked.update(_asked(d.action, d.target) for d in log[0][first:])
             cost += spent
             if result.success or not refusals.is_refusal(result.message):
                 return result, cost
@@ -193,6 +204,11 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
             if action == PICK_PLACE and not graspable:
                 break
     return result, cost
+
+
+def _asked(action: str, spot: np.ndarray) -> tuple[str, float, float]:
+    """A spot aside and the action sent to it, as ``set_aside`` remembers them (mm)."""
+    return action, round(float(spot[0]), 3), round(float(spot[1]), 3)
 
 
 def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.ndarray,
