@@ -249,6 +249,49 @@ def test_a_push_whose_first_approach_does_not_plan_is_refused_and_moves_nothing(
     assert res.message.startswith("push 2: no pusher pose fits"), res.message
 
 
+def test_a_push_hemmed_in_mid_stroke_starts_again_from_behind(monkeypatch):
+    """After its first segment, no correction of the first push plans (a soup can rolled
+    towards a neighbour, and every way on met it): the push stops there and the next one
+    approaches from behind the object again, instead of the whole push failing. A segment
+    that no correction plans for right after the approach still fails the push."""
+    import dataclasses
+
+    from actor_node.trajectories import PlanningError
+    from rearrange_common import config
+
+    push = Push()
+    push.cfg = dataclasses.replace(push.cfg, max_pushes=2, max_segments=6)
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    pts = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.08))
+    real_clear, real_approach = push.motion.clear, push._run_approach
+    pushes, segments = [], []
+
+    def approach(robot, plan):
+        pushes.append(1)
+        return real_approach(robot, plan)
+
+    def hemmed(scene_, qs, width, label):
+        if label == "push segment" and len(pushes) == 1 and len(segments) >= hemmed.after:
+            raise PlanningError("push segment: collision, panda_hand hits object_1 (test double)")
+        if label == "push segment":
+            segments.append(1)
+        return real_clear(scene_, qs, width, label)
+
+    monkeypatch.setattr(push, "_run_approach", approach)
+    monkeypatch.setattr(push.motion, "clear", hemmed)
+    hemmed.after = 1
+    res = push.run(_StillRobot(config.sim().arm.park), lambda: pts, np.array([0.6, 0.0]),
+                   scene, np.random.default_rng(0), points=pts)
+    assert len(pushes) == 2 and "push segment" not in res.message, res.message
+    assert res.details["pushes"] == 2 and res.details["segments"] > 1
+
+    pushes.clear(), segments.clear()
+    hemmed.after = 0
+    res = push.run(_StillRobot(config.sim().arm.park), lambda: pts, np.array([0.6, 0.0]),
+                   scene, np.random.default_rng(0), points=pts)
+    assert len(pushes) == 1 and res.message.startswith("push 1: push segment: collision")
+
+
 def test_an_object_left_in_the_hand_is_let_go_before_a_push():
     """The fingers stop 75 mm apart as they close for a push: an object came away in the
     hand. The gripper opens wide to drop it, the push fails (the scene changed) instead of

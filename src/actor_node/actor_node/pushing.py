@@ -193,7 +193,11 @@ class Push(PushPlanner):
                   target: np.ndarray, goal: np.ndarray | None, scene: ConstraintScene,
                   rng: np.random.Generator, n_full: int, budget: int,
                   progress: Progress | None) -> tuple[int, pc.ObjectEstimate]:
-        """Approach behind the object and push segment by segment; (segments, estimate)."""
+        """Approach behind the object and push segment by segment; (segments, estimate).
+        A segment that no correction plans for ends the push once one has moved the object
+        (the next push re-positions from a fresh view; a soup can rolled towards its
+        neighbour and every correction met it, and the whole push failed); before that, the
+        approach's pose cannot push and it raises."""
         m, c = self.motion, self.cfg
         d = unit_2d(target - est.xy)
         z = self.push_height(est, d)
@@ -225,6 +229,8 @@ class Push(PushPlanner):
                 except PlanningError as err:
                     last = err
             else:
+                if used:  # hemmed in mid-stroke (a round object rolled towards a neighbour):
+                    break  # the next push starts behind it again, as after a turn
                 raise last
             ok, msg = m.move(robot, wps, c.speed, "push")
             if not ok:
