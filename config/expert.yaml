@@ -24,6 +24,10 @@ planner:
   buffer_max_distance: 0.0      # buffers at most this far from the base (0: anywhere; the
                                 # benchmark's baselines use actors.yaml push.max_distance_from_base,
                                 # beyond which the actor refuses a push)
+  buffer_min_distance: 0.0      # buffers on the object's own surface at least this far from it (0: any;
+                                # the benchmark's baselines use task.yaml's tau: a spot closer is one
+                                # the push actor calls reached at once, without moving the object, and
+                                # the expert re-planned the same 2 cm nudge of a tuna can for 10 steps)
   buffer_candidates: 60         # candidate spots examined per occupant (nearest first)
   buffers_per_object: 4         # spots kept per occupant, each with other overlaps
   max_expansions: 200000        # A* gives up beyond this many nodes (reported infeasible)

@@ -141,6 +141,7 @@ def test_baselines_plan_what_the_actors_accept():
     assert cfg.path_obstacles == "constraints_and_objects"
     reach = config.actors().push.max_distance_from_base
     assert cfg.buffer_max_distance == reach
+    assert cfg.buffer_min_distance == config.task().success.tau_m  # no nudge the actor calls done
     geometry = ea.SceneGeometry(scene_layout("tabletop", scene_params("tabletop")), cfg)
     spots = geometry.grid(next(iter(geometry.surfaces)))
     assert len(spots) and np.hypot(spots[:, 0], spots[:, 1]).max() <= reach

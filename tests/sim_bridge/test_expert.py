@@ -416,6 +416,28 @@ def test_a_buffer_frees_the_goal_as_the_actors_leave_the_object_there():
     assert plan.steps[0]["object"] == "cube" and plan.steps[0]["to"].startswith("buffer")
 
 
+def test_no_buffer_is_a_nudge_within_the_actors_tolerance():
+    """With ``buffer_min_distance`` set (the benchmark's baselines: tau), no spot on the
+    occupant's own surface lies closer to it than that: the push actor answers a spot 2 cm
+    away reached before the object moves, and the re-planned expert sent a tuna can there
+    for ten steps running (tabletop-5, seed 3). Unset, the nearest spot is such a nudge."""
+    layout = scene_layout("tabletop")
+    long_box, cube = _box("long_box", 0.20, 0.10), _box("cube", 0.04, 0.04)
+    task = _task(layout, [
+        (long_box, ("table", 0.35, -0.25), ("table", 0.55, 0.0, math.pi / 2)),
+        (cube, ("table", 0.674, 0.0), ("table", 0.35, -0.25))])  # 2 mm from it
+
+    def nearest(min_distance: float) -> float:
+        built = build_problem(task, _geometry(layout, path_obstacles="constraints",
+                                              buffer_min_distance=min_distance))
+        assert built.buffers[1], "the cube needs a spot aside"
+        return min(float(np.linalg.norm(b.placement.xy - built.starts[1].xy))
+                   for b in built.buffers[1])
+
+    tau = config.task().success.tau_m
+    assert nearest(0.0) < tau <= nearest(tau)
+
+
 def test_minkowski_sum_of_a_quarter_turned_footprint():
     """A footprint turned by a quarter turn has its bottom edge's ends a hair apart in y;
     the sum must not start from the wrong end (it was shifted by the edge's length)."""

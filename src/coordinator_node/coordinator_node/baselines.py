@@ -254,11 +254,15 @@ class _GeometryCache:
 
 def planner_cfg() -> config.ExpertPlanner:
     """The expert's planner settings, without the tie enumeration that only labels need
-    (a baseline acts on one optimal sequence), and no buffer spot beyond the actor's
-    push.max_distance_from_base (it refuses a push further out)."""
+    (a baseline acts on one optimal sequence), no buffer spot beyond the actor's
+    push.max_distance_from_base (it refuses a push further out), and none within tau of
+    where the object stands (the push actor answers such a spot reached before it moves
+    the object, and the re-planned expert sent a tuna can to the same spot 2 cm away in
+    ten steps running)."""
     planner = config.expert().planner
     return dataclasses.replace(planner, enumerate_ties=False,
-                               buffer_max_distance=config.actors().push.max_distance_from_base)
+                               buffer_max_distance=config.actors().push.max_distance_from_base,
+                               buffer_min_distance=config.task().success.tau_m)
 
 
 class _TruthPolicy(BaselinePolicy):

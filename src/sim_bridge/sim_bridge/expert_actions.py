@@ -359,7 +359,8 @@ def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
     the ``others`` it would overlap or come within the clearance of (vectorised, exact in the
     plane through Minkowski differences, for placements at an overlapping height; an entry
     of several placements only where it meets all of them). Spots overlapping fewer of
-    ``avoid``, then fewer placements, come first, then the nearest."""
+    ``avoid``, then fewer placements, come first, then the nearest; none on the start's own
+    surface within ``buffer_min_distance`` of it."""
     local = start.polygon - start.xy
     height = start.top - start.bottom
     clr = geometry.cfg.buffer_clearance
@@ -404,7 +405,10 @@ def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
     flags = np.concatenate([b[2] for b in blocks], axis=1)
     n_avoid, n_over = weight @ flags, flags.sum(axis=0)
     dist = np.round(np.linalg.norm(pts - start.xy, axis=1), 9)
+    own = np.array([names[s] == start.surface for s in surf])
     for m in np.lexsort((pts[:, 1], pts[:, 0], surf, dist, n_over, n_avoid)):
+        if own[m] and dist[m] < geometry.cfg.buffer_min_distance:
+            continue  # a nudge within the actors' tolerance is no move (``buffer_min_distance``)
         over = [keys[k] for k in np.flatnonzero(flags[:, m])]
         yield (int(n_avoid[m]), int(n_over[m])), names[surf[m]], pts[m], over
 

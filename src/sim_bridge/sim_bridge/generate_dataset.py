@@ -68,8 +68,10 @@ class GroupError(RuntimeError):
 def planner_settings() -> dict:
     """What the labels hang on: the expert planner's settings and tau, recorded in each group
     (``relabel_dataset`` replans the groups labelled under other settings)."""
-    return {**dataclasses.asdict(config.expert().planner), "tau_m": config.task().success.tau_m,
-            "revision": PLANNER_REVISION}
+    settings = dataclasses.asdict(config.expert().planner)
+    if settings["buffer_min_distance"] == 0.0:  # off, as before it existed: the same labels,
+        del settings["buffer_min_distance"]      # and the groups labelled before it match
+    return {**settings, "tau_m": config.task().success.tau_m, "revision": PLANNER_REVISION}
 
 
 def plan_groups(images: int, pairs: int, per_group: int) -> list[GroupSpec]:

@@ -12,6 +12,7 @@ from rearrange_common.schema import ConfigError, bounded
 class ExpertPlanner:
     path_obstacles: str = bounded(choices=("constraints", "constraints_and_objects"))
     buffer_max_distance: float = bounded(0.0, 2.0)
+    buffer_min_distance: float = bounded(0.0, 0.5)
     path_lift: float = bounded(0.0, 0.05)
     block_clearance: float = bounded(0.0, 0.1)
     goal_orientation: str = bounded(choices=("as_moved", "task"))
