@@ -826,6 +826,38 @@ def test_a_placed_object_that_covers_another_goal_is_set_down_once_more(picked):
     assert result.planning_cost == 2
 
 
+def test_a_placed_object_refused_its_own_goal_is_set_down_once_more_after_the_scene_changed():
+    # o1 counts as placed but covers o0's goal; set down on its own goal again, it is refused
+    # while o2 stands beside that goal (and no spot aside takes it). Once o2 has gone to its
+    # goal, o1 is set down once more and o0 follows (novel: a banana over a cracker box's
+    # goal was refused its own with a bowl beside it, and never tried again after the bowl
+    # went aside; the box was refused for four steps to the limit)
+    goal = Scene([SceneObject("o0", np.zeros(12), np.array([0.45, 0.10, 0.02]), np.eye(10)[0]),
+                  SceneObject("o1", np.zeros(12), np.array([0.45, 0.0, 0.02]), np.eye(10)[1]),
+                  SceneObject("o2", np.zeros(12), np.array([0.65, -0.25, 0.02]), np.eye(10)[2])])
+    o2_start = np.array([0.45, -0.06, 0.02])
+    start = [SceneObject("o0", np.zeros(12), np.array([0.60, 0.25, 0.02]), np.eye(10)[0]),
+             SceneObject("o1", np.zeros(12), np.array([0.45, 0.015, 0.02]), np.eye(10)[1]),
+             SceneObject("o2", np.zeros(12), o2_start, np.eye(10)[2])]
+
+    def refuse(d, done):
+        o1, o2 = cell.objects["o1"].z, cell.objects["o2"].z
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - goal.objects[1].z[:2]) > 0.005:
+            return "refused: goal occupied by another object: the footprint at the goal hits o1"
+        if d.object_id == "o1" and not np.allclose(d.target, goal.objects[1].z):
+            return "refused: no pusher pose fits (test double)"
+        if d.object_id == "o1" and np.allclose(o2, o2_start):
+            return "refused: goal occupied by another object: the footprint at the goal hits o2"
+        return None
+
+    cell = RefusingCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovable())
+    assert result.success, result.message
+    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
+                                                   strict=True) if r.success]
+    assert acted == [(0, "o2"), (1, "o1"), (2, "o0")]
+
+
 def test_an_object_inside_tau_that_an_action_gets_no_closer_counts_as_placed():
     # o0 is seen 2.7 cm from its goal: inside tau, outside the loop's margin. The actor's
     # action on it changes nothing: it is not chosen again (each retry cost a pick-place

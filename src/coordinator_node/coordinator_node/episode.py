@@ -31,7 +31,8 @@ placed; if it is placed (a deadlock: the policy sees no paths), it is set aside 
 first object's corridor in the same step and waits for it, then returns to its goal (only
 while two steps are left for that). An
 object that counts as placed but covers the goal of the object refused for it is set down
-on its own goal once more (once), in the same step. An object seen within tau but not the
+on its own goal once more (once; a set-down the actor refused is tried again later), in
+the same step. An object seen within tau but not the
 margin, which an action got no closer, counts as placed (as near as the actors set it) until
 something knocks it out of tau.
 A refusal moves nothing, so the scene the policy saw still holds: the policy chooses

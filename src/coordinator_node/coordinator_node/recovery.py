@@ -221,7 +221,8 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
     stands on a goal another object waits for and cannot reach its own, or, where it can
     reach its goal by no action because a placed object stands in its push's way, that
     object aside, off its corridor (``waits.yielding`` records it). Where a placed object
-    covers its goal, that one is set down on its own goal once more (``waits.replaced``).
+    covers its goal, that one is set down on its own goal once more (``waits.replaced``;
+    not counted where the actor refused it).
     ``steps_left``: the planning steps after this one (a placed object is set aside only
     with two left: one for the move it makes way for, one to come back). Returns (the last
     answer, the cost, the index of the object that answer is about)."""
@@ -297,6 +298,10 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         cost += spent
         if again.success or not refusals.is_refusal(again.message):
             return again, cost, k
+        # Refused, it did not move: it may be set down once more when the scene has changed
+        # (novel: a banana placed 2.4 cm off over a cracker box's goal was refused its own,
+        # a bowl on it; the bowl went aside, and the box was refused for four steps more).
+        waits.replaced.discard(int(corr[k]))
     named = [where[n] for r in log[1][first:] for n in refusals.named_objects(r.message, where)]
     blocker = next((b for b in named if b != index and corr[b] >= 0), None)
     if blocker is None or not np.allclose(aim, target.z):
