@@ -292,6 +292,55 @@ def test_a_push_hemmed_in_mid_stroke_starts_again_from_behind(monkeypatch):
     assert len(pushes) == 1 and res.message.startswith("push 1: push segment: collision")
 
 
+def test_the_arm_returns_to_observe_only_along_a_free_way(monkeypatch):
+    """After a decision the actor node brings the arm back to the observation pose
+    (``executor.return_to``): the joint move where the scene leaves it free, else a rise
+    first; where neither is free the arm stays where it is and the answer says why (it
+    was a joint move through whatever stood between)."""
+    import math
+
+    from actor_node.executor import return_to
+    from actor_node.pushing import pusher_pose
+    from actor_node.trajectories import PlanningError
+    from rearrange_common import config
+
+    push = Push()
+    m = push.motion
+    rng = np.random.default_rng(0)
+    T = pusher_pose(np.array([0.45, 0.0]), 0.03, np.array([1.0, 0.0]),
+                    pitch=math.radians(push.cfg.tall_pitch_deg))
+    q = m.ik(T, config.sim().arm.park, rng, "pushing")
+    table = np.array([[x, y, 0.0] for x in np.arange(0.25, 0.8, 0.01)
+                      for y in np.arange(-0.4, 0.4, 0.01)])
+    home = np.asarray(config.sim().arm.park, dtype=float)
+
+    robot = _StillRobot(q)
+    assert return_to(m, robot, home, table) is None
+    assert np.allclose(robot.finals[-1], home) and len(robot.finals) == 1
+
+    real_clear = m.clear
+    asked = []
+
+    def only_after_rising(scene_, qs, width, label):
+        asked.append(label)
+        if label == "return":
+            raise PlanningError("return: collision, panda_link5 hits a neighbour (test double)")
+        return real_clear(scene_, qs, width, label)
+
+    monkeypatch.setattr(m, "clear", only_after_rising)
+    robot = _StillRobot(q)
+    assert return_to(m, robot, home, table) is None
+    assert np.allclose(robot.finals[-1], home) and asked == ["return", "rise, then return"]
+
+    def never(scene_, qs, width, label):
+        raise PlanningError(f"{label}: collision, panda_hand hits a neighbour (test double)")
+
+    monkeypatch.setattr(m, "clear", never)
+    robot = _StillRobot(q)
+    why = return_to(m, robot, home, table)
+    assert why is not None and "no collision-free way back" in why and robot.finals == []
+
+
 def test_an_object_left_in_the_hand_is_let_go_before_a_push():
     """The fingers stop 75 mm apart as they close for a push: an object came away in the
     hand. The gripper opens wide to drop it, the push fails (the scene changed) instead of

@@ -24,8 +24,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from actor_node.executor import Actor, Decision
-from actor_node.trajectories import PlanningError, TrajectoryGenerator
+from actor_node.executor import Actor, Decision, return_to
+from actor_node.trajectories import PlanningError
 from rearrange_common import config
 from rearrange_common.action_client import SafeActionClient
 from rearrange_common.node_main import spin_node
@@ -118,7 +118,6 @@ class ActorNode(Node):
         self.io_group = ReentrantCallbackGroup()
         self.core = Actor()
         self.robot = RosRobot(self)
-        self.trajectories = TrajectoryGenerator()
         self.observe_q = np.asarray(config.sim().arm.park, dtype=float)
         self.active_goal = None
         self._state_lock = threading.Condition()
@@ -199,19 +198,18 @@ class ActorNode(Node):
 
         return observe
 
-    def _return_to_observation_pose(self) -> None:
+    def _return_to_observation_pose(self, constraints: np.ndarray,
+                                    others: dict[str, np.ndarray]) -> None:
         """End every decision with the arm out of the camera's view, so the next observation
-        sees only the objects (the coordinator re-observes right after)."""
+        sees only the objects (the coordinator re-observes right after), along a way the
+        decision's scene leaves free (``executor.return_to``); where there is none the arm
+        stays and the node says why."""
         try:
-            q = self.joint_positions()
-            if np.abs(q - self.observe_q).max() < 0.02:
-                return
-            t = self.trajectories.joint_move(q, self.observe_q, label="observe")
-            ok, message = self.robot.execute(t.times, t.q, t.qd, t.qdd)
-            if not ok:
-                self.get_logger().warn(f"could not return to the observation pose: {message}")
+            why = return_to(self.core.motion, self.robot, self.observe_q, constraints, others)
         except (RuntimeError, PlanningError) as err:
-            self.get_logger().warn(f"could not return to the observation pose: {err}")
+            why = str(err)
+        if why is not None:
+            self.get_logger().warn(f"could not return to the observation pose: {why}")
 
     # ---- the action -------------------------------------------------------------------------
     def _accept(self, _goal) -> GoalResponse:
@@ -267,7 +265,7 @@ class ActorNode(Node):
                 result.message = f"failed: internal error in the actor: " \
                                  f"{type(err).__name__}: {err}"
             if not goal_handle.is_cancel_requested:
-                self._return_to_observation_pose()
+                self._return_to_observation_pose(constraints, others)
             if out is not None:
                 result.success, result.message = out.success, out.message
                 result.planning_seconds = float(out.planning_seconds)

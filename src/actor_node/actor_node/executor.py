@@ -34,10 +34,11 @@ from actor_node import pointcloud as pc
 from actor_node.action_result import ActionResult
 from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
-from actor_node.motion import Motion, Progress
+from actor_node.motion import Motion, Progress, translate
 from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push
 from actor_node.robot import Observe, Robot
+from actor_node.trajectories import PlanningError
 from rearrange_common import config
 
 ACTIONS = ("pick_place", "push")
@@ -209,3 +210,36 @@ class Actor:
         return self.push.run(robot, observe, target, scene, rng, goal_points,
                              progress, should_cancel, points=pts, support=support,
                              others=others)
+
+
+def return_to(motion: Motion, robot: Robot, q_goal: np.ndarray, constraint_points: np.ndarray,
+              object_points: Mapping[str, np.ndarray] | Sequence[np.ndarray] | None = None,
+              lift: float | None = None, rng: np.random.Generator | None = None,
+              tolerance: float = 0.02) -> str | None:
+    """Bring the arm to ``q_goal`` (the observation pose) along a way the perceived scene
+    leaves free: the joint move itself, else a straight rise by ``lift`` (``push.lift``)
+    first. None when the arm is there (or within ``tolerance`` rad of it on every joint);
+    else why not, and the arm has not moved: a joint move back after a failed action is a
+    sweep through whatever stands between, and a robot is better stopped than driven
+    through an object. The scene is the one the action was decided on (the object acted
+    on left out; it may be in the hand)."""
+    q = np.asarray(robot.joint_positions(), dtype=float)
+    q_goal = np.asarray(q_goal, dtype=float)
+    if np.abs(q - q_goal).max() < tolerance:
+        return None
+    scene, _, _ = scenes_for(constraint_points, object_points)
+    width = float(robot.gripper_width())
+    rise = config.actors().push.lift if lift is None else lift
+    rng = rng if rng is not None else np.random.default_rng(0)
+    reasons = []
+    for label in ("return", "rise, then return"):
+        try:
+            up = [] if label == "return" else \
+                motion.line(q, translate(motion.pose(q), [0.0, 0.0, rise]), rng, "rise")
+            motion.clear(scene, [q, *up, q_goal], width, label)
+        except PlanningError as err:
+            reasons.append(str(err))
+            continue
+        ok, message = motion.move(robot, [*up, q_goal], None, label)
+        return None if ok else f"{label}: {message}"
+    return "no collision-free way back: " + "; ".join(reasons)
