@@ -405,9 +405,9 @@ def _candidates(geometry: SceneGeometry, start: Placement, names: list[str],
     flags = np.concatenate([b[2] for b in blocks], axis=1)
     n_avoid, n_over = weight @ flags, flags.sum(axis=0)
     dist = np.round(np.linalg.norm(pts - start.xy, axis=1), 9)
-    own = np.array([names[s] == start.surface for s in surf])
+    nudge = geometry.cfg.buffer_min_distance
     for m in np.lexsort((pts[:, 1], pts[:, 0], surf, dist, n_over, n_avoid)):
-        if own[m] and dist[m] < geometry.cfg.buffer_min_distance:
+        if dist[m] < nudge and names[surf[m]] == start.surface:
             continue  # a nudge within the actors' tolerance is no move (``buffer_min_distance``)
         over = [keys[k] for k in np.flatnonzero(flags[:, m])]
         yield (int(n_avoid[m]), int(n_over[m])), names[surf[m]], pts[m], over
