@@ -109,6 +109,31 @@ def test_the_arm_scene_names_the_object_under_a_column():
     assert len(set(raised)) == len(raised)  # still unique: without() drops by name
 
 
+def test_the_same_observation_reuses_its_height_maps_and_a_moved_object_does_not():
+    """A refused decision moves nothing: the next one in the step comes with the same
+    points, and gets the maps built for them (the same objects); any moved point, a new
+    map, equal to one built from nothing."""
+    from actor_node import executor
+
+    bottle = _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))
+    can = _dense_box((0.40, 0.12), (0.06, 0.06, 0.10))
+    first = _scenes({"bottle": bottle, "can": can})
+    again = _scenes({"bottle": bottle.copy(), "can": can.copy()})
+    assert all(a is b for a, b in zip(first, again, strict=True))
+    moved = _scenes({"bottle": bottle + [0.0, 0.02, 0.0], "can": can})
+    assert moved[0] is not first[0]
+    executor._SCENES.clear()
+    executor._OBJECT_PARTS.clear()
+    fresh = _scenes({"bottle": bottle + [0.0, 0.02, 0.0], "can": can})
+    for cached, built in zip(moved, fresh, strict=True):
+        assert [b.name for b in cached.boxes] == [b.name for b in built.boxes]
+        assert all(np.allclose(x.pose, y.pose) and np.allclose(x.half, y.half)
+                   for x, y in zip(cached.boxes, built.boxes, strict=True))
+    # another set of objects (one left out: the object being moved) is another scene
+    alone = _scenes({"bottle": bottle})
+    assert {b.name.split()[0] for b in alone[2].boxes} == {"bottle"}
+
+
 def test_a_push_onto_another_objects_spot_is_refused_as_occupied(push):
     arm, support, others = _scenes({"bottle": _dense_box((0.45, -0.10), (0.06, 0.06, 0.20))})
     est = push.estimate(_dense_box((0.45, 0.10), (0.05, 0.05, 0.08)), support)

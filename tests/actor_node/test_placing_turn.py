@@ -196,3 +196,19 @@ def test_the_goal_yaw_fit_is_made_only_when_the_turns_before_it_are_used_up(monk
     first = next(iter(turns))
     assert first[0] == 0.0 and not calls  # a plan whose first turn fits pays nothing
     assert len(list(turns)) == 5 and len(list(turns)) == 5 and len(calls) == 1  # then kept
+
+
+def test_the_goal_yaw_fit_is_kept_for_the_same_points_and_given_out_as_a_copy():
+    """A refused pick-place is often asked again in the same step, on the same points: the
+    fit (0.7 s) is made once; a caller changing the shift it got changes nothing kept."""
+    now, _ = _mug((0.45, 0.15), 0.3)
+    goal, _ = _mug((0.50, -0.15), 0.3 + math.pi / 4)
+    est = pc.estimate(now)
+    hits = pc._BEST_TURNS.hits
+    yaw, shift = pc.best_turn(est, goal, 5.0, 0.03)
+    shift += 1.0
+    again, kept = pc.best_turn(pc.estimate(now.copy()), goal.copy(), 5.0, 0.03)
+    assert pc._BEST_TURNS.hits == hits + 1
+    assert again == yaw and np.all(np.abs(kept) < 0.03)
+    pc.best_turn(est, goal + [0.0, 0.0, 0.001], 5.0, 0.03)
+    assert pc._BEST_TURNS.hits == hits + 1  # another goal view: fitted anew

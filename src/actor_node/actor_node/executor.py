@@ -40,6 +40,7 @@ from actor_node.pushing import Push
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
+from rearrange_common.content_cache import ContentCache, content_key
 
 ACTIONS = ("pick_place", "push")
 
@@ -61,32 +62,64 @@ def scenes_for(constraint_points: np.ndarray,
     """(everything the arm must miss, the constraints alone, the other objects) as height
     maps; without ``object_points`` the last two are None (see the module doc). The other
     objects get one height map each, its columns named after the object (by id where given
-    as a mapping), so that a refusal names the one in the way."""
+    as a mapping), so that a refusal names the one in the way.
+
+    The maps are kept for the same points (``content_cache``): a refused decision moves
+    nothing, and the coordinator's next one in the same step comes with the same
+    observation. They are shared: callers read them and never change them."""
     constraints = np.asarray(constraint_points, dtype=float).reshape(-1, 3)
+    settings = _settings_key()
     if object_points is None:
-        return ConstraintScene.from_points(constraints), None, None
+        return _SCENES.get(content_key(settings, constraints),
+                           lambda: (ConstraintScene.from_points(constraints), None, None))
     named = dict(object_points) if isinstance(object_points, Mapping) else \
         {f"object {k}": o for k, o in enumerate(object_points)}
+    named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
+    walls = content_key(settings, constraints)
+    parts = {k: _OBJECT_PARTS.get(content_key(walls, o), lambda o=o: _object_parts(o, constraints))
+             for k, o in named.items()}
+    key = content_key(walls, *[x for k, o in named.items() for x in (k, o)])
+    return _SCENES.get(key, lambda: _build_scenes(constraints, parts))
+
+
+_SCENES: ContentCache[tuple] = ContentCache(8)
+_OBJECT_PARTS: ContentCache[tuple] = ContentCache(64)
+
+
+def _settings_key() -> bytes:
+    """What the height maps depend on besides the points: the settings they are built with
+    (a test or a tool may change them within one process)."""
+    return content_key(config.actors().collision, config.actors().points,
+                       config.cell().workspace.table_height)
+
+
+def _object_parts(points: np.ndarray, constraints: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[Box]]:
+    """One other object's share of the maps: (its points without strays, the points it
+    keeps, those that bled onto a constraint, its columns, unnamed)."""
     # Strays are mixed-depth pixels at a silhouette, nothing solid: three of them 3 cm up
     # between a bottle and a tray became a "constraint" column that refused every push of
     # the tray (tabletop-7). They are dropped, not turned into obstacles.
-    named = {k: pc.drop_strays(np.asarray(o, dtype=float).reshape(-1, 3))
-             for k, o in named.items()}
-    scene = _owned_columns(ConstraintScene.from_points(
-        np.concatenate([constraints, *named.values()])), named)
+    solid = pc.drop_strays(points)
     # A piece detached from an object's points that lies on a constraint is what its mask
     # bled onto (a wall): it counts as a constraint, not as that object (which would
     # "occupy" goals by the wall). A piece with no constraint near it is the object's own.
-    bled = []
-    for k, o in named.items():
-        kept, detached = pc.split_detached(o)
-        on_wall = pc.bled_onto(detached, constraints)
-        named[k] = np.concatenate([kept, detached[~on_wall]])
-        bled.append(detached[on_wall])
-    constraints = np.concatenate([constraints, *bled])
-    others = ConstraintScene([Box(name, b.pose, b.half) for name, o in named.items()
-                              for b in ConstraintScene.from_points(o, slab=False).boxes])
-    return scene, ConstraintScene.from_points(constraints), others
+    kept, detached = pc.split_detached(solid)
+    on_wall = pc.bled_onto(detached, constraints)
+    own = np.concatenate([kept, detached[~on_wall]])
+    return solid, own, detached[on_wall], ConstraintScene.from_points(own, slab=False).boxes
+
+
+def _build_scenes(constraints: np.ndarray, parts: Mapping[str, tuple]
+                  ) -> tuple[ConstraintScene, ConstraintScene, ConstraintScene]:
+    scene = _owned_columns(ConstraintScene.from_points(
+        np.concatenate([constraints, *(p[0] for p in parts.values())])),
+        {k: p[0] for k, p in parts.items()})
+    support = ConstraintScene.from_points(
+        np.concatenate([constraints, *(p[2] for p in parts.values())]))
+    others = ConstraintScene([Box(name, b.pose, b.half) for name, p in parts.items()
+                              for b in p[3]])
+    return scene, support, others
 
 
 def _owned_columns(scene: ConstraintScene, named: Mapping[str, np.ndarray],

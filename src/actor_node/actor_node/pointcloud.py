@@ -22,6 +22,7 @@ import open3d as o3d
 from scipy.spatial import ConvexHull, QhullError
 
 from rearrange_common import config, rotations
+from rearrange_common.content_cache import ContentCache, content_key
 
 
 @dataclass(frozen=True)
@@ -400,11 +401,25 @@ def best_turn(est: ObjectEstimate, goal_points: np.ndarray, step_deg: float,
     """The one turn (rad) and shift (``footprint_turns``) that match the goal's footprint
     best, whatever the symmetry: unlike ``matching_turns``' first, which prefers the
     smallest of the turns near the best, and took a mug turned 45 deg in its goal for one
-    not turned at all."""
-    turns, mismatch, _ = footprint_turns(est, goal_points, step_deg)
-    best = turns[[int(np.argmin(mismatch))]]
-    _, _, shift = footprint_turns(est, goal_points, step_deg, REFINE_ITERATIONS, turns=best)
-    return float(best[0]), shift[0] if np.linalg.norm(shift[0]) <= max_shift else np.zeros(2)
+    not turned at all. Kept for the same points (``content_cache``; 0.7 s each): a
+    pick-place refused after this turn was tried is often asked again in the same step."""
+    goal_points = np.asarray(goal_points, dtype=float)
+
+    def fit() -> tuple[float, np.ndarray]:
+        turns, mismatch, _ = footprint_turns(est, goal_points, step_deg)
+        best = turns[[int(np.argmin(mismatch))]]
+        _, _, shift = footprint_turns(est, goal_points, step_deg, REFINE_ITERATIONS,
+                                      turns=best)
+        return float(best[0]), \
+            shift[0] if np.linalg.norm(shift[0]) <= max_shift else np.zeros(2)
+
+    key = content_key(est.points, est.xy, goal_points, step_deg, max_shift,
+                      config.actors().points)
+    yaw, shift = _BEST_TURNS.get(key, fit)
+    return yaw, shift.copy()
+
+
+_BEST_TURNS: ContentCache[tuple[float, np.ndarray]] = ContentCache(32)
 
 
 def track(model: ObjectEstimate, seen: np.ndarray, guess: np.ndarray, iterations: int,
