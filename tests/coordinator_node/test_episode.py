@@ -776,6 +776,44 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
     assert np.linalg.norm(aside[:2] - goal.objects[2].z[:2]) > 0.05
 
 
+def test_an_occupant_that_waits_for_the_object_in_its_way_moves_a_third_one_first():
+    # o0 and o1 can only be pushed; o1 stands on o0's goal, and o0 stands behind o1, in the
+    # way of o1's push home; o1 is in the pusher's way to every spot aside for o0, and
+    # placed o2 in its way to every spot aside for o1.
+    # o0 waits for o1 (its goal is taken): waiting for o0 in turn would deadlock both to the
+    # step limit (tabletop-6). o2 goes aside instead; then o1 aside, o0 home, o1 home, o2 back.
+    goal = Scene([_boxed("o0", 0, (0.45, 0.10)), _boxed("o1", 1, (0.60, 0.10)),
+                  _boxed("o2", 2, (0.45, -0.10))])
+    start = [_boxed("o0", 0, (0.30, 0.10)), _boxed("o1", 1, (0.45, 0.10)), goal.objects[2]]
+
+    def refuse(d, done):
+        o0, o1, o2 = (cell.objects[k].z for k in ("o0", "o1", "o2"))
+        if d.action == PICK_PLACE and d.object_id in ("o0", "o1"):
+            return NO_GRASP_FITS
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if d.object_id == "o0" and np.linalg.norm(o1[:2] - start[1].z[:2]) < 0.02:
+            return "refused: no pusher pose fits: panda_hand hits o1 column_3_3 at the path's start"
+        if d.object_id != "o1":
+            return None
+        home = np.allclose(d.target[:2], goal.objects[1].z[:2])
+        if home and np.linalg.norm(o0[:2] - start[0].z[:2]) < 0.02:
+            return ("refused: no pusher pose fits: panda_hand hits o0 column_1_1 at the path's "
+                    "start; no two-leg detour around it either")
+        if not home and np.linalg.norm(o2[:2] - goal.objects[2].z[:2]) < 0.02:
+            return "refused: no pusher pose fits: panda_hand hits o2 column_2_2 at the path's start"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, AlwaysPush())
+    assert result.success, result.message
+    acted = [(d.step, d.object_id, d.target is not None and np.allclose(
+        d.target[:2], goal.objects[int(d.object_id[1])].z[:2]))
+        for d, r in zip(result.decisions, result.outcomes, strict=True) if r.success]
+    assert acted == [(0, "o2", False), (1, "o1", False), (2, "o0", True), (3, "o1", True),
+                     (4, "o2", True)]
+
+
 def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     # o1, set aside for o0's push, still blocks it (the pusher's arm meets it there): it is
     # moved aside once more, not waited for (it waits for o0 itself: that would deadlock).

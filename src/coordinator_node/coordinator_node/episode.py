@@ -27,7 +27,8 @@ up; so is one that was set down on its own goal and came to rest off it, where a
 waits for it, before it is set down there again (it waits for that object, then returns).
 Where every action on an object is refused and a refusal names another object in its
 way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
-placed; if it is placed (a deadlock: the policy sees no paths), it is set aside off the
+placed (unless it waits for the first object: then the next one named goes first, placed or
+not); if it is placed (a deadlock: the policy sees no paths), it is set aside off the
 first object's corridor in the same step and waits for it, then returns to its goal (only
 while two steps are left for that). An
 object that counts as placed but covers the goal of the object refused for it is set down

@@ -303,7 +303,14 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         # a bowl on it; the bowl went aside, and the box was refused for four steps more).
         waits.replaced.discard(int(corr[k]))
     named = [where[n] for r in log[1][first:] for n in refusals.named_objects(r.message, where)]
-    blocker = next((b for b in named if b != index and corr[b] >= 0), None)
+    in_way = [b for b in dict.fromkeys(named) if b != index and corr[b] >= 0]
+    # One that waits for this object cannot go first: waiting for it is a deadlock
+    # (tabletop-6: a tuna can on a flat box's goal, the box behind it in the way of its own
+    # push and the can the box's occupant, each waited for the other for eight steps). Another
+    # one named in the way goes first instead, placed or not (a soup can beside the tuna can,
+    # in the pusher's way to every spot aside).
+    free = [b for b in in_way if waits.waiting.get(int(corr[b])) != mine]
+    blocker = next(iter(free or in_way), None)
     if blocker is None or not np.allclose(aim, target.z):
         return result, cost, index
     mine, theirs = int(corr[index]), int(corr[blocker])
