@@ -26,6 +26,7 @@ setup(
             'bringup = coordinator_node.bringup:main',
             'benchmark = coordinator_node.benchmark:main',
             'benchmark_failures = coordinator_node.benchmark_failures:main',
+            'profile_episode = coordinator_node.profile_episode:main',
             'goal_occupancy = coordinator_node.goal_occupancy:main',
             'results_doc = coordinator_node.results_doc:main',
             'demo = coordinator_node.demo:main',

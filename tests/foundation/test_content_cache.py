@@ -36,3 +36,13 @@ def test_the_cache_makes_a_value_once_and_drops_the_least_recently_used():
     assert (cache.hits, cache.misses) == (2, 4)
     with pytest.raises(ValueError, match="at least 1"):
         ContentCache(0)
+
+
+def test_clear_all_empties_every_cache():
+    from rearrange_common.content_cache import clear_all
+
+    a, b = ContentCache(2), ContentCache(2)
+    a.get(b"x", lambda: 1)
+    b.get(b"y", lambda: 2)
+    clear_all()
+    assert len(a) == len(b) == 0

@@ -11,6 +11,7 @@ were made, and a changed point misses.
 from __future__ import annotations
 
 import hashlib
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, Generic, TypeVar
@@ -46,6 +47,7 @@ class ContentCache(Generic[T]):
         self.size = size
         self._entries: OrderedDict[bytes, T] = OrderedDict()
         self.hits = self.misses = 0
+        _ALL.add(self)
 
     def get(self, key: bytes, make: Callable[[], T]) -> T:
         if key in self._entries:
@@ -65,3 +67,13 @@ class ContentCache(Generic[T]):
 
     def __len__(self) -> int:
         return len(self._entries)
+
+
+_ALL: weakref.WeakSet[ContentCache] = weakref.WeakSet()
+
+
+def clear_all() -> None:
+    """Empty every cache, as a new process starts (a profile or a timing run after a
+    warm-up run would otherwise find the warm-up's maps)."""
+    for cache in list(_ALL):
+        cache.clear()
