@@ -324,7 +324,7 @@ def test_a_swap_is_undone_by_moving_an_occupant_aside():
     cell = RefusingCell(start, occupied)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     # o0 is refused, pushed and picked (o1 on its goal); o1 is refused (o0 on its goal)
     # and, standing on o0's goal itself, goes aside in the same step; then o0 and o1 go to
     # their goals
@@ -392,7 +392,7 @@ def test_an_occupant_the_actor_cannot_take_to_its_goal_moves_aside():
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     # o0 waits for o1; o1, chosen next in the same step, is refused for its goal and goes
     # aside in that step; then o0 and o1 reach their goals
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
@@ -421,7 +421,7 @@ def test_an_occupant_named_by_a_push_is_waited_for_after_its_pick_place_is_refus
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
                      (0, "o1", "push"), (0, "o1", "pick_place"), (1, "o0", "push"),
                      (2, "o1", "pick_place")]
@@ -535,7 +535,7 @@ def test_an_aside_spot_the_actor_finds_taken_is_followed_by_the_next():
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves[:6] == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
                          (0, "o1", "push"), (0, "o1", "pick_place"), (0, "o1", "pick_place")]
     first, second = result.decisions[4].target, result.decisions[5].target
@@ -590,6 +590,17 @@ def test_after_a_push_done_short_of_its_goal_the_pick_place_comes_first():
     assert result.success and result.planning_cost == 1 + 3 + 3
 
 
+def _moves(result) -> list[tuple[int, str, str]]:
+    """Every decision the loop sent, in order: (step, object, action)."""
+    return [(d.step, d.object_id, d.action) for d in result.decisions]
+
+
+def _acted(result) -> list[tuple[int, str]]:
+    """The decisions the arm carried out with success, in order: (step, object)."""
+    return [(d.step, d.object_id)
+            for d, r in zip(result.decisions, result.outcomes, strict=True) if r.success]
+
+
 def _square(centre, half=0.02):
     c = np.asarray(centre, dtype=float)[:2]
     return c + half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
@@ -640,7 +651,7 @@ def test_a_placed_object_in_the_way_of_a_push_only_object_is_set_aside_and_retur
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "push"),
                      (1, "o0", "push"), (2, "o1", "pick_place")]
     aside = result.decisions[2].target[:2]
@@ -719,7 +730,7 @@ def test_an_unplaced_object_in_the_way_that_cannot_reach_its_goal_moves_aside():
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
                      (0, "o1", "push"), (0, "o1", "pick_place"), (1, "o0", "push"),
                      (2, "o1", "pick_place")]
@@ -769,8 +780,7 @@ def test_an_occupant_boxed_in_by_a_placed_object_gets_it_out_of_the_way():
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, AlwaysPush())
     assert result.success, result.message
-    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
-                                                   strict=True) if r.success]
+    acted = _acted(result)
     assert acted == [(0, "o2"), (1, "o1"), (2, "o0"), (3, "o2")]
     aside = next(d for d in result.decisions if d.object_id == "o2").target
     assert np.linalg.norm(aside[:2] - goal.objects[2].z[:2]) > 0.05
@@ -831,8 +841,7 @@ def test_an_object_set_aside_that_is_still_in_the_way_is_set_aside_again():
     cell = OutlineCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
-                                                   strict=True) if r.success]
+    acted = _acted(result)
     assert acted == [(0, "o1"), (1, "o1"), (2, "o0"), (3, "o1")]
 
 
@@ -858,7 +867,7 @@ def test_a_placed_object_that_covers_another_goal_is_set_down_once_more(picked):
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "push"),
                      (1, "o0", "push")]
     assert result.planning_cost == 2
@@ -891,8 +900,7 @@ def test_a_placed_object_refused_its_own_goal_is_set_down_once_more_after_the_sc
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    acted = [(d.step, d.object_id) for d, r in zip(result.decisions, result.outcomes,
-                                                   strict=True) if r.success]
+    acted = _acted(result)
     assert acted == [(0, "o2"), (1, "o1"), (2, "o0")]
 
 
@@ -1033,7 +1041,7 @@ def test_an_occupant_chosen_for_a_pick_place_that_no_grasp_takes_is_pushed_aside
     cell = RefusingCell(start, refuse)
     result = run_episode(goal, cell, FirstMovable())
     assert result.success, result.message
-    moves = [(d.step, d.object_id, d.action) for d in result.decisions]
+    moves = _moves(result)
     assert moves == [(0, "o0", "push"), (0, "o0", "pick_place"), (0, "o1", "pick_place"),
                      (0, "o1", "push"), (0, "o1", "push"), (1, "o0", "push"),
                      (2, "o1", "pick_place")]
