@@ -76,9 +76,10 @@ def scenes_for(constraint_points: np.ndarray,
         {f"object {k}": o for k, o in enumerate(object_points)}
     named = {k: np.asarray(o, dtype=float).reshape(-1, 3) for k, o in named.items()}
     walls = content_key(settings, constraints)
-    parts = {k: _OBJECT_PARTS.get(content_key(walls, o), lambda o=o: _object_parts(o, constraints))
+    keys = {k: content_key(walls, o) for k, o in named.items()}  # each cloud hashed once
+    parts = {k: _OBJECT_PARTS.get(keys[k], lambda o=o: _object_parts(o, constraints))
              for k, o in named.items()}
-    key = content_key(walls, *[x for k, o in named.items() for x in (k, o)])
+    key = content_key(walls, *[x for k in named for x in (k, keys[k])])
     return _SCENES.get(key, lambda: _build_scenes(constraints, parts))
 
 
