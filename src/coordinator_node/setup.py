@@ -35,6 +35,7 @@ setup(
             'record_regression = coordinator_node.record_regression:main',
             'train_coordinator = coordinator_node.train_coordinator:main',
             'evaluate_coordinator = coordinator_node.evaluate_coordinator:main',
+            'label_stability = coordinator_node.label_stability:main',
         ],
     },
 )

@@ -73,3 +73,42 @@ def test_pooled_folders_keep_their_groups_apart(data, tmp_path):
     assert [g.group for g in both[:len(one)]] == [g.group for g in one]  # the first unchanged
     train, val = gd.split_by_group(both, 0.5, 0)
     assert {g.group for g in train}.isdisjoint({g.group for g in val}) and train and val
+
+
+def test_training_features_locate_objects_as_live_perception_does():
+    """The graphs' object locations come from the simulator's masks; live ones from live
+    segmentation. At an outline the median-filtered depth takes the background's depth,
+    which live segmentation leaves out: kept, such pixels put a mustard bottle on a shelf
+    24 cm off (held-out data). Every object of the sample within 6 mm of a live object."""
+    from perception_node.pipeline import Perception
+
+    dataset = ds.Dataset(SAMPLE)
+    for i in range(len(dataset.paths)):
+        grp = dataset.group(i)
+        feats = gd.group_features(grp, Perception(threads=1))
+        live = Perception(threads=1)
+        live.set_background([grp.image(grp.n_images)["depth"]])
+        for k in range(grp.n_images):
+            img = grp.image(k)
+            seen = np.array([o.centroid for o in live.observe(img["color"], img["depth"]).objects])
+            for j in range(len(grp.object_ids)):
+                z = feats["objects"][k, j, -3:]
+                assert np.min(np.linalg.norm(seen - z, axis=1)) < 0.006, (grp.path.name, k, j)
+
+
+def test_pixels_the_median_moved_onto_another_surface_are_not_the_objects():
+    from types import SimpleNamespace
+
+    from perception_node.segmentation import filter_depth
+    from rearrange_common import config
+
+    raw = np.full((40, 40), 1.0, dtype=np.float32)  # a wall 1 m away ...
+    raw[10:30, 10:30] = 0.8  # ... and a box 20 cm in front of it
+    filtered = filter_depth(raw, 5)
+    filtered[10, 10] = 1.0  # the median took the wall's depth at the box's corner
+    perception = SimpleNamespace(cfg=config.perception(), background=None)
+    keep = gd.live_pixels(raw, filtered, perception)
+    assert not keep[10, 10] and keep[20, 20] and keep[0, 0]
+    perception.background = SimpleNamespace(depth=np.full_like(raw, 1.0))
+    keep = gd.live_pixels(raw, filtered, perception)
+    assert keep[20, 20] and not keep[0, 0]  # the wall itself is no foreground

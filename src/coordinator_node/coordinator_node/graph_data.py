@@ -25,8 +25,9 @@ from tqdm import tqdm
 
 from coordinator_node.graph import CURRENT, GraphInputs, attach_labels, build_graph
 
-FEATURES_VERSION = 3  # bump when the way features are computed from the images changes
-# (3: the cache holds per-image features and the images' digest, not the labelled graphs)
+FEATURES_VERSION = 4  # bump when the way features are computed from the images changes
+# (3: the cache holds per-image features and the images' digest, not the labelled graphs;
+# 4: the simulator's masks keep only the pixels a live mask can hold, ``live_pixels``)
 
 
 def encoder_digest() -> str:
@@ -56,6 +57,26 @@ def _encode(encoder, grids: np.ndarray, chunk: int = 128) -> np.ndarray:
     return np.concatenate(out).astype(np.float32)
 
 
+def live_pixels(raw: np.ndarray, filtered: np.ndarray, perception) -> np.ndarray:
+    """The pixels a live mask can hold, for the simulator's masks: in front of the empty
+    scene in the median-filtered depth (live's foreground test, ``segmentation.foreground``)
+    and where the filter left the depth on the surface the pixel shows (within live's depth
+    edge, ``segmentation.depth_edge_m`` + ``depth_edge_relative``). At an object's outline
+    the 5 x 5 median takes a neighbour's depth, often the background's: live segmentation
+    leaves such pixels out (not foreground, or split off at the depth edge as a speck), but
+    a simulator mask kept them, and a handful of points 20-40 cm off stretched the object's
+    bounds so far that its 0.25 m grid held almost none of it (a mustard bottle on a shelf
+    located 24 cm off, its code that of an empty grid; live perception: 5 mm)."""
+    from perception_node.segmentation import foreground
+
+    seg = perception.cfg.segmentation
+    edge = seg.depth_edge_m + seg.depth_edge_relative * raw
+    keep = (raw > 0) & (np.abs(filtered - raw) <= edge)
+    if perception.background is not None:
+        keep &= foreground(filtered, perception.background, perception.cfg.background)
+    return keep
+
+
 def group_features(group, perception) -> dict[str, np.ndarray]:
     """Per image and object [code, z] (K, N, 15), and the constraint features (C, 15), as the
     live perception computes them from the group's images (see the module docstring)."""
@@ -74,10 +95,12 @@ def group_features(group, perception) -> dict[str, np.ndarray]:
     grids, locs = [], []
     for k in range(group.n_images):
         img = group.image(k)
-        depth = filter_depth(check_depth(img["depth"], camera, 0.0),
-                             cfg.segmentation.median_kernel)
+        raw = check_depth(img["depth"], camera, 0.0)
+        depth = filter_depth(raw, cfg.segmentation.median_kernel)
+        seen = live_pixels(raw, depth, perception)
         for i in range(n):
-            pts, _ = backproject(depth, camera, img["mask"] == MASK_OBJECT0 + i)
+            mask = img["mask"] == MASK_OBJECT0 + i
+            pts, _ = backproject(depth, camera, mask & seen if (mask & seen).sum() >= 3 else mask)
             if len(pts) < 3:  # hidden in this view (the sampler keeps objects visible)
                 raise ValueError(f"{group.path.name}: object {i} not visible in image {k}")
             geom = object_geometry(to_base(pts, camera), supports, cfg)
