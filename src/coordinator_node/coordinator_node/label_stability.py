@@ -1,4 +1,4 @@
-"""label_stability --data DIR --json OUT [--samples K] [--pairs P] [--seed S] [--sigma-m M]
+"""label_stability --data DIR --json OUT [--samples K] [--pairs P] [--sigma-m M] [--noise-only]
 
 How much of the expert's labels a coordinator that sees only the camera can know: the
 labels (``select``, the optimal first objects; ``push``) come from the simulator's exact
@@ -144,14 +144,16 @@ def sample_pairs(dataset, count: int, rng: np.random.Generator) -> list[tuple[in
     return sorted(dataset.locate(int(i)) for i in picks)
 
 
-def measure_sigma(root: Path, dataset) -> tuple[float, int]:
-    """The location noise (``noise_sigma``) over every group with cached graph features,
-    and the number of residuals it rests on."""
+def measure_noise(root: Path, dataset, digest: str | None = None) -> dict:
+    """The location noise (``noise_sigma``) over every group with cached graph features
+    (those of ``digest``, a folder under DIR/features; default the current version's), the
+    number of residuals it rests on, and percentiles of the plain x-y distance between the
+    graph's location and the simulator's position (offsets included)."""
     from coordinator_node.graph_data import cached_features, features_digest
 
-    cache = root / "features" / features_digest()
+    cache = root / "features" / (digest or features_digest())
     code = config.coordinator().graph.shape_code_dim  # the features are [code, location]
-    res = []
+    res, dist = [], []
     for i, path in enumerate(dataset.paths):
         group = dataset.group(i)
         feats = cached_features(cache / (path.stem + ".pt"), group)
@@ -160,11 +162,17 @@ def measure_sigma(root: Path, dataset) -> tuple[float, int]:
         loc = np.asarray(feats["objects"])[..., code:code + 3]
         loc = np.where(group["pixels"][..., None] > 0, loc, np.nan)
         res.append(location_residuals(loc, group["poses"], group.object_ids))
+        d = np.linalg.norm(loc[..., :2] - group["poses"][..., :2], axis=-1).ravel()
+        dist.append(d[np.isfinite(d)])
     if not res:
-        raise FileNotFoundError(f"{root}: no cached graph features; run evaluate_coordinator "
-                                "or train_coordinator on it first")
-    r = np.concatenate(res)
-    return noise_sigma(r), len(r)
+        raise FileNotFoundError(f"{cache}: no cached graph features; run evaluate_coordinator "
+                                "or train_coordinator on the data first")
+    r, d = np.concatenate(res), np.concatenate(dist)
+    q = (50, 90, 95, 99)
+    return {"sigma_m": noise_sigma(r), "sigma_residuals": len(r),
+            "location_error_m": dict(zip([f"p{v}" for v in q],
+                                         np.percentile(d, q).round(4).tolist(), strict=True)),
+            "located_over_5cm": float(np.mean(d > 0.05))}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -194,17 +202,31 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sigma-m", type=float,
                         help="location noise (default: measured on the data's features)")
+    parser.add_argument("--features", help="cached features to measure it on: a folder name "
+                        "under DIR/features (default: the current version's)")
+    parser.add_argument("--noise-only", action="store_true",
+                        help="measure the location noise and stop (no replanning)")
     args = parser.parse_args(argv)
     if args.samples < 1 or args.pairs < 1:
         parser.error("--samples and --pairs must be at least 1")
     t0 = time.perf_counter()
     dataset = Dataset(args.data)
-    if args.sigma_m is not None:
+    noise: dict = {}
+    if args.sigma_m is not None and not args.noise_only:
         if args.sigma_m < 0:
             parser.error("--sigma-m must not be negative")
-        sigma, residuals = args.sigma_m, 0
+        sigma = args.sigma_m
     else:
-        sigma, residuals = measure_sigma(args.data, dataset)
+        noise = measure_noise(args.data, dataset, args.features)
+        sigma = noise["sigma_m"]
+        print(f"location noise sigma {sigma * 1000:.1f} mm ({noise['sigma_residuals']} views); "
+              f"location error percentiles (mm) "
+              f"{ {k: round(v * 1000, 1) for k, v in noise['location_error_m'].items()} }, "
+              f"over 5 cm {noise['located_over_5cm']:.1%}")
+        if args.noise_only:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps({"data": str(args.data), **noise}, indent=2) + "\n")
+            return noise
     rng = np.random.default_rng(args.seed)
     picks = sample_pairs(dataset, args.pairs, rng)
     geometries: dict[int, object] = {}
@@ -219,10 +241,10 @@ def main(argv: list[str] | None = None) -> dict:
             rows.append(row)
     if not rows:
         raise SystemExit("no pair had a feasible hypothesis")
-    report = {"data": str(args.data), "sigma_m": sigma, "sigma_residuals": residuals,
+    report = {"data": str(args.data), **noise, "sigma_m": sigma,
               "samples": args.samples, "seed": args.seed, **summarise(rows),
               "wall_s": round(time.perf_counter() - t0, 1)}
-    print(f"sigma {sigma * 1000:.1f} mm ({residuals} views), {report['pairs']} pairs: "
+    print(f"sigma {sigma * 1000:.1f} mm, {report['pairs']} pairs: "
           f"object selection ceiling {report['object_selection_ceiling']:.3f}, action ceiling "
           f"{report['action_ceiling']:.3f}, optimal set changed in "
           f"{report['select_set_changed']:.1%} of hypotheses")
