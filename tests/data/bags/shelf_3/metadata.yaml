@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 76007116002
+    nanoseconds: 88532990359
   files:
   - duration:
-      nanoseconds: 76007116002
-    message_count: 167
+      nanoseconds: 88532990359
+    message_count: 190
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1798089902225605918
-  message_count: 167
+      nanoseconds_since_epoch: 1798138352622499499
+  message_count: 190
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1798089902225605918
+    nanoseconds_since_epoch: 1798138352622499499
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 141
+  - message_count: 164
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''

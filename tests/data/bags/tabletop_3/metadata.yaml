@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 211436848489
+    nanoseconds: 186664212404
   files:
   - duration:
-      nanoseconds: 211436848489
-    message_count: 416
+      nanoseconds: 186664212404
+    message_count: 372
     path: tabletop_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1798089664169132181
-  message_count: 416
+      nanoseconds_since_epoch: 1798138138028917359
+  message_count: 372
   relative_file_paths:
   - tabletop_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1798089664169132181
+    nanoseconds_since_epoch: 1798138138028917359
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 8
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 385
+  - message_count: 342
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -75,7 +75,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4
+  - message_count: 3
     topic_metadata:
       name: /coordinator/decision
       offered_qos_profiles: ''
