@@ -5,7 +5,8 @@ the constraint nodes come from the group's empty-scene depth through the same em
 model (``Perception.set_background``), and every object's grid, 3-D location and shape code
 from its depth pixels (the median-filtered frame, as live) through
 ``perception_node.pipeline.object_geometry`` and E_phi. Only the instance masks are the
-simulator's (the dataset's ground truth; live segmentation agrees to a mean IoU of 0.97).
+simulator's (the dataset's ground truth; live segmentation agrees to a mean IoU of 0.97), less
+the pixels a live mask cannot hold (``live_pixels``).
 Features depend on the encoder weights and on perception.yaml, so they are cached per dataset
 group under DIR/features/<digest of both>/gNNNNN.pt, with a digest of the group's images: a
 group regenerated with new images is featurised again, one only relabelled
