@@ -101,7 +101,8 @@ def group_features(group, perception) -> dict[str, np.ndarray]:
         seen = live_pixels(raw, depth, perception)
         for i in range(n):
             mask = img["mask"] == MASK_OBJECT0 + i
-            pts, _ = backproject(depth, camera, mask & seen if (mask & seen).sum() >= 3 else mask)
+            kept = mask & seen
+            pts, _ = backproject(depth, camera, kept if kept.sum() >= 3 else mask)
             if len(pts) < 3:  # hidden in this view (the sampler keeps objects visible)
                 raise ValueError(f"{group.path.name}: object {i} not visible in image {k}")
             geom = object_geometry(to_base(pts, camera), supports, cfg)
