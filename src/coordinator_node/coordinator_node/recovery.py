@@ -313,7 +313,7 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
     blocker = next(iter(free or in_way), None)
     if blocker is None or not np.allclose(aim, target.z):
         return result, cost, index
-    mine, theirs = int(corr[index]), int(corr[blocker])
+    theirs = int(corr[blocker])
     if movable[blocker] and waits.yielding.get(theirs) != mine:
         waits.waiting[mine] = theirs  # it has a goal to go to first: this one waits for it
         return result, cost, index
