@@ -36,15 +36,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from rearrange_common import config
-
-
-def _yaw(q: np.ndarray) -> float:
-    """Yaw of a quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def location_residuals(locations: np.ndarray, poses: np.ndarray,
@@ -59,7 +54,7 @@ def location_residuals(locations: np.ndarray, poses: np.ndarray,
         for i, name in enumerate(names):
             if not np.all(np.isfinite(locations[k, i])):
                 continue
-            yaw = _yaw(poses[k, i, 3:])
+            yaw = Rotation.from_quat(poses[k, i, 3:]).as_euler("zyx")[0]
             c, s = math.cos(yaw), math.sin(yaw)
             d = locations[k, i, :2] - poses[k, i, :2]
             by_name[name].append(np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]))
