@@ -17,6 +17,10 @@ model:
                               # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17): off
   goal_cross_edges: false     # true: HetGNN also reads every current object -> every goal and back
                               # (graph.CROSS_EDGE_TYPES, beyond the paper's correspondence edges)
+  action_head: factored       # HetGNN's action head. mlp: one push logit (paper). factored: push unless
+                              # graspable and no direct push path (the expert's rule), from a graspable
+                              # logit on the node's own features and a direct-path logit on its embedding,
+                              # each also trained on the expert's fact (loss.factor_weight)
   members: 3                  # networks trained alike from seeds train.seed + k (coordinator_node.ensemble);
                               # the decision averages their scores and push logits: HetGNN held out
                               # 0.896 / 0.930 for one network, 0.909 / 0.936 for three (2026-12-24)
@@ -25,6 +29,7 @@ loss:
   action_weight: 0.65         # lambda: L = L_object + lambda * L_action (BCE on push)
   listwise_weight: 0.0        # > 0: + this x -log of the softmax mass (scores / listwise_temperature, over the
   listwise_temperature: 0.1   # objects not at their goal) on the expert's optimal first objects (training.listwise_loss)
+  factor_weight: 0.2          # factored action head: + this x BCE of its graspable and direct logits
   aux_weight: 0.0             # > 0: + this x BCE of a training-only head on the current nodes that
   aux_targets: []             # predicts the expert's facts named here (direct, occupant, graspable:
                               # a free straight push, standing on another's goal, graspable)
@@ -42,6 +47,7 @@ train:
   lr_decay_patience: 2        # has not improved for this many epochs (1.0: constant rate)
   code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
                               # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921
+  grasp_code_noise: 0.15      # the factored head's graspable branch gets its own, lighter jitter
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
   stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as

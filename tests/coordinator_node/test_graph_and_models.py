@@ -96,6 +96,10 @@ def _toy(rng, n=None):
     dist = np.linalg.norm(cur[:, 12:] - goal[:, 12:], axis=1)
     data = build_graph(GraphInputs(cur, goal, rng.normal(size=(1, 15)), np.arange(n)))
     data[CURRENT].pixels = torch.tensor(rng.integers(100, 9000, n))
+    low = torch.as_tensor(cur[:, 14] < 0.05, dtype=torch.float32)
+    # the expert's facts behind the rule (direct, occupant, graspable): a factored action
+    # head learns push-if-low as "a direct path where low", everything graspable
+    data[CURRENT].y_aux = torch.stack([low, torch.zeros_like(low), torch.ones_like(low)], 1)
     return attach_labels(data, (dist == dist.max()).astype(float), (cur[:, 14] < 0.05))
 
 

@@ -4,7 +4,10 @@ Scores the shipped coordinator networks side by side on a (held-out) dataset: ob
 accuracy (the chosen object is one of the expert's optimal first moves), action accuracy
 (push vs pick-place, every object not yet at its goal; and on the chosen object), and the
 decision latency (graph build + forward pass, one 7-object scene at a time, one thread; cold,
-each graph planned afresh, and warm, as in the loop where the graph's shape repeats).
+each graph planned afresh, and warm, as in the loop where the graph's shape repeats). Per
+scene, the same figures; per object (by its name in the dataset), the action accuracy over
+its views not yet at their goal, with the expert's push and pick-place labels apart: which
+objects a network misjudges (an object the expert can only push, called a pick-place).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch_geometric.loader import DataLoader
 
 from coordinator_node.graph import CURRENT, GOAL, GraphInputs, build_graph
 from coordinator_node.graph_data import load_graphs
@@ -46,6 +50,29 @@ def latency_ms(policy: LearnedPolicy, graphs, n: int = 200, warm: bool = False) 
     return 1000.0 * float(np.median(times))
 
 
+def per_object_actions(model: torch.nn.Module, graphs, push_threshold: float) -> dict:
+    """Per object name: views (not yet at the goal), action accuracy, and the views whose
+    expert label is push / pick-place with the errors among them."""
+    counts: dict[str, list[int]] = {}  # views, push views, push errors, pp views, pp errors
+    model.eval()
+    with torch.no_grad():
+        for batch in DataLoader(list(graphs), batch_size=256):
+            _, logit = model(batch)
+            cur = batch[CURRENT]
+            names = [n for per_graph in batch.object_names for n in per_graph]
+            push = (torch.sigmoid(logit) > push_threshold).tolist()
+            label = (cur.y_action > 0.5).tolist()
+            for i in torch.nonzero(~cur.at_goal).flatten().tolist():
+                c = counts.setdefault(names[i], [0, 0, 0, 0, 0])
+                c[0] += 1
+                c[1 if label[i] else 3] += 1
+                c[2 if label[i] else 4] += int(push[i] != label[i])
+    return {name: {"views": c[0], "action_accuracy": 1.0 - (c[2] + c[4]) / c[0],
+                   "push_views": c[1], "push_errors": c[2],
+                   "pick_place_views": c[3], "pick_place_errors": c[4]}
+            for name, c in sorted(counts.items())}
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True)
@@ -74,6 +101,8 @@ def main(argv: list[str] | None = None) -> dict:
             "latency_ms_median_warm": latency_ms(policy, graphs, warm=True),
             "per_scene": {s: {k: v for k, v in r.items() if k != "loss"}
                           for s, r in per_scene.items()},
+            "per_object": per_object_actions(policy.model, graphs,
+                                             policy.cfg.decision.push_threshold),
         }
     print(f"{'arch':<8} {'object sel.':>12} {'action':>8} {'chosen act.':>12} {'ms':>6} "
           f"{'warm ms':>8}")

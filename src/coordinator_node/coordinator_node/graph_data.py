@@ -135,6 +135,7 @@ def group_graphs(group, features: dict[str, np.ndarray],
         data[CURRENT].at_goal = torch.as_tensor(group["at_goal"][p].astype(bool))
         data.group = int(group.meta["group"])
         data.scene = group.meta["scene"]
+        data.object_names = list(group.object_ids)  # the current nodes' objects, in order
         graphs.append(data)
     return graphs
 

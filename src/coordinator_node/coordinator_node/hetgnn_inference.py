@@ -10,7 +10,9 @@ model's parameters once (re-read when they change) and evaluates exactly its fun
 - per layer, the fused GATv2 pass of ``hetero_attention`` (one projection table, per-edge
   attention, a softmax per relation and destination node), with the edges sorted by
   destination so that the softmax and the sums are segment reductions (``np.*.reduceat``);
-- the two heads side by side as one two-output MLP;
+- the two heads side by side as one two-output MLP (a factored action head's direct-path
+  logit there, its graspable branch on the raw features, combined as
+  ``models.factored_push_logit``);
 - every array with a leading member axis: an ensemble's members (``ensemble.Ensemble``)
   run in the same operations as one network (the per-operation overhead, most of a small
   graph's cost here, is paid once).
@@ -108,7 +110,8 @@ def _sorted_plan(layer: _Layer, sizes: dict[str, int],
 
 def _member_arrays(model: HetGNN) -> tuple[dict, list[dict], tuple]:
     """One network's parameters arranged for the numpy pass: the embeddings, per layer its
-    fused arrays, and the two heads as one two-output MLP."""
+    fused arrays, the two heads as one two-output MLP, and a factored head's graspable
+    branch (None without)."""
     norm = model.norm
     embed = {}
     for t in NODE_TYPES:
@@ -138,7 +141,13 @@ def _member_arrays(model: HetGNN) -> tuple[dict, list[dict], tuple]:
     head = (np.concatenate([_np(h[0].weight) for h in heads]).T,
             np.concatenate([_np(h[0].bias) for h in heads]), w2,
             np.concatenate([_np(h[3].bias) for h in heads]))
-    return embed, layers, head
+    grasp = None
+    if model.factored:  # the standardisation folded in, as for the embeddings
+        g = model.grasp_head
+        w = _np(g[0].weight) / _np(norm.obj_std)
+        grasp = (w.T, _np(g[0].bias) - w @ _np(norm.obj_mean), _np(g[3].weight).T,
+                 _np(g[3].bias))
+    return embed, layers, head, grasp
 
 
 def _stack(arrays: list[np.ndarray], row: bool = False) -> np.ndarray:
@@ -159,6 +168,9 @@ class NumpyHetGNN:
         first = models[0]
         self.edge_scale, self.location_dim = first.edge_scale, first.location_dim
         self.path_features = first.path_features
+        self.factored = first.factored
+        if any(m.factored != self.factored for m in models):
+            raise ValueError("ensemble members differ in their action heads")
         parts = [_member_arrays(m) for m in models]
         self.embed = {t: (_stack([p[0][t][0] for p in parts]),
                           _stack([p[0][t][1] for p in parts], row=True)) for t in NODE_TYPES}
@@ -181,6 +193,8 @@ class NumpyHetGNN:
                 {et: _stack([m["extra"][et] for m in mine]) for et in ref["extra"]}))
         self.head = (_stack([p[2][0] for p in parts]), _stack([p[2][1] for p in parts], True),
                      _stack([p[2][2] for p in parts]), _stack([p[2][3] for p in parts], True))
+        self.grasp = (None if not self.factored else tuple(
+            _stack([p[3][k] for p in parts], row=k % 2 == 1) for k in range(4)))
 
     def __call__(self, x: dict[str, np.ndarray], edges: dict[EdgeType, np.ndarray]
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -208,6 +222,10 @@ class NumpyHetGNN:
             h = {t: h[t] + _elu(out[t]) if t in out else h[t] for t in NODE_TYPES}
         w1, b1, w2, b2 = self.head
         scores = _elu(h[CURRENT] @ w1 + b1) @ w2 + b2
+        if self.factored:
+            g1, gb1, g2, gb2 = self.grasp
+            grasp = (_elu(x[CURRENT] @ g1 + gb1) @ g2 + gb2)[..., 0]
+            return scores[..., 0], factored_push_logit(grasp, scores[..., 1])
         return scores[..., 0], scores[..., 1]
 
     @staticmethod
@@ -242,6 +260,13 @@ class NumpyHetGNN:
                                                               axis=1)
         off = plan.node_offset
         return {t: nodes[:, o:o + h[t].shape[1]] + layer.bias[t] for t, o in off.items()}
+
+
+def factored_push_logit(grasp: np.ndarray, direct: np.ndarray) -> np.ndarray:
+    """``models.factored_push_logit`` in numpy: push unless graspable and no direct path."""
+    log_pick = np.minimum(-np.logaddexp(0.0, -grasp) - np.logaddexp(0.0, direct),
+                          np.float32(-1e-6))
+    return (np.log(-np.expm1(log_pick)) - log_pick).astype(np.float32)
 
 
 def clear_plan_cache(model) -> None:

@@ -19,6 +19,13 @@ Three measured choices beyond the paper's text (docs/coordinator.md):
 - Each edge's attention also reads the source's location minus the destination's
   (``model.edge_offset_scale_m``, ``edge_options``): validation loss 0.230 -> 0.198 with the
   learning-rate decay; both graph networks read them.
+- HetGNN's action head is factored (``model.action_head: factored``): the expert's action is
+  push unless the object is graspable and has no direct push path, so the head gives those
+  two facts' logits and combines them by that rule (``factored_push_logit``); graspable is
+  read from the node's own features (an MLP on them), a direct path from its embedding, and
+  training adds a BCE on each fact. With one MLP on the embedding, the tuna can (8.6 cm
+  across, never graspable) was called a pick-place in 15-34 % of its views; held-out action
+  accuracy of one network 0.930 -> 0.953 (docs/coordinator.md).
 """
 
 from __future__ import annotations
@@ -132,6 +139,19 @@ def _mlp(inp: int, hidden: int, dropout: float, out: int = 1) -> nn.Sequential:
                          nn.Linear(hidden, out))
 
 
+# The factored head's logits, in this order (graph_data's ``y_aux`` columns of the same names
+# are their training targets).
+ACTION_FACTORS = ("graspable", "direct")
+
+
+def factored_push_logit(grasp: torch.Tensor, direct: torch.Tensor) -> torch.Tensor:
+    """The push logit of the expert's rule, push unless graspable and without a direct path:
+    P(pick-place) = P(graspable) x P(no direct path), from the two factors' logits."""
+    log_pick = (nn.functional.logsigmoid(grasp) + nn.functional.logsigmoid(-direct)
+                ).clamp_max(-1e-6)
+    return torch.log(-torch.expm1(log_pick)) - log_pick
+
+
 def auxiliary_head(cfg: config.CoordinatorConfig) -> nn.Module | None:
     """The training-only head that predicts ``loss.aux_targets`` on the current nodes'
     final embeddings (None when there are none): it is not part of the saved network."""
@@ -147,13 +167,25 @@ class _CurrentHeads(nn.Module):
 
     object_head: nn.Module
     action_head: nn.Module
+    factored: bool = False  # the push logit is factored_push_logit(grasp_head, action_head)
 
     def forward(self, data: HeteroData) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.heads(self.current_embeddings(data))
+        return self.heads(self.current_embeddings(data), data[CURRENT].x)
 
-    def heads(self, cur: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(p_o, push logit) of the current nodes' final embeddings."""
-        return self.object_head(cur).squeeze(-1), self.action_head(cur).squeeze(-1)
+    def heads(self, cur: torch.Tensor, x_cur: torch.Tensor
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(p_o, push logit) of the current nodes' final embeddings ``cur`` (and, for a
+        factored action head, their raw input features ``x_cur``)."""
+        p_o = self.object_head(cur).squeeze(-1)
+        if self.factored:
+            grasp, direct = self.action_factors(cur, x_cur).unbind(-1)
+            return p_o, factored_push_logit(grasp, direct)
+        return p_o, self.action_head(cur).squeeze(-1)
+
+    def action_factors(self, cur: torch.Tensor, x_cur: torch.Tensor) -> torch.Tensor:
+        """A factored head's (graspable, direct) logits per current node (ACTION_FACTORS)."""
+        grasp = self.grasp_head(self.norm(x_cur, CURRENT)).squeeze(-1)
+        return torch.stack([grasp, self.action_head(cur).squeeze(-1)], -1)
 
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         raise NotImplementedError
@@ -192,6 +224,13 @@ class HetGNN(_CurrentHeads):
         self.fused = all(supports_fusion(c) for c in self.convs)
         self.object_head = _mlp(h, cfg.head_hidden, cfg.dropout)
         self.action_head = _mlp(h, cfg.head_hidden, cfg.dropout)
+        # "factored" (model.action_head): the push label is the expert's rule over two facts,
+        # learnt as such. Graspable is the object's own shape and reach, so it is read from
+        # the node's own features (no neighbour's message blurs the opening width); whether
+        # a direct push path exists is its surroundings', read from the embedding.
+        self.factored = cfg.action_head == "factored"
+        self.grasp_head = (_mlp(in_dim, cfg.head_hidden, cfg.dropout) if self.factored
+                           else None)
 
     def current_embeddings(self, data: HeteroData) -> torch.Tensor:
         """The current nodes' embeddings after the last layer (what the heads read)."""

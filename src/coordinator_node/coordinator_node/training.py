@@ -2,10 +2,13 @@
 
 Loss (paper Sec. IV-E): Huber(delta = 1.15) between the object head and the object label (1
 for an optimal first object) + lambda = 0.65 x BCE between the action head and the push label.
-NeRP+Push learns only the object head; its action is a fixed rule. Early stopping keeps the
-weights of the best validation loss. Scores are per graph: the object with the highest p_o must
-be one of the expert's optimal first moves; the push decision (p_a > 0.5) must match the
-expert's action label, on the selected object and over all current objects.
+NeRP+Push learns only the object head; its action is a fixed rule. A factored action head
+(``model.action_head``) also gets ``loss.factor_weight`` x BCE on its graspable and direct-path
+logits against the expert's facts, its graspable branch with its own lighter code jitter.
+Early stopping keeps the weights of the best validation loss. Scores are per graph: the
+object with the highest p_o must be one of the expert's optimal first moves; the push decision
+(p_a > 0.5) must match the expert's action label, on the selected object and over all current
+objects.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from torch_geometric.utils import scatter
 from tqdm import tqdm
 
 from coordinator_node.graph import CURRENT, GOAL
-from coordinator_node.models import auxiliary_head
+from coordinator_node.models import ACTION_FACTORS, auxiliary_head
 from rearrange_common import config
 
 
@@ -80,13 +83,26 @@ def aux_loss(aux: torch.Tensor, batch, cfg: config.CoordinatorLoss) -> torch.Ten
     return nn.functional.binary_cross_entropy_with_logits(aux, batch[CURRENT].y_aux[:, cols])
 
 
-def _forward(model: nn.Module, aux_head: nn.Module | None, batch):
-    """(p_o, p_a, aux logits or None): the auxiliary head reads the same embeddings as the
-    model's own heads."""
-    if aux_head is None:
-        return (*model(batch), None)
+def factor_loss(factors: torch.Tensor, batch) -> torch.Tensor:
+    """Mean BCE of a factored action head's logits (``models.ACTION_FACTORS``) against the
+    expert's facts of the same names (graph_data's ``y_aux``)."""
+    cols = [config.AUX_TARGETS.index(t) for t in ACTION_FACTORS]
+    return nn.functional.binary_cross_entropy_with_logits(factors,
+                                                          batch[CURRENT].y_aux[:, cols])
+
+
+def _forward(model: nn.Module, aux_head: nn.Module | None, batch,
+             local_x: torch.Tensor | None = None):
+    """(p_o, p_a, aux logits or None, action factors' logits or None): the auxiliary head
+    reads the same embeddings as the model's own heads; a factored action head's graspable
+    branch reads ``local_x`` (the current nodes' features) if given, else the batch's."""
+    factored = getattr(model, "factored", False)
+    if aux_head is None and not factored:
+        return (*model(batch), None, None)
     cur = model.current_embeddings(batch)
-    return (*model.heads(cur), aux_head(cur))
+    x_cur = batch[CURRENT].x if local_x is None else local_x
+    return (*model.heads(cur, x_cur), aux_head(cur) if aux_head is not None else None,
+            model.action_factors(cur, x_cur) if factored else None)
 
 
 def raise_batch(batch, max_shift: float, generator: torch.Generator):
@@ -196,6 +212,11 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     # supervise the embeddings with the facts an expert's choice rests on (a free straight
     # path, standing on another's goal, graspable), not only with the choice.
     aux_head = auxiliary_head(cfg) if hasattr(model, "current_embeddings") else None
+    factored = getattr(model, "factored", False)
+    if (factored and cfg.loss.factor_weight > 0 and len(train_graphs)
+            and "y_aux" not in train_graphs[0][CURRENT]):
+        raise ValueError("the factored action head learns the expert's facts (y_aux, from "
+                         "the dataset), which these graphs lack: set loss.factor_weight: 0")
     params = list(model.parameters()) + (list(aux_head.parameters()) if aux_head else [])
     optimiser = torch.optim.Adam(params, lr=t.lr, weight_decay=t.weight_decay)
     # lr_decay 1.0 keeps the rate constant; below 1, the rate shrinks by that factor whenever
@@ -226,11 +247,18 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             batch = batches[i]
             if t.height_shift_m > 0:
                 batch = raise_batch(batch, t.height_shift_m, shift_rng)
+            local_x = None
+            if factored and code_std is not None:
+                # the graspable branch's own jitter: it must resolve the opening width
+                local_x = jitter_codes(batch, t.grasp_code_noise, code_std,
+                                       shift_rng)[CURRENT].x
             if t.code_noise > 0 and code_std is not None:
                 batch = jitter_codes(batch, t.code_noise, code_std, shift_rng)
             optimiser.zero_grad()
-            p_o, p_a, aux = _forward(model, aux_head, batch)
+            p_o, p_a, aux, factors = _forward(model, aux_head, batch, local_x)
             loss = loss_terms(arch, p_o, p_a, batch, cfg.loss)
+            if factors is not None and cfg.loss.factor_weight > 0:
+                loss = loss + cfg.loss.factor_weight * factor_loss(factors, batch)
             if aux is not None:
                 extra = aux_loss(aux, batch, cfg.loss)
                 loss = loss + cfg.loss.aux_weight * extra

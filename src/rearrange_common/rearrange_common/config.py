@@ -48,6 +48,7 @@ from rearrange_common.config_files.cell import (  # noqa: F401 (re-exported)
     Workspace,
 )
 from rearrange_common.config_files.coordinator import (  # noqa: F401 (re-exported)
+    ACTION_HEADS,
     AUX_TARGETS,
     CoordinatorConfig,
     CoordinatorDecision,

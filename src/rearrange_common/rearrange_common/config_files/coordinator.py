@@ -14,6 +14,11 @@ class GraphDims:
     location_dim: int = bounded(1, 16)
 
 
+# The HetGNN's action head: one push logit ("mlp", the paper's), or two logits, graspable
+# and a direct push, that make the push probability by the expert's rule ("factored").
+ACTION_HEADS = ("mlp", "factored")
+
+
 @dataclass(frozen=True)
 class CoordinatorModel:
     hidden: int = bounded(1, 4096)
@@ -26,10 +31,14 @@ class CoordinatorModel:
     edge_path_features: bool = False
     goal_cross_edges: bool = False
     members: int = bounded(1, 16, default=1)
+    action_head: str = "mlp"
 
     def check(self, where: str) -> None:
         if self.conv not in ("gat", "gatv2"):
             raise ConfigError(f"{where}.conv: {self.conv!r} is not 'gat' or 'gatv2'")
+        if self.action_head not in ACTION_HEADS:
+            raise ConfigError(f"{where}.action_head: {self.action_head!r} is not one of "
+                              f"{', '.join(ACTION_HEADS)}")
         if self.edge_path_features and self.edge_offset_scale_m <= 0:
             raise ConfigError(f"{where}.edge_path_features needs edge_offset_scale_m > 0 "
                               "(the features are distances in units of that scale)")
@@ -48,6 +57,7 @@ class CoordinatorLoss:
     aux_targets: tuple[str, ...] = bounded(choices=AUX_TARGETS, default=())
     listwise_weight: float = bounded(0.0, 100.0, default=0.0)
     listwise_temperature: float = bounded(0.0, 10.0, lo_open=True, default=0.1)
+    factor_weight: float = bounded(0.0, 100.0, default=0.0)
 
 
 @dataclass(frozen=True)
@@ -61,6 +71,7 @@ class CoordinatorTrain:
     seed: int = bounded(0, 2**31)
     height_shift_m: float = bounded(0.0, 0.5, default=0.0)
     code_noise: float = bounded(0.0, 5.0, default=0.0)
+    grasp_code_noise: float = bounded(0.0, 5.0, default=0.0)
     lr_decay: float = bounded(0.0, 1.0, lo_open=True, default=1.0)
     lr_decay_patience: int = bounded(1, 1000, default=2)
 
