@@ -1,5 +1,6 @@
 """evaluate_coordinator's report: overall, per scene and per object, consistent with each other."""
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -12,11 +13,13 @@ SAMPLE = Path(__file__).resolve().parents[1] / "data" / "dataset_sample"
 
 
 def test_per_object_action_figures_add_up_to_the_overall_ones(tmp_path):
-    report = evaluate_coordinator.main(["--data", str(SAMPLE), "--archs", "hetgnn",
+    data = tmp_path / "data"  # a copy: the feature cache is written next to the groups
+    shutil.copytree(SAMPLE, data, ignore=shutil.ignore_patterns("features"))
+    report = evaluate_coordinator.main(["--data", str(data), "--archs", "hetgnn",
                                         "--json", str(tmp_path / "e.json")])
     hetgnn = report["archs"]["hetgnn"]
     per_object = hetgnn["per_object"]
-    graphs = load_graphs(SAMPLE, progress=False)
+    graphs = load_graphs(data, progress=False)
     names = {n for g in graphs for n in g.object_names}
     assert set(per_object) <= names and per_object
     movable = sum(int((~g[CURRENT].at_goal).sum()) for g in graphs)
