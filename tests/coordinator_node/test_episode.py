@@ -293,6 +293,33 @@ def test_a_temporary_merge_does_not_end_the_episode():
     assert result.steps == 4
 
 
+class SplittingCell(DirectMoveCell):
+    """Test double: once every object has been moved, o0 is also seen as a second, small
+    segment (a mug's handle seen apart), matching no goal."""
+
+    def observe(self):
+        objs = list(self.objects.values())
+        if len(self.executed) >= len(objs):
+            o = self.objects["o0"]
+            objs.append(SceneObject("o0_piece", o.code, o.z + 0.05, np.full(10, 0.1)))
+        return Scene(objs)
+
+
+def test_every_goal_placed_is_success_with_a_piece_seen_apart_but_not_with_one_unmatched():
+    rng = np.random.default_rng(6)
+    goal = Scene(_objects(rng, 4, 0.0))
+    start = [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects]
+    result = run_episode(goal, SplittingCell(start), FirstMovable(), observe_retries=0)
+    assert result.success and result.steps == 4, result.message
+    assert "1 more segment seen, matched to no goal" in result.message
+    # merged for good (one goal has no object): never a success, however the rest stand
+    cell = DirectMoveCell(start)
+    cell.observe = lambda: Scene([o for o in cell.objects.values()
+                                  if not (cell.executed and o.id == "o2")])
+    result = run_episode(goal, cell, FirstMovable(), observe_retries=0)
+    assert not result.success and len(cell.executed) >= 1, result.message
+
+
 def test_the_occupant_is_read_from_the_refusal():
     from rearrange_common import refusals
 

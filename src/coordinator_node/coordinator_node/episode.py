@@ -217,12 +217,20 @@ def run_episode(goal: Scene, cell: Cell, policy: Policy, max_steps: int = 0,
         # moved again, and counts as placed, until something knocks it out of tau.
         settled = np.isin(corr, list(waits.settled)) & (errors < tau)
         waits.settled = {int(g) for g in corr[settled]}
-        if len(scene.objects) == n and ((errors < placed) | settled).all():
+        # Success: every goal matched to an object placed on it. Segments matched to no goal
+        # beside them are pieces of an object seen apart (a mug's handle once the mug is set
+        # down turned: the scene had n objects before the first action).
+        matched = corr >= 0
+        if (len(set(corr[matched].tolist())) == n
+                and ((errors < placed) | settled)[matched].all()):
             near_only = settled & (errors >= placed)
             near = f"; {int(near_only.sum())} as near as the actors set them" \
                 if near_only.any() else ""
+            extra = int((~matched).sum())
+            pieces = (f"; {extra} more segment{'s' if extra > 1 else ''} seen, matched to no "
+                      "goal") if extra else ""
             return finish(True, f"every object within {tau * 100:.0f} cm of its goal after "
-                          f"{steps} steps{near}", scene, corr)
+                          f"{steps} steps{near}{pieces}", scene, corr)
         if steps >= limit:
             break
         if should_stop is not None and should_stop():
