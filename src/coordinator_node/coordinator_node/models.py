@@ -7,7 +7,7 @@ probability, BCE). GNN: the same graph with its types erased (one homogeneous GA
 a k-GNN (GraphConv, Morris et al.) over object centres only, pick-place always except that
 objects whose mask is larger than a threshold are pushed.
 
-Three measured choices beyond the paper's text (docs/coordinator.md):
+Four measured choices beyond the paper's text (docs/coordinator.md):
 - Inputs are standardised (``InputNorm``, statistics of the training graphs kept in the
   weights): the shape codes span tens of units while locations span decimetres, and
   unscaled, the location signal (what the choice of object depends on) is lost.
