@@ -17,6 +17,7 @@ from coordinator_node.corridors import (
     waiting_corridors,
     waiting_goals,
 )
+from coordinator_node.cycles import cycle_member_aside
 from coordinator_node.free_space import aside_candidates, aside_spots
 from coordinator_node.loop_types import (
     PICK_PLACE,
@@ -258,6 +259,21 @@ def carry_out(cell: Cell, policy: Policy, scene: Scene, goal: Scene, corr: np.nd
         # makes a swap that costs one more move aside (tabletop-6: a tray refused for its
         # goal, taken by a flat box, was pushed aside onto the box's goal).
         occupant = occupant_named(log, first, obj.id, target.z, scene, corr)
+        if not landed_off and occupant is not None:
+            # In a cycle of taken goals, the member with room aside goes (``cycles``).
+            waiting = {**waits.waiting, mine: occupant}
+            other = cycle_member_aside(scene, goal, corr, index, occupant, waiting,
+                                       waits.refused_aside, chosen, log, costs)
+            if other is not None:
+                k = next(k for k, o in enumerate(scene.objects) if o.id == other.object_id)
+                moved, spent = set_aside(cell, other, scene, goal, corr, k, log, costs,
+                                         waiting_corridors(scene, goal, corr, k, waiting),
+                                         waits.refused_aside.setdefault(int(corr[k]), []),
+                                         waiting_goals(goal, int(corr[k]), waiting))
+                cost += spent
+                if moved is not None and (moved.success
+                                          or not refusals.is_refusal(moved.message)):
+                    return moved, cost, k
         keep_free = waiting_goals(goal, int(corr[index]), waits.waiting)
         if occupant is not None and goal.objects[occupant].outline is not None:
             keep_free.append(goal.objects[occupant].outline)
