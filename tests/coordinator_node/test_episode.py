@@ -716,7 +716,8 @@ def test_a_placed_object_in_the_way_is_never_set_aside_on_the_pushs_corridor(mon
     asked = []
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None,
+                   returns="any"):
         asked.append((scene.objects[index].id, cover))
         return [np.array([0.45, 0.15, 0.02])] if cover else []
 
@@ -1091,7 +1092,8 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
     spot = {key: (0.30 + 0.02 * k, 0.30) for k, key in enumerate(order)}
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None,
+                   returns="any"):
         asked.append((any_level, cover, which, len(keep_clear)))
         return [np.array([*spot[(any_level, cover, which)], 0.02])]
 
@@ -1117,6 +1119,44 @@ def test_spots_off_the_corridors_on_any_level_come_before_spots_on_them(monkeypa
         xy = tuple(np.round(spot[key], 2))
         expected += [xy] if key[0] else [xy, xy]
     assert tried == expected
+
+
+def test_an_object_only_a_push_brings_back_takes_a_spot_it_can_return_from_first(monkeypatch):
+    # as above, but no grasp fits o1: a spot from which its push home crosses no other goal
+    # comes first, also one covering a goal (that goal's object only waits) before a clear
+    # spot without one (from there it would be stranded: tabletop-5 seed 5)
+    import coordinator_node.recovery as recovery
+
+    goal, start, o1_start = _o1_on_o0s_goal()
+    goal = Scene([_boxed(o.id, k, o.z[:2]) for k, o in enumerate(goal.objects)])
+    start = [_boxed(o.id, k, o.z[:2]) for k, o in enumerate(start)]
+    asked = []
+
+    def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
+                   refused=(), which="all", keep_free=(), candidates=None, home=None,
+                   returns="any"):
+        asked.append((any_level, cover, which, returns, home is not None))
+        return [np.array([0.30 + 0.02 * len(asked), 0.30, 0.02])]
+
+    monkeypatch.setattr(recovery, "aside_spots", fake_spots)
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if _onto_o1(d, o1):
+            return O1_ON_THE_GOAL
+        if d.object_id == "o1" and d.action == PICK_PLACE:
+            return NO_GRASP_FITS
+        if d.object_id == "o1" and np.allclose(o1, o1_start):
+            return "refused: no pusher pose fits (test double)"
+        return None
+
+    cell = OutlineCell(start, refuse)
+    run_episode(goal, cell, AlwaysPush(), max_steps=1)
+    assert asked[:5] == [(False, False, "clear", "free", True),
+                         (False, False, "crowded", "free", True),
+                         (False, False, "clear", "blocked", True),
+                         (False, False, "crowded", "blocked", True),
+                         (False, True, "crowded", "any", True)]
 
 
 def test_a_step_after_one_in_which_every_spot_was_refused_offers_new_spots():
@@ -1208,7 +1248,8 @@ def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(
     kept = []
 
     def fake_spots(scene, goal_scene, index, keep_clear=(), any_level=False, cover=True,
-                   refused=(), which="all", keep_free=(), candidates=None, home=None):
+                   refused=(), which="all", keep_free=(), candidates=None, home=None,
+                   returns="any"):
         kept.append([np.asarray(o) for o in keep_free])
         return [np.array([0.30, -0.30, 0.02])]
 

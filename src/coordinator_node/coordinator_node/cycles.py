@@ -8,9 +8,10 @@ radius, pushed onto the very goal it was to free (tabletop-7, seed 0: a flat cra
 a bowl's goal, the box's goal under a standing cracker box, that box's goal under the bowl;
 the flat box went 5 cm aside, still on the bowl's goal, and the bowl then went aside at a
 pick-place's cost and never came back). Any member of the cycle opens it; the cheapest to
-set aside and bring back is the one with a clear spot (``free_space``'s clear spots: off
-every goal and every other object), pushed (a push there and back) before carried (a
-pick-place each way).
+set aside and bring back goes: a clear spot (``free_space``'s: off every goal and every
+other object) before one that covers a goal for a while, pushed (a push there and back)
+before carried (a pick-place each way), and for an object only a push brings back, a spot
+that push can return from.
 """
 
 from __future__ import annotations
@@ -50,17 +51,25 @@ def _cannot_grasp(scene: Scene, k: int, step: int, log: tuple[list, list, object
 
 def aside_cost(scene: Scene, goal: Scene, corr: np.ndarray, k: int, waiting: dict[int, int],
                refused: Sequence[np.ndarray], graspable: bool, costs) -> tuple[float, str]:
-    """(the cost of setting object ``k`` aside to a clear spot and bringing it back, the
-    action that takes it there), or (inf, "") where it has no clear spot: a pushed spot
-    costs two pushes, a carried one two pick-places."""
+    """(the cost of setting object ``k`` aside and bringing it back, the action that takes
+    it there): a pushed spot costs two pushes, a carried one two pick-places; a spot that
+    covers a goal for a while (``free_space``'s crowded spots) ``costs.pick_place`` more, as
+    the object on that goal waits. An object that can come back only by a push counts only
+    spots from which that push crosses no other goal (``free_space.aside_spots``'
+    ``returns``). (inf, "") where there is no such spot."""
     corridors = waiting_corridors(scene, goal, corr, k, waiting)
     keep_free = waiting_goals(goal, int(corr[k]), waiting)
-    if aside_spots(scene, goal, k, corridors, any_level=False, which="clear",
-                   refused=refused, keep_free=keep_free):
-        return 2.0 * costs.push, PUSH
-    if graspable and aside_spots(scene, goal, k, corridors, any_level=True, which="clear",
-                                 refused=refused, keep_free=keep_free):
-        return 2.0 * costs.pick_place, PICK_PLACE
+    pushed_back = not graspable or scene.objects[k].width > push_only_width()
+    home = goal.objects[int(corr[k])] if pushed_back else None
+    ways = [(False, PUSH, 2.0 * costs.push)]
+    if graspable:
+        ways.append((True, PICK_PLACE, 2.0 * costs.pick_place))
+    for which, extra in (("clear", 0.0), ("crowded", costs.pick_place)):
+        for carried, action, cost in ways:
+            if aside_spots(scene, goal, k, corridors, any_level=carried, which=which,
+                           refused=refused, keep_free=keep_free, home=home,
+                           returns="free" if pushed_back else "any"):
+                return cost + extra, action
     return float("inf"), ""
 
 

@@ -23,8 +23,9 @@ again after any other success, for another refused step); where that last action
 pick-place no grasp fits, the push before it names the occupant. An occupant the actor
 refuses for its own goal, for whatever reason, is moved aside to a free spot in the same step
 (``free_space``; the next spot if the actor refuses one), so that the goals it blocks free
-up (in a cycle of taken goals, the member with a clear spot, ``cycles``); so is one that was set down on its own goal and came to rest off it, where an object
-waits for it, before it is set down there again (it waits for that object, then returns).
+up (in a cycle of taken goals, the member with a clear spot, ``cycles``); so is one
+that was set down on its own goal and came to rest off it, where an object waits for it,
+before it is set down there again (it waits for that object, then returns).
 Where every action on an object is refused and a refusal names another object in its
 way (a push's swept footprint, the pusher's links), that object goes first if it is not yet
 placed (unless it waits for the first object: then the next one named goes first, placed or

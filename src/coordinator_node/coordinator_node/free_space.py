@@ -252,7 +252,7 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                 refused: Sequence[np.ndarray] = (), which: str = "all",
                 keep_free: Sequence[np.ndarray] = (),
                 candidates: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
-                home=None) -> list[np.ndarray]:
+                home=None, returns: str = "any") -> list[np.ndarray]:
     """``footprint_spots`` for object ``index`` of a perceived scene, with the cell's
     settings (``free_spots``, else ``roomiest_spots``, on centroids where the observation has
     no outlines): at most ``free_space.tries`` of them, a spot a ring apart from the one
@@ -279,7 +279,8 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
     (too wide to grasp): within each of those orders, spots from which that push back
     (``return_blocked``) crosses no other goal come first (bins: a flat box pushed aside to
     make way for a bowl stopped 2.5 cm from the bowl's goal, and once the bowl was there the
-    pusher had no room behind the box for the last four steps)."""
+    pusher had no room behind the box for the last four steps). ``returns`` (with ``home``):
+    "free" only those spots, "blocked" only the others, "any" both."""
     settings = config.coordinator().free_space
     me = scene.objects[index]
     objects = [o.outline for k, o in enumerate(scene.objects) if k != index]
@@ -294,6 +295,9 @@ def aside_spots(scene, goal, index: int, keep_clear: Sequence[np.ndarray] = (),
                         [home is not None and return_blocked(me, sp, home.z, others,
                                                              settings.push_room_m)
                          for sp in spots], strict=True))
+        if home is not None and returns != "any":
+            keep = [k for k, (_, blocked) in enumerate(rank) if blocked == (returns == "blocked")]
+            spots, rank = [spots[k] for k in keep], [rank[k] for k in keep]
         spots = [spots[k] for k in sorted(range(len(spots)), key=lambda k: rank[k])]
     level = support_level(me, scene.constraint_points, settings)
     base = me.top_outline if me.top_outline is not None and len(me.top_outline) >= 3 \

@@ -167,17 +167,25 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     # goal and the box then onto a plate's, each waiting for the next, moved aside four times
     # (tabletop-6); a bowl set aside on a flat box's corridor (bins: the only table left)
     # blocked it, was set aside again on its goal, then on its path, for eight steps.
-    kinds = ((False, "clear"), (False, "crowded"), (True, "crowded"))
-    passes = [(a, level, cover, which) for cover, which in kinds[:3 if cover_corridors else 2]
-              for a, level in passes]
+    # An object that comes back only by a push (``home`` below) takes a spot with a clear way
+    # back over a clear spot without one: a goal it covers for a while only waits, a blocked
+    # way back strands it (tabletop-5 seed 5: a flat box carried to a clear spot behind the
+    # plate's goal, the plate pushed home, the box refused its push back for the last four
+    # steps; crowded spots with a free way back were there).
+    pushed_back = not graspable_at_start(log, chosen, scene.objects[index].id) \
+        or scene.objects[index].width > push_only_width()
+    kinds = ((False, "clear", "any"), (False, "crowded", "any"), (True, "crowded", "any"))
+    if pushed_back:
+        kinds = ((False, "clear", "free"), (False, "crowded", "free"), (False, "clear", "blocked"),
+                 (False, "crowded", "blocked"), (True, "crowded", "any"))
+    passes = [(a, level, cover, which, returns) for cover, which, returns in kinds
+              if cover_corridors or not cover for a, level in passes]
     me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
-    graspable = not any(d.object_id == me and d.step == chosen.step
-                        and refusals.ungraspable_here(r.message)
-                        for d, r in zip(log[0], log[1], strict=True))  # refusals.NO_GRASP
+    graspable = graspable_at_start(log, chosen, me)
     candidates: dict[tuple[bool, bool], tuple] = {}  # the grid's gaps, once per level and cover
     earlier = list(tried)  # refused in the steps before, since the arm last moved
     asked: set[tuple[str, float, float]] = set()  # (action, spot) sent in this call
-    for action, any_level, cover, which in passes:
+    for action, any_level, cover, which, returns in passes:
         if action == PICK_PLACE and not graspable or cover and not keep_clear:
             continue
         if (any_level, cover) not in candidates:
@@ -186,7 +194,8 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
         pushed_back = not graspable or scene.objects[index].width > push_only_width()
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
                                 keep_free, candidates[any_level, cover],
-                                home=target if pushed_back else None):
+                                home=target if pushed_back else None,
+                                returns=returns if pushed_back else "any"):
             if any(np.allclose(spot[:2], t[:2]) for t in earlier) \
                     or _asked(action, spot) in asked:
                 continue
@@ -205,6 +214,16 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
             if action == PICK_PLACE and not graspable:
                 break
     return result, cost
+
+
+def graspable_at_start(log: tuple[list, list, Callable | None], chosen: StepDecision,
+                       object_id: str) -> bool:
+    """Whether no pick-place of ``object_id`` was refused for want of any grasp
+    (``refusals.NO_GRASP``) in the step of ``chosen``: nothing has moved in it since, so such
+    a refusal still holds."""
+    return not any(d.object_id == object_id and d.step == chosen.step
+                   and refusals.ungraspable_here(r.message)
+                   for d, r in zip(log[0], log[1], strict=True))
 
 
 def _asked(action: str, spot: np.ndarray) -> tuple[str, float, float]:
