@@ -39,14 +39,22 @@ def waiting_cycle(waiting: dict[int, int], start: int, first_occupant: int) -> l
     return cycle
 
 
-def _cannot_grasp(scene: Scene, k: int, step: int, log: tuple[list, list, object]) -> bool:
+def graspable_at_start(log: tuple[list, list, object], chosen: StepDecision,
+                       object_id: str) -> bool:
+    """Whether no pick-place of ``object_id`` was refused for want of any grasp
+    (``refusals.NO_GRASP``) in the step of ``chosen``: nothing has moved in it since, so such
+    a refusal still holds."""
+    return not any(d.object_id == object_id and d.step == chosen.step
+                   and refusals.ungraspable_here(r.message)
+                   for d, r in zip(log[0], log[1], strict=True))
+
+
+def _cannot_grasp(scene: Scene, k: int, chosen: StepDecision,
+                  log: tuple[list, list, object]) -> bool:
     """Object ``k`` is too wide for the gripper, or the actor found no grasp for it in this
     step (the scene has not changed since)."""
-    me = scene.objects[k]
-    if me.width > push_only_width():
-        return True
-    return any(d.object_id == me.id and d.step == step and refusals.ungraspable_here(r.message)
-               for d, r in zip(log[0], log[1], strict=True))
+    return scene.objects[k].width > push_only_width() or \
+        not graspable_at_start(log, chosen, scene.objects[k].id)
 
 
 def aside_cost(scene: Scene, goal: Scene, corr: np.ndarray, k: int, waiting: dict[int, int],
@@ -95,7 +103,7 @@ def cycle_member_aside(scene: Scene, goal: Scene, corr: np.ndarray, index: int,
         if k is None:
             continue
         cost, action = aside_cost(scene, goal, corr, k, waiting, refused_aside.get(g, []),
-                                  not _cannot_grasp(scene, k, chosen.step, log), costs)
+                                  not _cannot_grasp(scene, k, chosen, log), costs)
         if best_cost is None or cost < best_cost:
             best, best_cost, best_action = k, cost, action
     if best == index or best_cost is None or not np.isfinite(best_cost):

@@ -17,7 +17,7 @@ from coordinator_node.corridors import (
     waiting_corridors,
     waiting_goals,
 )
-from coordinator_node.cycles import cycle_member_aside
+from coordinator_node.cycles import cycle_member_aside, graspable_at_start
 from coordinator_node.free_space import aside_candidates, aside_spots
 from coordinator_node.loop_types import (
     PICK_PLACE,
@@ -171,7 +171,7 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     # back over a clear spot without one: a goal it covers for a while only waits, a blocked
     # way back strands it (tabletop-5 seed 5: a flat box carried to a clear spot behind the
     # plate's goal, the plate pushed home, the box refused its push back for the last four
-    # steps; crowded spots with a free way back were there).
+    # steps).
     pushed_back = not graspable_at_start(log, chosen, scene.objects[index].id) \
         or scene.objects[index].width > push_only_width()
     kinds = ((False, "clear", "any"), (False, "crowded", "any"), (True, "crowded", "any"))
@@ -214,16 +214,6 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
             if action == PICK_PLACE and not graspable:
                 break
     return result, cost
-
-
-def graspable_at_start(log: tuple[list, list, Callable | None], chosen: StepDecision,
-                       object_id: str) -> bool:
-    """Whether no pick-place of ``object_id`` was refused for want of any grasp
-    (``refusals.NO_GRASP``) in the step of ``chosen``: nothing has moved in it since, so such
-    a refusal still holds."""
-    return not any(d.object_id == object_id and d.step == chosen.step
-                   and refusals.ungraspable_here(r.message)
-                   for d, r in zip(log[0], log[1], strict=True))
 
 
 def _asked(action: str, spot: np.ndarray) -> tuple[str, float, float]:
