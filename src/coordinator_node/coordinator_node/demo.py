@@ -121,6 +121,21 @@ def save_pngs(out: Path, name: str, color: np.ndarray, depth: np.ndarray) -> Pat
     return out / f"{name}.png"
 
 
+def tilt_from_goal(task, truth) -> dict[str, float]:
+    """Per object of the ground-truth answer, the angle (degrees) between its up axis now and
+    in its goal pose: the paper's success reads positions only, and an object knocked onto
+    its side within tau of its goal counts as placed."""
+    from coordinator_node.sim_episode import up_turn_deg
+
+    goals = {o.id: o.goal for o in task.objects}
+    out = {}
+    for name, pose in zip(truth.object_ids, truth.poses, strict=True):
+        if name in goals:
+            q = (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
+            out[name] = round(up_turn_deg(goals[name][3:], q), 1)
+    return out
+
+
 def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict:
     from coordinator_node.benchmark_tasks import sample_achievable_task
 
@@ -164,7 +179,8 @@ def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict
         else {"success": False, "message": f"rearrange_client exited with {code}"}
     summary.update(result)
     summary["ground_truth"] = {"success": truth.task_success, "errors": dict(zip(
-        truth.object_ids, [round(e, 4) for e in truth.errors], strict=True))}
+        truth.object_ids, [round(e, 4) for e in truth.errors], strict=True)),
+        "tilted_deg": tilt_from_goal(task, truth)}
     summary["wall_seconds"] = round(time.monotonic() - t_start, 1)
     summary["pngs"] = {k: str(out / f"{k}.png") for k in ("before", "goal", "after")}
     summary["bag"] = str(out / "bag")
@@ -172,6 +188,11 @@ def run_demo(scene: str, objects: int, seed: int, out: Path, rtf: float) -> dict
     gt = summary["ground_truth"]
     print(f"[demo] ground truth: {'success' if gt['success'] else 'FAILED'}; errors (cm): "
           + ", ".join(f"{k} {v * 100:.1f}" for k, v in gt["errors"].items()))
+    limit = config.task().success.report_tilt_deg
+    turned = {k: v for k, v in gt["tilted_deg"].items() if v > limit}
+    if turned:  # success is the paper's (positions); a knocked-over object still shows here
+        print(f"[demo] note: standing turned from its goal's upright by more than {limit:.0f} "
+              "deg: " + ", ".join(f"{k} {v:.0f} deg" for k, v in turned.items()))
     print(f"[demo] {summary['wall_seconds']} s; before/goal/after PNGs and the bag in {out}")
     return summary
 

@@ -164,7 +164,7 @@ class InProcessCell:
             shift = float(np.linalg.norm(np.subtract(pose[:3], before[name][:3])))
             if shift > 0.005:
                 moved[name] = {"moved": round(shift, 4), "error": round(errors[name], 4),
-                               "tilted_deg": round(_up_turn_deg(before[name][3:], pose[3:]), 1)}
+                               "tilted_deg": round(up_turn_deg(before[name][3:], pose[3:]), 1)}
         return moved
 
     # ---- scoring (ground truth) -------------------------------------------------------------
@@ -183,7 +183,7 @@ class InProcessCell:
                 for oid, body in self.loaded.items()}
 
 
-def _up_turn_deg(q_before, q_after) -> float:
+def up_turn_deg(q_before, q_after) -> float:
     """The angle (degrees) between an object's up axis in two orientations (x, y, z, w)."""
     from scipy.spatial.transform import Rotation
 

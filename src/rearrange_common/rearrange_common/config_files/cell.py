@@ -130,6 +130,7 @@ class Success:
     tau_m: float = bounded(0.0, 0.5, lo_open=True)
     step_limit_factor: int = bounded(1, 100)
     episode_timeout_s: float = bounded(1.0, 36000.0, default=600.0)
+    report_tilt_deg: float = bounded(0.0, 180.0, default=20.0)
 
 
 @dataclass(frozen=True)
