@@ -287,7 +287,7 @@ class MergingCell(DirectMoveCell):
 def test_a_temporary_merge_does_not_end_the_episode():
     rng = np.random.default_rng(5)
     goal = Scene(_objects(rng, 4, 0.0))
-    start = [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects]
+    start = _away(goal)
     result = run_episode(goal, MergingCell(start), FirstMovable(), observe_retries=0)
     assert result.success, result.message
     assert result.steps == 4
@@ -308,7 +308,7 @@ class SplittingCell(DirectMoveCell):
 def test_every_goal_placed_is_success_with_a_piece_seen_apart_but_not_with_one_unmatched():
     rng = np.random.default_rng(6)
     goal = Scene(_objects(rng, 4, 0.0))
-    start = [SceneObject(o.id, o.code, o.z + 0.2, o.match) for o in goal.objects]
+    start = _away(goal)
     result = run_episode(goal, SplittingCell(start), FirstMovable(), observe_retries=0)
     assert result.success and result.steps == 4, result.message
     assert "1 more segment seen, matched to no goal" in result.message
