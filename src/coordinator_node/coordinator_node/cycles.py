@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from coordinator_node.corridors import push_only_width, waiting_corridors, waiting_goals
-from coordinator_node.free_space import aside_spots
+from coordinator_node.free_space import aside_candidates, aside_spots
 from coordinator_node.loop_types import PICK_PLACE, PUSH, Scene, StepDecision
 from rearrange_common import refusals
 
@@ -72,10 +72,14 @@ def aside_cost(scene: Scene, goal: Scene, corr: np.ndarray, k: int, waiting: dic
     ways = [(False, PUSH, 2.0 * costs.push)]
     if graspable:
         ways.append((True, PICK_PLACE, 2.0 * costs.pick_place))
+    candidates = {}  # the grid's gaps (the costly part), once per level: clear and crowded
     for which, extra in (("clear", 0.0), ("crowded", costs.pick_place)):
         for carried, action, cost in ways:
+            if carried not in candidates:
+                candidates[carried] = aside_candidates(scene, goal, k, corridors, carried)
             if aside_spots(scene, goal, k, corridors, any_level=carried, which=which,
-                           refused=refused, keep_free=keep_free, home=home,
+                           refused=refused, keep_free=keep_free,
+                           candidates=candidates[carried], home=home,
                            returns="free" if pushed_back else "any"):
                 return cost + extra, action
     return float("inf"), ""

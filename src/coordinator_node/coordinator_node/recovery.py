@@ -172,16 +172,16 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
     # way back strands it (tabletop-5 seed 5: a flat box carried to a clear spot behind the
     # plate's goal, the plate pushed home, the box refused its push back for the last four
     # steps).
-    pushed_back = not graspable_at_start(log, chosen, scene.objects[index].id) \
-        or scene.objects[index].width > push_only_width()
+    me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
+    graspable = graspable_at_start(log, chosen, me)
+    too_wide = scene.objects[index].width > push_only_width()
+    pushed_back = not graspable or too_wide
     kinds = ((False, "clear", "any"), (False, "crowded", "any"), (True, "crowded", "any"))
     if pushed_back:
         kinds = ((False, "clear", "free"), (False, "crowded", "free"), (False, "clear", "blocked"),
                  (False, "crowded", "blocked"), (True, "crowded", "any"))
     passes = [(a, level, cover, which, returns) for cover, which, returns in kinds
               if cover_corridors or not cover for a, level in passes]
-    me = scene.objects[index].id  # nothing moved in this step: its refusals in it still hold
-    graspable = graspable_at_start(log, chosen, me)
     candidates: dict[tuple[bool, bool], tuple] = {}  # the grid's gaps, once per level and cover
     earlier = list(tried)  # refused in the steps before, since the arm last moved
     asked: set[tuple[str, float, float]] = set()  # (action, spot) sent in this call
@@ -191,7 +191,7 @@ def set_aside(cell: Cell, chosen: StepDecision, scene: Scene, goal: Scene,
         if (any_level, cover) not in candidates:
             candidates[any_level, cover] = aside_candidates(scene, goal, index, keep_clear,
                                                             any_level, cover)
-        pushed_back = not graspable or scene.objects[index].width > push_only_width()
+        pushed_back = not graspable or too_wide  # graspable may have turned False since
         for spot in aside_spots(scene, goal, index, keep_clear, any_level, cover, tried, which,
                                 keep_free, candidates[any_level, cover],
                                 home=target if pushed_back else None,
