@@ -45,9 +45,15 @@ train:
                               # constraints alike): the labels depend on relative heights only
   lr_decay: 0.3               # < 1: multiply the learning rate by this when the validation loss
   lr_decay_patience: 2        # has not improved for this many epochs (1.0: constant rate)
+  lr_schedule: plateau        # plateau: lr_decay as above; cosine: the rate falls from lr to lr x lr_decay
+                              # along half a cosine over the epochs (a fixed budget of epochs)
   code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
                               # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921
   grasp_code_noise: 0.15      # the factored head's graspable branch gets its own, lighter jitter
+  mirror_prob: 0.0            # > 0: each training graph is, with this probability, its mirror image in
+                              # the robot's x-z plane (y -> -y, codes of the mirrored grids;
+                              # training.mirror_batch): the Panda, the workspace and the expert are
+                              # symmetric about it, so the mirrored scene keeps the expert's labels
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
   stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as

@@ -188,6 +188,27 @@ def test_learning_rate_decays_only_after_the_validation_loss_stalls():
     assert history[-1]["lr"] < 1e-2, "the validation loss never stalled in 12 epochs"
 
 
+def test_cosine_schedule_spends_a_fixed_budget_of_epochs_from_lr_to_its_floor():
+    """train.lr_schedule cosine: half a cosine from lr to lr x lr_decay over the epochs,
+    whatever the validation loss does (the plateau rule waits for it to stall)."""
+    import math
+
+    rng = np.random.default_rng(6)
+    graphs = [_toy(rng) for _ in range(16)]
+    cfg = config.coordinator()
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, epochs=5, patience=100, batch_size=16, lr=1e-2, lr_decay=0.01,
+        lr_schedule="cosine"))
+    history = train(make_model("hetgnn"), "hetgnn", graphs, graphs, cfg,
+                    progress=False).history
+    assert len(history) == 5
+    for row in history[:-1]:  # the rate set after epoch e, the one epoch e + 1 trains with
+        e = row["epoch"]
+        want = 1e-4 + (1e-2 - 1e-4) * (1 + math.cos(math.pi * e / 4)) / 2
+        assert row["lr"] == pytest.approx(want)
+    assert history[-2]["lr"] == pytest.approx(1e-4)  # the last epoch trains at the floor
+
+
 def test_auxiliary_targets_train_a_head_that_is_not_saved():
     """loss.aux_targets: a head on the current embeddings learns the expert's facts during
     training (here a learnable one: the object stands low) and is not part of the network."""

@@ -112,3 +112,40 @@ def test_pixels_the_median_moved_onto_another_surface_are_not_the_objects():
     perception.background = SimpleNamespace(depth=np.full_like(raw, 1.0))
     keep = gd.live_pixels(raw, filtered, perception)
     assert keep[20, 20] and not keep[0, 0]  # the wall itself is no foreground
+
+
+def test_mirror_features_reflect_the_scene_across_the_robots_xz_plane(data):
+    """train.mirror_prob: each graph also carries its mirror image's features, y negated and
+    the codes of the y-flipped grids; mirror_batch picks them per graph."""
+    from torch_geometric.loader import DataLoader
+
+    from coordinator_node.training import mirror_batch
+
+    grid = np.zeros((2, 4, 4, 4), bool)
+    grid[0, 1, 0, 2] = True
+    assert gd.mirrored(grid)[0, 1, 3, 2] and gd.mirrored(grid).sum() == 1
+    assert np.array_equal(gd.mirrored(gd.mirrored(grid)), grid)
+    assert np.allclose(gd.mirrored(np.array([[0.5, 0.2, 0.1]])), [[0.5, -0.2, 0.1]])
+
+    graphs = gd.load_graphs(data, limit_groups=1, progress=False)
+    for store in ("current", "goal", "constraint"):
+        x, xm = graphs[0][store].x, graphs[0][store].x_mirror
+        assert torch.allclose(xm[:, -3], x[:, -3]) and torch.allclose(xm[:, -1], x[:, -1])
+        assert torch.allclose(xm[:, -2], -x[:, -2])
+    # The codes are those of the mirrored solids: not the originals (the objects are not
+    # all mirror-symmetric in the base frame), yet as near to them as a similar shape.
+    codes, mcodes = graphs[0][CURRENT].x[:, :-3], graphs[0][CURRENT].x_mirror[:, :-3]
+    assert not torch.allclose(codes, mcodes)
+    nearest_other = torch.cdist(codes, codes).fill_diagonal_(float("inf")).min(1).values
+    assert (torch.linalg.norm(codes - mcodes, dim=1) < nearest_other).float().mean() > 0.5
+
+    batch = next(iter(DataLoader(graphs[:8], batch_size=8)))
+    gen = torch.Generator().manual_seed(0)
+    assert torch.equal(mirror_batch(batch, 1.0, gen)[CURRENT].x, batch[CURRENT].x_mirror)
+    assert torch.equal(mirror_batch(batch, 0.0, gen)["constraint"].x, batch["constraint"].x)
+    half = mirror_batch(batch, 0.5, gen)
+    flipped = (half[CURRENT].x[:, -2] != batch[CURRENT].x[:, -2])
+    n = batch.num_graphs
+    per_graph = torch.zeros(n).index_add_(0, batch[CURRENT].batch, flipped.float())
+    sizes = torch.bincount(batch[CURRENT].batch, minlength=n).float()
+    assert set(torch.unique(per_graph / sizes).tolist()) <= {0.0, 1.0}  # whole graphs

@@ -24,11 +24,20 @@ import torch
 from torch_geometric.data import HeteroData
 from tqdm import tqdm
 
-from coordinator_node.graph import CURRENT, GraphInputs, attach_labels, build_graph
+from coordinator_node.graph import (
+    CONSTRAINT,
+    CURRENT,
+    GOAL,
+    GraphInputs,
+    attach_labels,
+    build_graph,
+)
 
-FEATURES_VERSION = 4  # bump when the way features are computed from the images changes
+FEATURES_VERSION = 5  # bump when the way features are computed from the images changes
 # (3: the cache holds per-image features and the images' digest, not the labelled graphs;
-# 4: the simulator's masks keep only the pixels a live mask can hold, ``live_pixels``)
+# 4: the simulator's masks keep only the pixels a live mask can hold, ``live_pixels``;
+# 5: also the mirror image's features, ``mirrored``, for train.mirror_prob)
+MIRROR_AXIS = 1  # y, across the robot's x-z plane: the grids' axis (i, j, k) = (x, y, z)
 
 
 def encoder_digest() -> str:
@@ -108,11 +117,37 @@ def group_features(group, perception) -> dict[str, np.ndarray]:
             geom = object_geometry(to_base(pts, camera), supports, cfg)
             grids.append(geom.voxels.occupancy)
             locs.append(geom.centroid)
-    codes = _encode(perception.encoder, np.stack(grids))
-    objects = np.concatenate([codes, np.asarray(locs, np.float32)], axis=1)
-    cons = (np.stack([np.concatenate([c.shape_code, c.centroid]) for c in constraints])
-            if constraints else np.zeros((0, objects.shape[1])))
-    return {"objects": objects.reshape(group.n_images, n, -1).astype(np.float32),
+    grids, locs = np.stack(grids), np.asarray(locs, np.float32)
+    con_grids = (np.stack([c.voxels.occupancy for c in constraints]) if constraints
+                 else np.zeros((0, *grids.shape[1:]), bool))
+    con_locs = np.asarray([c.centroid for c in constraints], np.float32).reshape(-1, 3)
+    cons = np.stack([c.shape_code for c in constraints]) if constraints else None
+    features = _features(perception.encoder, grids, locs, group.n_images, n, cons, con_locs)
+    mirror = _features(perception.encoder, mirrored(grids), mirrored(locs), group.n_images, n,
+                       None, mirrored(con_locs), mirrored(con_grids))
+    return {**features, "objects_mirror": mirror["objects"],
+            "constraints_mirror": mirror["constraints"]}
+
+
+def mirrored(a: np.ndarray) -> np.ndarray:
+    """Locations (..., 3) or occupancy grids (M, n, n, n) reflected across the robot's x-z
+    plane (y -> -y): the mirror-image scene (``train.mirror_prob``)."""
+    if a.ndim == 2 and a.shape[1] == 3:
+        return a * np.array([1.0, -1.0, 1.0], a.dtype)
+    return np.ascontiguousarray(np.flip(a, axis=1 + MIRROR_AXIS))
+
+
+def _features(encoder, grids: np.ndarray, locs: np.ndarray, n_images: int, n: int,
+              con_codes: np.ndarray | None, con_locs: np.ndarray,
+              con_grids: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """[code, z] per image and object (K, N, 15) and per constraint (C, 15); the constraint
+    codes are given (live perception's) or encoded from ``con_grids``."""
+    objects = np.concatenate([_encode(encoder, grids), locs], axis=1)
+    if con_codes is None:
+        con_codes = (_encode(encoder, con_grids) if len(con_grids)
+                     else np.zeros((0, objects.shape[1] - 3), np.float32))
+    cons = np.concatenate([con_codes, con_locs], axis=1)
+    return {"objects": objects.reshape(n_images, n, -1).astype(np.float32),
             "constraints": cons.astype(np.float32)}
 
 
@@ -128,6 +163,11 @@ def group_graphs(group, features: dict[str, np.ndarray],
                            cross_edges=cross_edges)
         data[CURRENT].pixels = torch.as_tensor(group["pixels"][a].astype(np.int64))
         attach_labels(data, group["select"][p], group["push"][p])
+        if "objects_mirror" in features:  # the mirror-image scene (training.mirror_batch)
+            for store, x in ((CURRENT, features["objects_mirror"][a]),
+                             (GOAL, features["objects_mirror"][b]),
+                             (CONSTRAINT, features["constraints_mirror"])):
+                data[store].x_mirror = torch.as_tensor(x, dtype=data[store].x.dtype)
         # The expert's per-object facts behind the labels (training.aux_targets)
         data[CURRENT].y_aux = torch.as_tensor(np.stack(
             [group["direct"][p], group["occupant"][p], group["graspable"][a]], axis=1
@@ -217,7 +257,8 @@ def cached_features(path: Path, group) -> dict[str, np.ndarray] | None:
     saved = torch.load(path, weights_only=False)
     if not isinstance(saved, dict) or saved.get("images") != images_digest(group):
         return None
-    return {"objects": saved["objects"], "constraints": saved["constraints"]}
+    return {k: saved[k] for k in ("objects", "constraints", "objects_mirror",
+                                  "constraints_mirror") if k in saved}
 
 
 def save_features(path: Path, group, features: dict[str, np.ndarray]) -> None:

@@ -120,6 +120,25 @@ def raise_batch(batch, max_shift: float, generator: torch.Generator):
     return out
 
 
+def mirror_batch(batch, prob: float, generator: torch.Generator):
+    """A copy of ``batch`` in which each graph is, with probability ``prob``, its mirror
+    image across the robot's x-z plane (the features ``graph_data`` stores as ``x_mirror``):
+    the Panda (joint limits symmetric in joints 1, 3, 5, 7), the workspace and the expert's
+    rules are symmetric about that plane, so the mirrored scene keeps the expert's labels,
+    and the training layouts count twice."""
+    out = copy.copy(batch)
+    flip = torch.rand(batch.num_graphs, generator=generator) < prob
+    for store in batch.node_types:
+        x_mirror = getattr(batch[store], "x_mirror", None)
+        if x_mirror is None:
+            raise ValueError("train.mirror_prob > 0 needs the graphs' mirror features "
+                             "(graph_data features version 5 or later)")
+        b = getattr(batch[store], "batch", None)
+        take = flip[b] if b is not None else flip[:1].expand(len(x_mirror))
+        out[store].x = torch.where(take[:, None], x_mirror, batch[store].x)
+    return out
+
+
 def jitter_codes(batch, sigma: float, code_std: torch.Tensor, generator: torch.Generator):
     """A copy of ``batch`` whose object nodes' shape codes carry Gaussian noise of ``sigma``
     training standard deviations (``code_std``, per code feature), drawn afresh per node:
@@ -221,9 +240,16 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
     optimiser = torch.optim.Adam(params, lr=t.lr, weight_decay=t.weight_decay)
     # lr_decay 1.0 keeps the rate constant; below 1, the rate shrinks by that factor whenever
     # the validation loss has not improved for lr_decay_patience epochs.
-    scheduler = (torch.optim.lr_scheduler.ReduceLROnPlateau(
-        optimiser, factor=t.lr_decay, patience=t.lr_decay_patience - 1, threshold=1e-6,
-        threshold_mode="abs") if t.lr_decay < 1.0 else None)
+    # lr_schedule cosine: from lr down to lr x lr_decay over the epochs, whatever the loss does.
+    if t.lr_schedule == "cosine":
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(
+            optimiser, T_max=max(1, t.epochs - 1), eta_min=t.lr * t.lr_decay)
+    elif t.lr_decay < 1.0:
+        scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            optimiser, factor=t.lr_decay, patience=t.lr_decay_patience - 1, threshold=1e-6,
+            threshold_mode="abs")
+    else:
+        scheduler = None
     # Weight decay drives the weights no gradient reaches into denormal numbers, which this
     # CPU multiplies ~60x slower (rearrange_common.dead_weights); flush them to zero instead.
     torch.set_flush_denormal(True)
@@ -245,6 +271,8 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
         total, aux_total, seen = 0.0, 0.0, 0
         for i in order_rng.permutation(len(batches)):
             batch = batches[i]
+            if t.mirror_prob > 0:
+                batch = mirror_batch(batch, t.mirror_prob, shift_rng)
             if t.height_shift_m > 0:
                 batch = raise_batch(batch, t.height_shift_m, shift_rng)
             local_x = None
@@ -268,8 +296,10 @@ def train(model: nn.Module, arch: str, train_graphs: Sequence[HeteroData],
             total += float(loss.detach()) * batch.num_graphs
             seen += batch.num_graphs
         val = evaluate(model, arch, val_batches, cfg, batched=True)
-        if scheduler is not None:
+        if isinstance(scheduler, torch.optim.lr_scheduler.ReduceLROnPlateau):
             scheduler.step(val["loss"])
+        elif scheduler is not None:
+            scheduler.step()
         row = {"epoch": epoch, "lr": optimiser.param_groups[0]["lr"],
                "train_loss": total / max(1, seen), **{
             f"val_{k}": v for k, v in val.items() if k != "graphs"}}

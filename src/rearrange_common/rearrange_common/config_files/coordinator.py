@@ -72,8 +72,10 @@ class CoordinatorTrain:
     height_shift_m: float = bounded(0.0, 0.5, default=0.0)
     code_noise: float = bounded(0.0, 5.0, default=0.0)
     grasp_code_noise: float = bounded(0.0, 5.0, default=0.0)
+    mirror_prob: float = bounded(0.0, 1.0, default=0.0)
     lr_decay: float = bounded(0.0, 1.0, lo_open=True, default=1.0)
     lr_decay_patience: int = bounded(1, 1000, default=2)
+    lr_schedule: str = bounded(choices=("plateau", "cosine"), default="plateau")
 
 
 @dataclass(frozen=True)
