@@ -50,7 +50,7 @@ train:
   code_noise: 0.3             # object shape codes get N(0, this x their training std) per node
                               # and batch (training.jitter_codes): held out, 0.858 / 0.896 -> 0.861 / 0.921
   grasp_code_noise: 0.15      # the factored head's graspable branch gets its own, lighter jitter
-  mirror_prob: 0.0            # > 0: each training graph is, with this probability, its mirror image in
+  mirror_prob: 0.5            # > 0: each training graph is, with this probability, its mirror image in
                               # the robot's x-z plane (y -> -y, codes of the mirrored grids;
                               # training.mirror_batch): the Panda, the workspace and the expert are
                               # symmetric about it, so the mirrored scene keeps the expert's labels

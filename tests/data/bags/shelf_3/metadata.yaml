@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 167934454955
+    nanoseconds: 50681435540
   files:
   - duration:
-      nanoseconds: 167934454955
-    message_count: 329
+      nanoseconds: 50681435540
+    message_count: 120
     path: shelf_3.mcap.zstd
     starting_time:
-      nanoseconds_since_epoch: 1798147503814410890
-  message_count: 329
+      nanoseconds_since_epoch: 1798167767146771109
+  message_count: 120
   relative_file_paths:
   - shelf_3.mcap.zstd
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1798147503814410890
+    nanoseconds_since_epoch: 1798167767146771109
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 7
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
         RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275
-  - message_count: 303
+  - message_count: 94
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
