@@ -54,6 +54,7 @@ train:
                               # the robot's x-z plane (y -> -y, codes of the mirrored grids;
                               # training.mirror_batch): the Panda, the workspace and the expert are
                               # symmetric about it, so the mirrored scene keeps the expert's labels
+                              # (three networks held out 0.932 / 0.962 -> 0.937 / 0.964, 2026-12-25)
 decision:
   push_threshold: 0.5         # push if p_a > 0.5
   stop_margin_m: 0.005        # the loop calls an object placed within tau minus this of its goal, as
