@@ -100,6 +100,9 @@ def _toy(rng, n=None):
     # the expert's facts behind the rule (direct, occupant, graspable): a factored action
     # head learns push-if-low as "a direct path where low", everything graspable
     data[CURRENT].y_aux = torch.stack([low, torch.zeros_like(low), torch.ones_like(low)], 1)
+    for store in (CURRENT, GOAL, CONSTRAINT):  # the mirror image (train.mirror_prob) keeps
+        data[store].x_mirror = data[store].x.clone()  # distances and heights: same labels
+        data[store].x_mirror[:, 13] *= -1
     return attach_labels(data, (dist == dist.max()).astype(float), (cur[:, 14] < 0.05))
 
 
@@ -222,7 +225,8 @@ def test_auxiliary_targets_train_a_head_that_is_not_saved():
         cfg, loss=dataclasses.replace(cfg.loss, aux_weight=0.5, aux_targets=("direct",
                                                                            "occupant")),
         train=dataclasses.replace(cfg.train, epochs=60, patience=100, batch_size=16,
-                                  lr=3e-3, weight_decay=0.0, code_noise=0.0))
+                                  lr=3e-3, weight_decay=0.0, code_noise=0.0,
+                                  mirror_prob=0.0))
     torch.manual_seed(0)
     model = make_model("hetgnn", cfg)
     keys = set(model.state_dict())
