@@ -118,37 +118,33 @@ def group_features(group, perception) -> dict[str, np.ndarray]:
             grids.append(geom.voxels.occupancy)
             locs.append(geom.centroid)
     grids, locs = np.stack(grids), np.asarray(locs, np.float32)
-    con_grids = (np.stack([c.voxels.occupancy for c in constraints]) if constraints
-                 else np.zeros((0, *grids.shape[1:]), bool))
     con_locs = np.asarray([c.centroid for c in constraints], np.float32).reshape(-1, 3)
-    cons = np.stack([c.shape_code for c in constraints]) if constraints else None
-    features = _features(perception.encoder, grids, locs, group.n_images, n, cons, con_locs)
-    mirror = _features(perception.encoder, mirrored(grids), mirrored(locs), group.n_images, n,
-                       None, mirrored(con_locs), mirrored(con_grids))
-    return {**features, "objects_mirror": mirror["objects"],
-            "constraints_mirror": mirror["constraints"]}
+    codes, mirror_codes = _encode(perception.encoder, grids), _encode(perception.encoder,
+                                                                      mirrored(grids))
+    none = np.zeros((0, codes.shape[1]), np.float32)
+    con_codes = np.stack([c.shape_code for c in constraints]) if constraints else none
+    mirror_con_codes = (_encode(perception.encoder, mirrored(np.stack(
+        [c.voxels.occupancy for c in constraints]))) if constraints else none)
+    shape = (group.n_images, n, -1)
+    return {"objects": _rows(codes, locs).reshape(shape),
+            "constraints": _rows(con_codes, con_locs),
+            "objects_mirror": _rows(mirror_codes, mirrored(locs)).reshape(shape),
+            "constraints_mirror": _rows(mirror_con_codes, mirrored(con_locs))}
+
+
+def _rows(codes: np.ndarray, locs: np.ndarray) -> np.ndarray:
+    """Node features [code, z], one row per object view or constraint."""
+    return np.concatenate([codes, locs], axis=1).astype(np.float32)
 
 
 def mirrored(a: np.ndarray) -> np.ndarray:
-    """Locations (..., 3) or occupancy grids (M, n, n, n) reflected across the robot's x-z
+    """Locations (M, 3) or occupancy grids (M, n, n, n) reflected across the robot's x-z
     plane (y -> -y): the mirror-image scene (``train.mirror_prob``)."""
-    if a.ndim == 2 and a.shape[1] == 3:
-        return a * np.array([1.0, -1.0, 1.0], a.dtype)
+    if a.ndim == 2:
+        out = a.copy()
+        out[:, MIRROR_AXIS] *= -1
+        return out
     return np.ascontiguousarray(np.flip(a, axis=1 + MIRROR_AXIS))
-
-
-def _features(encoder, grids: np.ndarray, locs: np.ndarray, n_images: int, n: int,
-              con_codes: np.ndarray | None, con_locs: np.ndarray,
-              con_grids: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """[code, z] per image and object (K, N, 15) and per constraint (C, 15); the constraint
-    codes are given (live perception's) or encoded from ``con_grids``."""
-    objects = np.concatenate([_encode(encoder, grids), locs], axis=1)
-    if con_codes is None:
-        con_codes = (_encode(encoder, con_grids) if len(con_grids)
-                     else np.zeros((0, objects.shape[1] - 3), np.float32))
-    cons = np.concatenate([con_codes, con_locs], axis=1)
-    return {"objects": objects.reshape(n_images, n, -1).astype(np.float32),
-            "constraints": cons.astype(np.float32)}
 
 
 def group_graphs(group, features: dict[str, np.ndarray],
