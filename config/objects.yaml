@@ -48,6 +48,26 @@ coordinator_train:             # the coordinator dataset's blocks and cylinders 
   saturation: {low: 0.75, high: 1.0}
   value: {low: 0.55, high: 0.95}
 
+coordinator_compounds:         # object set "train_mixed" (the coordinator's second dataset folder):
+  # coordinator_train's blocks and cylinders, and this fraction of the objects a random union
+  # of blocks and cylinders instead: parts stacked on the one below (centred within half its
+  # size, so the whole stands) or standing beside it, touching it. None is one of the test
+  # families (bowl, plate, mug, bottle, ...): outlines with steps, overhangs and notches, so
+  # that the coordinator sees shape codes beyond a single convex primitive. With blocks and
+  # cylinders only, held-out tabletop object selection was 0.854 on the test objects and
+  # 0.873 on validation groups of training objects (docs/coordinator.md "Results").
+  fraction: 0.5
+  min_parts: 2
+  max_parts: 3
+  stack_fraction: 0.5          # a part stacked on the one before, else beside the base
+  side: {low: 0.020, high: 0.120}
+  height: {low: 0.012, high: 0.100}
+  radius: {low: 0.012, high: 0.055}
+  slim_fraction: 0.5           # this many grow along one axis from parts narrow across it ...
+  slim_side: {low: 0.020, high: 0.062}     # ... (within the 6.8 cm grasp limit, cell.yaml)
+  slim_radius: {low: 0.012, high: 0.031}
+  max_extent: 0.22             # footprint diagonal at most this (the shape grid is 0.25 m)
+
 # The test set (YCB-like). dims by kind:
 #   box [x, y, z] | cylinder [radius, height] | bowl [rim radius, base radius, height, wall]
 #   plate [radius, thickness, rim height] | mug [radius, height, wall, handle reach]

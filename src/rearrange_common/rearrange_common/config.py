@@ -83,6 +83,7 @@ from rearrange_common.config_files.perception import (  # noqa: F401 (re-exporte
 )
 from rearrange_common.config_files.scenes import (  # noqa: F401 (re-exported)
     BinsScene,
+    CompoundObjects,
     EverydayObject,
     Graspability,
     Interval,

@@ -454,8 +454,9 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: expert.yaml dataset.scenes; held-out: add pantry,novel)")
     parser.add_argument("--object-set", choices=ob.OBJECT_SETS, default="train_full",
                         help="random training objects (train_full: objects.yaml "
-                        "coordinator_train's sizes; train: the perception data's), or the "
-                        "everyday test objects")
+                        "coordinator_train's sizes; train_mixed: the same with random "
+                        "compounds, coordinator_compounds; train: the perception data's), or "
+                        "the everyday test objects")
     parser.add_argument("--images-per-group", type=int,
                         help="override expert.yaml dataset.images_per_group")
     args = parser.parse_args(argv)

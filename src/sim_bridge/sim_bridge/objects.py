@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 from rearrange_common import config
 from sim_bridge import geometry2d as g2
 from sim_bridge import mesh_assets
+from sim_bridge.compound_objects import compound_colour_and_mass, compound_parts
 from sim_bridge.object_shapes import (
     BUILDERS,
     MAX_PARTS,
@@ -312,7 +313,24 @@ def train_objects(rng: np.random.Generator, n: int,
     return [train_object(rng, i, ranges) for i in range(n)]
 
 
-OBJECT_SETS = ("train", "train_full", "test")
+def mixed_training_objects(rng: np.random.Generator, n: int) -> list[ObjectSpec]:
+    """The coordinator's second folder: ``coordinator_train``'s blocks and cylinders, each
+    with probability ``coordinator_compounds.fraction`` a random compound instead."""
+    cfg = config.objects()
+    out = []
+    for i in range(n):
+        if rng.random() >= cfg.coordinator_compounds.fraction:
+            out.append(train_object(rng, i, cfg.coordinator_train))
+            continue
+        parts = compound_parts(rng, cfg.coordinator_compounds,
+                               cfg.coordinator_train.cylinder_fraction)
+        colour, mass = compound_colour_and_mass(rng, parts, cfg.coordinator_train)
+        out.append(ObjectSpec(name=f"compound_{i}", shape="compound", color=colour,
+                              mass=mass, parts=tuple(parts)))
+    return out
+
+
+OBJECT_SETS = ("train", "train_full", "train_mixed", "test")
 
 
 def test_objects() -> list[ObjectSpec]:
@@ -332,11 +350,14 @@ def test_objects() -> list[ObjectSpec]:
 def choose_objects(object_set: str, n: int, rng: np.random.Generator) -> list[ObjectSpec]:
     """n objects of a set: distinct test objects (repeats only past the set's size), or
     fresh random training objects of ``train``'s sizes (perception, GSP) or of
-    ``coordinator_train``'s (``train_full``: the coordinator's dataset)."""
+    ``coordinator_train``'s (``train_full``: the coordinator's dataset; ``train_mixed``: the
+    same with random compounds among them)."""
     if object_set == "train":
         return train_objects(rng, n)
     if object_set == "train_full":
         return train_objects(rng, n, config.objects().coordinator_train)
+    if object_set == "train_mixed":
+        return mixed_training_objects(rng, n)
     if object_set != "test":
         raise ValueError(f"object_set: {object_set!r} is not one of {', '.join(OBJECT_SETS)}")
     pool = test_objects()

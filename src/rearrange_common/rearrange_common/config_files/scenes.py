@@ -181,6 +181,29 @@ class TrainObjects:
 
 
 @dataclass(frozen=True)
+class CompoundObjects:
+    """Object set ``train_mixed``: coordinator_train's objects, ``fraction`` of them random
+    unions of blocks and cylinders."""
+
+    fraction: float = bounded(0.0, 1.0)
+    min_parts: int = bounded(2, 16)
+    max_parts: int = bounded(2, 16)
+    stack_fraction: float = bounded(0.0, 1.0)
+    side: Interval = bounded()
+    height: Interval = bounded()
+    radius: Interval = bounded()
+    slim_fraction: float = bounded(0.0, 1.0)
+    slim_side: Interval = bounded()
+    slim_radius: Interval = bounded()
+    max_extent: float = bounded(0.02, 1.0)
+
+    def check(self, where: str) -> None:
+        if self.min_parts > self.max_parts:
+            raise ConfigError(f"{where}: min_parts {self.min_parts} is above max_parts "
+                              f"{self.max_parts}")
+
+
+@dataclass(frozen=True)
 class EverydayObject:
     name: str = bounded()
     kind: str = bounded(choices=("box", "cylinder", "bowl", "plate", "mug", "bottle",
@@ -196,6 +219,7 @@ class ObjectsConfig:
     grasp: Graspability
     train: TrainObjects
     coordinator_train: TrainObjects
+    coordinator_compounds: CompoundObjects
     test: tuple[EverydayObject, ...]
 
     def check(self, where: str) -> None:
