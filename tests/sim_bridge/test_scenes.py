@@ -214,7 +214,8 @@ def test_all_test_objects_rest_on_the_table(client):
 
 @pytest.mark.parametrize("scene,object_set", [*((s, "test") for s in scenes.SCENES),
                                               *((s, "train") for s in scenes.TRAIN_SCENES),
-                                              *((s, "train_full") for s in scenes.TRAIN_SCENES)])
+                                              *((s, "train_full") for s in scenes.TRAIN_SCENES),
+                                              *((s, "train_mixed") for s in scenes.TRAIN_SCENES)])
 def test_sampled_scene_settles(scene, object_set, client):
     """A loaded task's objects are at rest: less than 1 mm of motion over 1 s."""
     task = _task(scene, object_set, 11)
