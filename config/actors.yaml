@@ -137,6 +137,9 @@ push:
   goal_tolerance: 0.008      # stop pushing when the object is this close to its goal
   max_pushes: 10             # straight pushes (each re-planned from a fresh observation; a re-position ends one)
   max_segments: 60           # segments over all pushes
+  max_duration_s: 75.0       # no new push or segment starts past this much wall time of one decision (it ends as a
+                             # failed push: the coordinator re-observes and goes on, where its actor_timeout_s, 120 s,
+                             # would have ended the whole call; a crowded push ran past that in session 35's demo)
   mpc_angles_deg: [-30.0, -15.0, 0.0, 15.0, 30.0]  # candidate corrections per segment
   voxel: 0.01                # voxel size of the MSE between the object and its goal
   min_visible_fraction: 0.15  # fewer points than this share of the push's first view: the prediction stands in

@@ -425,3 +425,33 @@ def test_where_rising_would_touch_a_neighbour_the_hand_backs_off_level(monkeypat
     assert abs(retreat[2, 3] - T[2, 3]) < 0.005  # level
     assert np.isclose(np.linalg.norm(retreat[:2, 3] - T[:2, 3]), push.cfg.backoff, atol=0.003)
     assert np.allclose(robot.finals[-1], push.observe_q)
+
+
+def test_a_push_past_its_time_budget_ends_as_a_failed_push_not_a_hang():
+    """push.max_duration_s bounds one decision's wall time below the coordinator's actor
+    timeout: no push starts past it (nothing moved: a failure, not a refusal, since the
+    route was planned), and a push whose object never arrives (a still robot: the points
+    never move) stops at the budget, long before its push and segment budgets."""
+    import dataclasses
+
+    from rearrange_common import config, refusals
+
+    scene = ConstraintScene.from_scene_boxes(scenes.scene_layout("tabletop").boxes)
+    pts = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.08))
+    push = Push()
+    push.cfg = dataclasses.replace(push.cfg, max_duration_s=0.0)
+    robot = _StillRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.array([0.6, 0.0]), scene,
+                   np.random.default_rng(0), points=pts)
+    assert not res.success and not refusals.is_refusal(res.message)
+    assert res.message.startswith("time budget of 0 s spent"), res.message
+    assert res.details["pushes"] == 0 and robot.finals == []
+
+    push.cfg = dataclasses.replace(push.cfg, max_duration_s=3.0, max_pushes=1000,
+                                   max_segments=100000)
+    robot = _StillRobot(config.sim().arm.park)
+    res = push.run(robot, lambda: pts, np.array([0.6, 0.0]), scene,
+                   np.random.default_rng(0), points=pts)
+    assert res.message.startswith("time budget of 3 s spent"), res.message
+    assert "mm from the goal" in res.message
+    assert 1 <= res.details["pushes"] < 1000 and res.details["segments"] >= 1

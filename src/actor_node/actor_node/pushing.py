@@ -88,6 +88,7 @@ class Push(PushPlanner):
         goal = None if goal_points is None else pc.clean(goal_points)
         segments, pushes, message, done_legs = 0, 0, "", 0
         exec_t0 = time.perf_counter()
+        deadline, out_of_time = t0 + self.cfg.max_duration_s, False
         while legs:
             leg, final = legs[0], len(legs) == 1
             tolerance = self.cfg.goal_tolerance if final else self.cfg.via_tolerance
@@ -98,13 +99,18 @@ class Push(PushPlanner):
                 if should_cancel is not None and should_cancel():
                     return ActionResult(False, "canceled", "push", planning,
                                         time.perf_counter() - exec_t0)
+                if time.perf_counter() >= deadline:
+                    message = f"time budget of {self.cfg.max_duration_s:.0f} s spent"
+                    out_of_time = True
+                    stop = True
+                    break
                 pushes += 1
                 try:
                     aimed = None if goal is None or not final else \
                         goal + np.append(leg - target, 0.0)  # the aim may be off the goal
                     used, est = self._one_push(robot, observe, est, leg, aimed, scene, rng,
                                                n_full, self.cfg.max_segments - segments,
-                                               progress)
+                                               progress, deadline)
                 except NoApproach as err:
                     if pushes == 1 and done_legs == 0:  # the arm has not moved yet
                         return ActionResult(False, f"refused: {err}", "planning",
@@ -161,6 +167,8 @@ class Push(PushPlanner):
         if error <= config.task().success.tau_m:
             return ActionResult(True, f"pushed to within {error * 1000:.0f} mm", "done",
                                 planning, exec_s, details)
+        if out_of_time:
+            message += f" {error * 1000:.0f} mm from the goal"
         return ActionResult(False, message or f"budget spent {error * 1000:.0f} mm from the "
                             "goal", "push", planning, exec_s, details)
 
@@ -192,8 +200,10 @@ class Push(PushPlanner):
     def _one_push(self, robot: Robot, observe: Observe, est: pc.ObjectEstimate,
                   target: np.ndarray, goal: np.ndarray | None, scene: ConstraintScene,
                   rng: np.random.Generator, n_full: int, budget: int,
-                  progress: Progress | None) -> tuple[int, pc.ObjectEstimate]:
-        """Approach behind the object and push segment by segment; (segments, estimate).
+                  progress: Progress | None,
+                  deadline: float = math.inf) -> tuple[int, pc.ObjectEstimate]:
+        """Approach behind the object and push segment by segment, until ``budget`` segments
+        or the ``deadline`` (perf_counter); (segments, estimate).
         A segment that no correction plans for ends the push once one has moved the object
         (the next push re-positions from a fresh view; a soup can rolled towards its
         neighbour and every correction met it, and the whole push failed); before that, the
@@ -205,7 +215,7 @@ class Push(PushPlanner):
         q, hand = self._run_approach(robot, plan)
         model, used = est, 0
         total = max(1e-6, float(np.linalg.norm(target - est.xy)))
-        while used < budget:
+        while used < budget and time.perf_counter() < deadline:
             err = target - est.xy
             dist = float(np.linalg.norm(err))
             if dist <= c.goal_tolerance:

@@ -117,6 +117,7 @@ class ActorPush:
     goal_tolerance: float = bounded(0.0, 0.1, lo_open=True)
     max_pushes: int = bounded(1, 100)
     max_segments: int = bounded(1, 10000)
+    max_duration_s: float = bounded(1.0, 3600.0)
     mpc_angles_deg: tuple[float, ...] = bounded(-90.0, 90.0)
     voxel: float = bounded(0.0, 0.1, lo_open=True)
     min_visible_fraction: float = bounded(0.0, 1.0)
