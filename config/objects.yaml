@@ -48,14 +48,13 @@ coordinator_train:             # the coordinator dataset's blocks and cylinders 
   saturation: {low: 0.75, high: 1.0}
   value: {low: 0.55, high: 0.95}
 
-coordinator_compounds:         # object set "train_mixed" (the coordinator's second dataset folder):
-  # coordinator_train's blocks and cylinders, and this fraction of the objects a random union
-  # of blocks and cylinders instead: parts stacked on the one below (centred within half its
-  # size, so the whole stands) or standing beside it, touching it. None is one of the test
-  # families (bowl, plate, mug, bottle, ...): outlines with steps, overhangs and notches, so
-  # that the coordinator sees shape codes beyond a single convex primitive. With blocks and
-  # cylinders only, held-out tabletop object selection was 0.854 on the test objects and
-  # 0.873 on validation groups of training objects (docs/coordinator.md "Results").
+coordinator_compounds:         # object set "train_mixed" (generate_dataset --object-set): coordinator_train's
+  # blocks and cylinders, and this fraction of them a random union of blocks and cylinders
+  # instead, parts stacked on the one below (centred within half its reach, so the whole
+  # stands) or standing beside the base, touching it. None is a test family (bowl, plate,
+  # mug, bottle, ...): outlines with steps, notches and overhangs, beyond one convex prism.
+  # Tried as the coordinator's second folder (2026-12-25) and not shipped: held out 0.932 /
+  # 0.964 against 0.937 / 0.964 without (docs/coordinator.md "Compound training objects").
   fraction: 0.5
   min_parts: 2
   max_parts: 3

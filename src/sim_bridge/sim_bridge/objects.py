@@ -314,8 +314,9 @@ def train_objects(rng: np.random.Generator, n: int,
 
 
 def mixed_training_objects(rng: np.random.Generator, n: int) -> list[ObjectSpec]:
-    """The coordinator's second folder: ``coordinator_train``'s blocks and cylinders, each
-    with probability ``coordinator_compounds.fraction`` a random compound instead."""
+    """Object set ``train_mixed``: ``coordinator_train``'s blocks and cylinders, each with
+    probability ``coordinator_compounds.fraction`` a random compound instead (tried as the
+    coordinator's second folder; the shipped networks were trained without it)."""
     cfg = config.objects()
     out = []
     for i in range(n):
