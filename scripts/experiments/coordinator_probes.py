@@ -9,9 +9,13 @@ shipped system.
       data/heldout_novel. ``--no-extents`` trains the same recipe without them (the control).
   mirror-tta [--weights FILE]: the shipped (or given) HetGNN scored on data/heldout_novel on
       each graph, on its mirror image (the stored x_mirror) and on the mean of both outputs.
+  pooled FILE [FILE ...]: several HetGNN weight files (ensembles) scored on
+      data/heldout_novel alone and with their outputs averaged (more members).
 
     python scripts/experiments/coordinator_probes.py extents out/s36/probe_ext
     python scripts/experiments/coordinator_probes.py mirror-tta
+    python scripts/experiments/coordinator_probes.py pooled \
+        src/coordinator_node/models/hetgnn.pt out/s36/ens/hetgnn.pt
 """
 
 from __future__ import annotations
@@ -95,6 +99,27 @@ def mirror_tta(weights: str | None) -> dict:
             for k, d in parts.items()}
 
 
+def pooled(weights: list[str]) -> dict:
+    from coordinator_node.policy import LearnedPolicy
+    from coordinator_node.training import score_batch
+
+    policies = [LearnedPolicy("hetgnn", w) for w in weights]
+    graphs = graph_data.load_graphs(HELD_OUT, cross_edges=policies[0].cross_edges)
+    names = [*weights, "mean"]
+    parts = {k: {"object_ok": [], "action_ok": [], "chosen_action_ok": []} for k in names}
+    with torch.no_grad():
+        for batch in DataLoader(list(graphs), batch_size=256):
+            outputs = [p.model.eval()(batch) for p in policies]
+            mean = (torch.stack([o for o, _ in outputs]).mean(0),
+                    torch.stack([a for _, a in outputs]).mean(0))
+            for k, (o, a) in zip(names, [*outputs, mean], strict=True):
+                for key, value in score_batch(o, a, batch,
+                                              policies[0].cfg.decision.push_threshold).items():
+                    parts[k][key].append(value)
+    return {k: {key: float(np.concatenate(v).mean()) for key, v in d.items()}
+            for k, d in parts.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="probe", required=True)
@@ -103,10 +128,14 @@ def main() -> None:
     ext.add_argument("--no-extents", action="store_true")
     tta = sub.add_parser("mirror-tta")
     tta.add_argument("--weights")
+    pool = sub.add_parser("pooled")
+    pool.add_argument("weights", nargs="+")
     args = parser.parse_args()
     if args.probe == "extents":
         args.out.mkdir(parents=True, exist_ok=True)
         report = extents_probe(args.out, not args.no_extents)
+    elif args.probe == "pooled":
+        report = pooled(args.weights)
     else:
         report = mirror_tta(args.weights)
     print(json.dumps(report, indent=1))
