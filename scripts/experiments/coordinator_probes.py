@@ -11,9 +11,14 @@ shipped system.
       each graph, on its mirror image (the stored x_mirror) and on the mean of both outputs.
   pooled FILE [FILE ...]: several HetGNN weight files (ensembles) scored on
       data/heldout_novel alone and with their outputs averaged (more members).
+  errors [--scene S] [--weights FILE]: the shipped (or given) HetGNN's wrong first objects
+      on one scene of data/heldout_novel, counted by the expert's facts (occupant: stands
+      on another's goal; direct: a free straight push; graspable) of the chosen object and
+      of the first optimal one, and by how many objects are optimal.
 
     python scripts/experiments/coordinator_probes.py extents out/s36/probe_ext
     python scripts/experiments/coordinator_probes.py mirror-tta
+    python scripts/experiments/coordinator_probes.py errors --scene tabletop
     python scripts/experiments/coordinator_probes.py pooled \
         src/coordinator_node/models/hetgnn.pt out/s36/ens/hetgnn.pt
 """
@@ -120,6 +125,37 @@ def pooled(weights: list[str]) -> dict:
             for k, d in parts.items()}
 
 
+def errors(scene: str, weights: str | None) -> dict:
+    from collections import Counter
+
+    from coordinator_node.policy import LearnedPolicy
+
+    policy = LearnedPolicy("hetgnn", weights)
+    model = policy.model.eval()
+    graphs = [g for g in graph_data.load_graphs(HELD_OUT, cross_edges=policy.cross_edges)
+              if g.scene == scene]
+    counts: Counter = Counter()
+
+    def facts(aux: np.ndarray) -> str:
+        return f"occupant {int(aux[1])}, direct {int(aux[0])}, graspable {int(aux[2])}"
+
+    with torch.no_grad():
+        for g in graphs:
+            scores = model(g)[0].numpy().copy()
+            cur = g[CURRENT]
+            scores[cur.at_goal.numpy()] = -np.inf
+            chosen = int(np.argmax(scores))
+            optimal = np.flatnonzero(cur.y_object.numpy() > 0.5)
+            if chosen in optimal:
+                counts["right"] += 1
+                continue
+            aux = cur.y_aux.numpy()  # direct, occupant, graspable (graph_data)
+            counts[f"wrong, optimal objects {min(len(optimal), 3)}{'+' * (len(optimal) > 2)}"] += 1
+            counts[f"wrong: chosen {facts(aux[chosen])}"] += 1
+            counts[f"wrong: optimal {facts(aux[optimal[0]])}"] += 1
+    return {"scene": scene, "graphs": len(graphs), **dict(sorted(counts.items()))}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="probe", required=True)
@@ -128,12 +164,17 @@ def main() -> None:
     ext.add_argument("--no-extents", action="store_true")
     tta = sub.add_parser("mirror-tta")
     tta.add_argument("--weights")
+    err = sub.add_parser("errors")
+    err.add_argument("--scene", default="tabletop")
+    err.add_argument("--weights")
     pool = sub.add_parser("pooled")
     pool.add_argument("weights", nargs="+")
     args = parser.parse_args()
     if args.probe == "extents":
         args.out.mkdir(parents=True, exist_ok=True)
         report = extents_probe(args.out, not args.no_extents)
+    elif args.probe == "errors":
+        report = errors(args.scene, args.weights)
     elif args.probe == "pooled":
         report = pooled(args.weights)
     else:
