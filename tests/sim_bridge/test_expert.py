@@ -32,6 +32,8 @@ from sim_bridge.expert import (
     astar,
     build_problem,
     exhaustive,
+    first_move_costs,
+    object_first_costs,
     optimal_first_moves,
     plan_task,
 )
@@ -115,9 +117,16 @@ def _check_optimal(problem: Problem) -> tuple[float, int]:
         assert sum(m.cost for m in best.moves) == pytest.approx(truth)
         first, _ = optimal_first_moves(problem, best.cost)
         s0 = problem.start_state()
-        expected = {m for m in problem.moves(s0)
-                    if m.cost + exhaustive(problem, problem.apply(s0, m)) == pytest.approx(truth)}
+        totals = {m: m.cost + exhaustive(problem, problem.apply(s0, m))
+                  for m in problem.moves(s0)}
+        expected = {m for m, total in totals.items() if total == pytest.approx(truth)}
         assert set(first) == expected
+        # The graded target: per object, its best first move's total, by enumeration too.
+        per_object = object_first_costs(problem, first_move_costs(problem)[0])
+        for i, got in enumerate(per_object):
+            want = min((t for m, t in totals.items() if m.obj == i), default=math.inf)
+            assert got == pytest.approx(want) or got == want == math.inf
+        assert min(per_object) == pytest.approx(truth)
         assert problem.heuristic(s0) <= truth + 1e-9
     return truth, len(best.moves)
 

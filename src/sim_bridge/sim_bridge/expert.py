@@ -41,8 +41,10 @@ from sim_bridge.tasks import Task
 # ``relabel_dataset`` replans the groups labelled before it. 2: a buffer spot must clear the
 # goal as the occupied object would arrive there, and Minkowski sums of quarter-turned
 # footprints are no longer shifted (2026-12-17). 3: a direct push is swept to the goal in the
-# orientation the push leaves the object in, not the task's goal yaw (2026-12-17).
-PLANNER_REVISION = 3
+# orientation the push leaves the object in, not the task's goal yaw (2026-12-17). 4: the
+# labels also hold each object's least plan cost when it moves first, ``first_cost``, the
+# plans themselves unchanged (2026-12-25).
+PLANNER_REVISION = 4
 START, GOAL, BUFFER = 0, 1, 2  # locations; buffer spot b of an object is BUFFER + b
 INF = float("inf")
 State = tuple[int, ...]
@@ -239,15 +241,36 @@ def exhaustive(problem: Problem, start: State | None = None) -> float:
     return best
 
 
-def optimal_first_moves(problem: Problem, total: float) -> tuple[list[Move], int]:
-    """Every first move that starts an optimal sequence, and the nodes that took."""
-    s0, found, expanded = problem.start_state(), [], 0
+def first_move_costs(problem: Problem) -> tuple[list[tuple[Move, float]], int]:
+    """Every legal first move with the least total cost of a sequence that starts with it
+    (inf where none finishes), and the nodes that took."""
+    s0, out, expanded = problem.start_state(), [], 0
     for move in problem.moves(s0):
         rest = astar(problem, problem.apply(s0, move))
         expanded += rest.expanded
-        if abs(move.cost + rest.cost - total) < 1e-6:
-            found.append(move)
-    return found, expanded
+        out.append((move, move.cost + rest.cost))
+    return out, expanded
+
+
+def optimal_first_moves(problem: Problem, total: float,
+                        costs: list[tuple[Move, float]] | None = None
+                        ) -> tuple[list[Move], int]:
+    """Every first move that starts an optimal sequence, and the nodes that took (none
+    where ``costs``, ``first_move_costs``' answer, is given)."""
+    expanded = 0
+    if costs is None:
+        costs, expanded = first_move_costs(problem)
+    return [m for m, c in costs if abs(c - total) < 1e-6], expanded
+
+
+def object_first_costs(problem: Problem, costs: list[tuple[Move, float]]) -> list[float]:
+    """Per object, the least total cost of a plan whose first move is one of its moves
+    (inf for an object at its goal or with no first move that finishes): a graded
+    target beside the 0/1 optimal-first label."""
+    best = [INF] * problem.n
+    for move, cost in costs:
+        best[move.obj] = min(best[move.obj], cost)
+    return best
 
 
 # --- from a task to a problem --------------------------------------------------------------
@@ -380,6 +403,7 @@ class ExpertPlan:
     blocked_goals: list[str]
     first_to_buffer: list[str]
     occupants: list[str]
+    first_cost: list[float]  # per object: least plan cost moving it first (inf: none; ties off)
 
     @property
     def feasible(self) -> bool:
@@ -390,6 +414,7 @@ class ExpertPlan:
         out["cost"] = None if self.cost == INF else self.cost
         out["lower_bound"] = None if self.lower_bound == INF else self.lower_bound
         out["feasible"] = self.feasible
+        out["first_cost"] = [None if c == INF else c for c in self.first_cost]
         out["plan_ms"], out["search_ms"] = round(self.plan_ms, 3), round(self.search_ms, 3)
         return out
 
@@ -411,8 +436,11 @@ def plan_task(task: Task, geometry: ea.SceneGeometry | None = None,
     result = astar(pr)
     expanded = result.expanded
     first: list[Move] = result.moves[:1]
+    first_cost = [INF] * pr.n
     if geometry.cfg.enumerate_ties and result.cost < INF:
-        first, more = optimal_first_moves(pr, result.cost)
+        costs, more = first_move_costs(pr)
+        first, _ = optimal_first_moves(pr, result.cost, costs)
+        first_cost = object_first_costs(pr, costs)
         expanded += more
     t2 = time.perf_counter()
     ids = [o.id for o in task.objects]
@@ -431,4 +459,5 @@ def plan_task(task: Task, geometry: ea.SceneGeometry | None = None,
         direct=[bool(lab[2]) for lab in labels], at_goal=[loc == GOAL for loc in s0],
         blocked_goals=[ids[k] for k in range(pr.n) if blocked >> k & 1 and s0[k] != GOAL],
         first_to_buffer=sorted({ids[m.obj] for m in first if m.dest >= BUFFER}, key=ids.index),
-        occupants=[ids[j] for j in range(pr.n) if pr.occ[j].get(START, 0)])
+        occupants=[ids[j] for j in range(pr.n) if pr.occ[j].get(START, 0)],
+        first_cost=first_cost)

@@ -266,7 +266,8 @@ def label_pairs(scene: str, params: dict, specs: list, poses: list, surfaces: li
     tau = config.task().success.tau_m
     rows: dict[str, list] = {key: [] for key in ("pair", "cost", "lower_bound", "expanded",
                                                  "plan_ms", "select", "push", "at_goal",
-                                                 "direct", "first_to_buffer", "occupant")}
+                                                 "direct", "first_to_buffer", "occupant",
+                                                 "first_cost")}
     plans, skipped = [], Counter()
     for a, b in order:
         if len(plans) == want:
@@ -287,6 +288,7 @@ def label_pairs(scene: str, params: dict, specs: list, poses: list, surfaces: li
         rows["direct"].append(plan.direct)
         rows["first_to_buffer"].append([i in plan.first_to_buffer for i in ids])
         rows["occupant"].append([i in plan.occupants for i in ids])
+        rows["first_cost"].append([c if np.isfinite(c) else np.nan for c in plan.first_cost])
         plans.append(plan.steps)
     n = len(specs)
     arrays = {"pair": np.array(rows["pair"], np.int16).reshape(-1, 2),
@@ -296,6 +298,7 @@ def label_pairs(scene: str, params: dict, specs: list, poses: list, surfaces: li
               "plan_ms": np.array(rows["plan_ms"], np.float32)}
     for key in ("select", "push", "at_goal", "direct", "first_to_buffer", "occupant"):
         arrays[key] = np.array(rows[key], np.uint8).reshape(-1, n)
+    arrays["first_cost"] = np.array(rows["first_cost"], np.float32).reshape(-1, n)
     arrays["plans"] = np.array(json.dumps(plans))
     return arrays, plans, skipped
 

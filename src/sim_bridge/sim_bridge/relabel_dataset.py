@@ -31,7 +31,7 @@ from sim_bridge.generate_dataset import label_pairs, planner_settings, write_ind
 from sim_bridge.objects import ObjectSpec
 
 LABEL_KEYS = ("pair", "cost", "lower_bound", "expanded", "plan_ms", "select", "push",
-              "at_goal", "direct", "first_to_buffer", "occupant", "plans")
+              "at_goal", "direct", "first_to_buffer", "occupant", "first_cost", "plans")
 """The arrays of a group file that the expert writes (everything else comes from the cell)."""
 
 
