@@ -272,3 +272,26 @@ def test_listwise_term_rewards_ranking_an_optimal_object_first():
     loss.backward()
     assert float(loss) == pytest.approx(np.log(3.0), abs=1e-5)
     assert torch.isfinite(scores.grad).all()
+
+
+def test_graded_target_tells_near_optimal_first_objects_they_are_near():
+    """loss.graded_temperature: the optimal first objects keep 1, one whose best plan costs
+    1 more gets exp(-1 / T), one no plan moves first (NaN excess) or at its goal 0; without
+    the dataset's first_cost the loss names the relabelling to run."""
+    from types import SimpleNamespace
+
+    from coordinator_node.training import graded_target, loss_terms
+
+    cur = SimpleNamespace(y_object=torch.tensor([1.0, 0.0, 0.0, 0.0]),
+                          y_excess=torch.tensor([0.0, 1.0, 3.0, float("nan")]))
+    got = graded_target(cur, 1.0)
+    want = torch.tensor([1.0, float(np.exp(-1.0)), float(np.exp(-3.0)), 0.0])
+    assert torch.allclose(got, want)
+    assert torch.allclose(graded_target(cur, 1e-3), cur.y_object)  # cold: the 0/1 labels
+    graph = _toy(np.random.default_rng(0), n=4)
+    loss_cfg = dataclasses.replace(config.coordinator().loss, graded_temperature=1.0)
+    p = torch.zeros(4)
+    with pytest.raises(ValueError, match="relabel_dataset"):
+        loss_terms("hetgnn", p, p, graph, loss_cfg)
+    graph[CURRENT].y_excess = torch.zeros(4)
+    assert torch.isfinite(loss_terms("hetgnn", p, p, graph, loss_cfg))

@@ -35,6 +35,9 @@ def test_features_are_cached_and_labels_follow_the_group_file(data, monkeypatch)
         a = int(grp["pair"][p][0])  # the expert's facts, in config.AUX_TARGETS order
         facts = np.stack([grp["direct"][p], grp["occupant"][p], grp["graspable"][a]], 1)
         assert torch.equal(g[CURRENT].y_aux, torch.as_tensor(facts, dtype=torch.float32))
+        excess = g[CURRENT].y_excess  # the graded target's: 0 on the optimal first objects
+        assert torch.all(excess[g[CURRENT].y_object > 0.5] == 0)
+        assert torch.all(torch.nan_to_num(excess, nan=0.0) >= 0)
     cache = data / "features" / gd.features_digest() / (grp.path.stem + ".pt")
     assert cache.is_file()
 

@@ -152,6 +152,7 @@ def group_graphs(group, features: dict[str, np.ndarray],
     """One labelled graph per pair of a dataset group (correspondence: identity);
     ``cross_edges`` as ``graph.build_graph``."""
     objects, cons = features["objects"], features["constraints"]
+    first_cost = _optional(group, "first_cost")
     graphs = []
     for p, (a, b) in enumerate(group["pair"]):
         cur, goal = objects[a], objects[b]
@@ -169,11 +170,21 @@ def group_graphs(group, features: dict[str, np.ndarray],
             [group["direct"][p], group["occupant"][p], group["graspable"][a]], axis=1
         ).astype(np.float32))
         data[CURRENT].at_goal = torch.as_tensor(group["at_goal"][p].astype(bool))
+        if first_cost is not None:  # planner revision 4: the graded target's excess cost
+            data[CURRENT].y_excess = torch.as_tensor(first_cost[p] - group["cost"][p])
         data.group = int(group.meta["group"])
         data.scene = group.meta["scene"]
         data.object_names = list(group.object_ids)  # the current nodes' objects, in order
         graphs.append(data)
     return graphs
+
+
+def _optional(group, key: str) -> np.ndarray | None:
+    """A group array that older dataset folders lack, or None."""
+    try:
+        return np.asarray(group[key], dtype=np.float32)
+    except KeyError:
+        return None
 
 
 def _featurise_one(job: tuple[str, int]) -> bool:

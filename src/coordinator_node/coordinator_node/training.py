@@ -44,13 +44,27 @@ class TrainResult:
 def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
                cfg: config.CoordinatorLoss) -> torch.Tensor:
     cur = batch[CURRENT]
-    loss = nn.functional.huber_loss(p_o, cur.y_object, delta=cfg.huber_delta)
+    target = cur.y_object if cfg.graded_temperature <= 0 else graded_target(
+        cur, cfg.graded_temperature)
+    loss = nn.functional.huber_loss(p_o, target, delta=cfg.huber_delta)
     if cfg.listwise_weight > 0:
         loss = loss + cfg.listwise_weight * listwise_loss(p_o, batch, cfg.listwise_temperature)
     if arch != "nerp":
         loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
             p_a, cur.y_action)
     return loss
+
+
+def graded_target(cur, temperature: float) -> torch.Tensor:
+    """exp(-excess / temperature) per current object, where excess is how much more the
+    expert's best plan costs when that object moves first (0 for the optimal first objects,
+    so they keep the target 1; an object no plan moves first, or at its goal, gets 0)."""
+    excess = getattr(cur, "y_excess", None)
+    if excess is None:
+        raise ValueError("loss.graded_temperature > 0 needs the dataset's first_cost (planner "
+                         "revision 4: python -m sim_bridge.relabel_dataset --data DIR)")
+    graded = torch.exp(-torch.nan_to_num(excess, nan=torch.inf) / temperature)
+    return torch.where(cur.y_object > 0.5, torch.ones_like(graded), graded)
 
 
 def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:

@@ -58,6 +58,7 @@ class CoordinatorLoss:
     listwise_weight: float = bounded(0.0, 100.0, default=0.0)
     listwise_temperature: float = bounded(0.0, 10.0, lo_open=True, default=0.1)
     factor_weight: float = bounded(0.0, 100.0, default=0.0)
+    graded_temperature: float = bounded(0.0, 100.0, default=0.0)
 
 
 @dataclass(frozen=True)
