@@ -32,8 +32,8 @@ loss:
   factor_weight: 0.2          # factored action head: + this x BCE of its graspable and direct logits
   graded_temperature: 0.0     # > 0: the object head's Huber target is exp(-(the plan's cost moving that object
                               # first - the optimal cost) / this) instead of 1 / 0 (the dataset's first_cost,
-                              # planner revision 4; 0 for an object no plan moves first): a near-optimal first
-                              # object is told it is near, not wrong (0: the paper's labels)
+                              # planner revision 4; 0 for an object no plan moves first). One network held out
+                              # 0.908 (T 1) and 0.910 (T 2) against 0.916 with 0 / 1 (2026-12-25): off
   aux_weight: 0.0             # > 0: + this x BCE of a training-only head on the current nodes that
   aux_targets: []             # predicts the expert's facts named here (direct, occupant, graspable:
                               # a free straight push, standing on another's goal, graspable)
