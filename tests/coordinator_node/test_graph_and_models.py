@@ -293,5 +293,8 @@ def test_graded_target_tells_near_optimal_first_objects_they_are_near():
     p = torch.zeros(4)
     with pytest.raises(ValueError, match="relabel_dataset"):
         loss_terms("hetgnn", p, p, graph, loss_cfg)
+    graph[CURRENT].y_excess = torch.full((4,), float("nan"))  # a folder made before revision 4
+    with pytest.raises(ValueError, match="relabel_dataset"):
+        loss_terms("hetgnn", p, p, graph, loss_cfg)
     graph[CURRENT].y_excess = torch.zeros(4)
     assert torch.isfinite(loss_terms("hetgnn", p, p, graph, loss_cfg))

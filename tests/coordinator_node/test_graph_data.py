@@ -78,6 +78,26 @@ def test_pooled_folders_keep_their_groups_apart(data, tmp_path):
     assert {g.group for g in train}.isdisjoint({g.group for g in val}) and train and val
 
 
+def test_a_folder_from_before_first_cost_pools_with_one_after(data, tmp_path):
+    """A folder made before planner revision 4 (no first_cost) still batches with one made
+    after it: its graphs carry NaN excess costs, which only the graded target refuses."""
+    from torch_geometric.loader import DataLoader
+
+    old = tmp_path / "old"
+    shutil.copytree(data, old)
+    for path in ds.Dataset(old).paths:
+        with np.load(path) as f:
+            arrays = {k: f[k] for k in f.files if k not in ("meta", "first_cost")}
+            meta = json.loads(str(f["meta"]))
+        ds.write_group(path, arrays, meta)
+    graphs = (gd.load_graphs(data, limit_groups=1, progress=False)
+              + gd.load_graphs(old, limit_groups=1, progress=False))
+    batch = next(iter(DataLoader(graphs, batch_size=len(graphs))))
+    excess = batch[CURRENT].y_excess
+    n_new = sum(g[CURRENT].num_nodes for g in graphs[:len(graphs) // 2])
+    assert not torch.isnan(excess[:n_new]).all() and torch.isnan(excess[n_new:]).all()
+
+
 def test_training_features_locate_objects_as_live_perception_does():
     """The graphs' object locations come from the simulator's masks; live ones from live
     segmentation. At an outline the median-filtered depth takes the background's depth,

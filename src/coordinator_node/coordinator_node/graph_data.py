@@ -170,8 +170,11 @@ def group_graphs(group, features: dict[str, np.ndarray],
             [group["direct"][p], group["occupant"][p], group["graspable"][a]], axis=1
         ).astype(np.float32))
         data[CURRENT].at_goal = torch.as_tensor(group["at_goal"][p].astype(bool))
-        if first_cost is not None:  # planner revision 4: the graded target's excess cost
-            data[CURRENT].y_excess = torch.as_tensor(first_cost[p] - group["cost"][p])
+        # The graded target's excess cost (planner revision 4); NaN where the folder predates
+        # it, so that folders of both kinds still batch together.
+        data[CURRENT].y_excess = torch.as_tensor(
+            first_cost[p] - group["cost"][p] if first_cost is not None
+            else np.full(len(cur), np.nan, np.float32))
         data.group = int(group.meta["group"])
         data.scene = group.meta["scene"]
         data.object_names = list(group.object_ids)  # the current nodes' objects, in order

@@ -60,11 +60,12 @@ def graded_target(cur, temperature: float) -> torch.Tensor:
     expert's best plan costs when that object moves first (0 for the optimal first objects,
     so they keep the target 1; an object no plan moves first, or at its goal, gets 0)."""
     excess = getattr(cur, "y_excess", None)
-    if excess is None:
+    optimal = cur.y_object > 0.5
+    if excess is None or bool(torch.isnan(excess[optimal]).any()):  # optimal: excess 0
         raise ValueError("loss.graded_temperature > 0 needs the dataset's first_cost (planner "
                          "revision 4: python -m sim_bridge.relabel_dataset --data DIR)")
     graded = torch.exp(-torch.nan_to_num(excess, nan=torch.inf) / temperature)
-    return torch.where(cur.y_object > 0.5, torch.ones_like(graded), graded)
+    return torch.where(optimal, torch.ones_like(graded), graded)
 
 
 def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
