@@ -252,15 +252,15 @@ def first_move_costs(problem: Problem) -> tuple[list[tuple[Move, float]], int]:
     return out, expanded
 
 
-def optimal_first_moves(problem: Problem, total: float,
-                        costs: list[tuple[Move, float]] | None = None
-                        ) -> tuple[list[Move], int]:
-    """Every first move that starts an optimal sequence, and the nodes that took (none
-    where ``costs``, ``first_move_costs``' answer, is given)."""
-    expanded = 0
-    if costs is None:
-        costs, expanded = first_move_costs(problem)
-    return [m for m, c in costs if abs(c - total) < 1e-6], expanded
+def optimal_moves(costs: list[tuple[Move, float]], total: float) -> list[Move]:
+    """The moves of ``first_move_costs``' answer that start an optimal sequence."""
+    return [m for m, c in costs if abs(c - total) < 1e-6]
+
+
+def optimal_first_moves(problem: Problem, total: float) -> tuple[list[Move], int]:
+    """Every first move that starts an optimal sequence, and the nodes that took."""
+    costs, expanded = first_move_costs(problem)
+    return optimal_moves(costs, total), expanded
 
 
 def object_first_costs(problem: Problem, costs: list[tuple[Move, float]]) -> list[float]:
@@ -439,7 +439,7 @@ def plan_task(task: Task, geometry: ea.SceneGeometry | None = None,
     first_cost = [INF] * pr.n
     if geometry.cfg.enumerate_ties and result.cost < INF:
         costs, more = first_move_costs(pr)
-        first, _ = optimal_first_moves(pr, result.cost, costs)
+        first = optimal_moves(costs, result.cost)
         first_cost = object_first_costs(pr, costs)
         expanded += more
     t2 = time.perf_counter()
