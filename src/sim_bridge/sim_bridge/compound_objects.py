@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from matplotlib.colors import hsv_to_rgb
 from scipy.spatial import ConvexHull
 
 from rearrange_common import config
@@ -106,14 +105,3 @@ def compound_parts(rng: np.random.Generator, cfg: config.CompoundObjects,
             return parts
     raise RuntimeError(f"no compound of {n} parts stood within {cfg.max_extent} m in "
                        f"{_ATTEMPTS} draws: coordinator_compounds' sizes are too large")
-
-
-def compound_colour_and_mass(rng: np.random.Generator, parts: list[Part],
-                             ranges: config.TrainObjects) -> tuple[tuple[float, ...], float]:
-    """The training objects' vivid colours and wooden density."""
-    rgb = hsv_to_rgb([rng.random(), _uniform(rng, ranges.saturation),
-                      _uniform(rng, ranges.value)])
-    colour = (*(round(float(c), 4) for c in rgb), 1.0)
-    volume = sum(part_volume(q) for q in parts)
-    mass = float(np.clip(ranges.density * volume, ranges.mass.low, ranges.mass.high))
-    return colour, round(mass, 4)

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from rearrange_common import config
 from sim_bridge import geometry2d as g2
 from sim_bridge import mesh_assets
-from sim_bridge.compound_objects import compound_colour_and_mass, compound_parts
+from sim_bridge.compound_objects import compound_parts
 from sim_bridge.object_shapes import (
     BUILDERS,
     MAX_PARTS,
@@ -282,14 +282,24 @@ def _uniform(rng: np.random.Generator, interval: config.Interval) -> float:
     return float(rng.uniform(interval.low, interval.high))
 
 
+def _training_colour(rng: np.random.Generator, cfg: config.TrainObjects) -> tuple[float, ...]:
+    """A vivid toy colour (the test set is muted)."""
+    rgb = hsv_to_rgb([rng.random(), _uniform(rng, cfg.saturation), _uniform(rng, cfg.value)])
+    return (*(round(float(c), 4) for c in rgb), 1.0)
+
+
+def _training_mass(volume: float, cfg: config.TrainObjects) -> float:
+    """Painted wood: the density's mass, clipped to the set's range."""
+    return round(float(np.clip(cfg.density * volume, cfg.mass.low, cfg.mass.high)), 4)
+
+
 def train_object(rng: np.random.Generator, index: int = 0,
                  ranges: config.TrainObjects | None = None) -> ObjectSpec:
     """A random training block or cylinder; ``wide_fraction`` of them are push-only.
     ``ranges``: objects.yaml ``train`` unless given."""
     cfg = ranges or config.objects().train
     wide = rng.random() < cfg.wide_fraction
-    rgb = hsv_to_rgb([rng.random(), _uniform(rng, cfg.saturation), _uniform(rng, cfg.value)])
-    color = (*(round(float(c), 4) for c in rgb), 1.0)
+    color = _training_colour(rng, cfg)
     if rng.random() < cfg.cylinder_fraction:
         radius = _uniform(rng, cfg.wide_radius if wide else cfg.narrow_radius)
         h = _uniform(rng, cfg.cylinder_height)
@@ -302,10 +312,9 @@ def train_object(rng: np.random.Generator, index: int = 0,
             rng.shuffle(sides)
         h = _uniform(rng, cfg.box_height)
         shape, dims, volume = "box", (*sides, h), sides[0] * sides[1] * h
-    mass = float(np.clip(cfg.density * volume, cfg.mass.low, cfg.mass.high))
     return ObjectSpec(name=f"{shape}_{index}", shape=shape,
                       dims=tuple(round(d, 4) for d in dims), color=color,
-                      mass=round(mass, 4))
+                      mass=_training_mass(volume, cfg))
 
 
 def train_objects(rng: np.random.Generator, n: int,
@@ -325,9 +334,11 @@ def mixed_training_objects(rng: np.random.Generator, n: int) -> list[ObjectSpec]
             continue
         parts = compound_parts(rng, cfg.coordinator_compounds,
                                cfg.coordinator_train.cylinder_fraction)
-        colour, mass = compound_colour_and_mass(rng, parts, cfg.coordinator_train)
-        out.append(ObjectSpec(name=f"compound_{i}", shape="compound", color=colour,
-                              mass=mass, parts=tuple(parts)))
+        out.append(ObjectSpec(name=f"compound_{i}", shape="compound",
+                              color=_training_colour(rng, cfg.coordinator_train),
+                              mass=_training_mass(sum(part_volume(q) for q in parts),
+                                                  cfg.coordinator_train),
+                              parts=tuple(parts)))
     return out
 
 
