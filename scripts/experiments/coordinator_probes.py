@@ -1,4 +1,4 @@
-"""Two one-off probes of the HetGNN coordinator, kept so that the figures docs/coordinator.md
+"""One-off probes of the HetGNN coordinator, kept so that the figures docs/coordinator.md
 reports for them can be rerun (session 36, "Compound training objects"). Not part of the
 shipped system.
 
@@ -15,10 +15,16 @@ shipped system.
       on one scene of data/heldout_novel, counted by the expert's facts (occupant: stands
       on another's goal; direct: a free straight push; graspable) of the chosen object and
       of the first optimal one, and by how many objects are optimal.
+  rollout [--k K] [--scene S] [--weights FILE]: the shipped (or given) HetGNN's top K first
+      objects re-ranked by a greedy rollout in graph space (each candidate moved, its current
+      node given its goal node's features, then the network's own choices to the end, each
+      charged push 1 / pick-place 3 by its action head); the cheapest rollout wins, ties to
+      the network's order. Also the chosen objects' excess over the optimal plan cost.
 
     python scripts/experiments/coordinator_probes.py extents out/s36/probe_ext
     python scripts/experiments/coordinator_probes.py mirror-tta
     python scripts/experiments/coordinator_probes.py errors --scene tabletop
+    python scripts/experiments/coordinator_probes.py rollout --k 2
     python scripts/experiments/coordinator_probes.py pooled \
         src/coordinator_node/models/hetgnn.pt out/s36/ens/hetgnn.pt
 """
@@ -156,6 +162,86 @@ def errors(scene: str, weights: str | None) -> dict:
     return {"scene": scene, "graphs": len(graphs), **dict(sorted(counts.items()))}
 
 
+def _ranked(scores: torch.Tensor, at_goal: torch.Tensor, k: int) -> list[int]:
+    """The k best movable objects by score, best first (ties to the lower index)."""
+    scores = scores.clone()
+    scores[at_goal] = -torch.inf
+    order = torch.argsort(scores, descending=True, stable=True)
+    return [int(i) for i in order[:k] if not at_goal[i]]
+
+
+def _rollout_costs(model, graphs: list, starts: list[tuple[int, int]], threshold: float):
+    """Greedy rollout cost of each (graph, first object) in ``starts``: the first object and
+    then every object the network picks is moved by giving its current node its goal node's
+    features (the dataset's correspondence is the identity), charged 1 for a push and 3 for a
+    pick-place, until every object is at its goal."""
+    from torch_geometric.data import Batch
+
+    batch = Batch.from_data_list([graphs[g] for g, _ in starts])
+    cur_x, goal_x = batch[CURRENT].x, batch[GOAL].x
+    cur_ptr, goal_ptr = batch[CURRENT].ptr, batch[GOAL].ptr
+    done = batch[CURRENT].at_goal.clone()
+    cost = torch.zeros(len(starts))
+    moves = [first for _, first in starts]
+    p_o, p_a = model(batch)
+    while True:
+        for s, j in enumerate(moves):
+            if j is None:
+                continue
+            cost[s] += 1.0 if torch.sigmoid(p_a[cur_ptr[s] + j]) > threshold else 3.0
+            cur_x[cur_ptr[s] + j] = goal_x[goal_ptr[s] + j]
+            done[cur_ptr[s] + j] = True
+        if done.all():
+            return cost
+        p_o, p_a = model(batch)
+        moves = []
+        for s in range(len(starts)):
+            part = slice(cur_ptr[s], cur_ptr[s + 1])
+            moves.append(None if done[part].all() else _ranked(p_o[part], done[part], 1)[0])
+
+
+def rollout(k: int, scene: str | None, weights: str | None) -> dict:
+    from collections import Counter
+
+    from torch_geometric.data import Batch
+
+    from coordinator_node.policy import LearnedPolicy
+
+    policy = LearnedPolicy("hetgnn", weights)
+    model = policy.model.eval()
+    threshold = policy.cfg.decision.push_threshold
+    graphs = [g for g in graph_data.load_graphs(HELD_OUT, cross_edges=policy.cross_edges)
+              if scene is None or g.scene == scene]
+    ok = {"network": [], "rollout": [], f"top {k} holds an optimal one": []}
+    changed, excess = 0, Counter()
+    with torch.no_grad():
+        for s in range(0, len(graphs), 128):
+            chunk = graphs[s:s + 128]
+            batch = Batch.from_data_list(chunk)
+            p_o = model(batch)[0]
+            ptr = batch[CURRENT].ptr
+            ranked = [_ranked(p_o[ptr[i]:ptr[i + 1]], g[CURRENT].at_goal, k)
+                      for i, g in enumerate(chunk)]
+            starts = [(i, c) for i, r in enumerate(ranked) for c in r]
+            costs = _rollout_costs(model, chunk, starts, threshold).tolist()
+            for i, g in enumerate(chunk):
+                mine = [(cost, rank) for (gi, _), cost, rank in zip(
+                    starts, costs, [r for rr in ranked for r in range(len(rr))], strict=True)
+                    if gi == i]
+                best = ranked[i][min(mine)[1]]
+                y = g[CURRENT].y_object > 0.5
+                ok["network"].append(bool(y[ranked[i][0]]))
+                ok["rollout"].append(bool(y[best]))
+                ok[f"top {k} holds an optimal one"].append(bool(y[ranked[i]].any()))
+                changed += best != ranked[i][0]
+                e = float(g[CURRENT].y_excess[ranked[i][0]])
+                excess["no plan moves it first" if not np.isfinite(e) else f"{e:g}"] += 1
+    return {"scene": scene or "all", "graphs": len(graphs), "k": k,
+            **{key: float(np.mean(v)) for key, v in ok.items()},
+            "rollout changed the choice": changed / len(graphs),
+            "network's choice, excess over the optimal cost": dict(sorted(excess.items()))}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="probe", required=True)
@@ -167,6 +253,10 @@ def main() -> None:
     err = sub.add_parser("errors")
     err.add_argument("--scene", default="tabletop")
     err.add_argument("--weights")
+    roll = sub.add_parser("rollout")
+    roll.add_argument("--k", type=int, default=2)
+    roll.add_argument("--scene")
+    roll.add_argument("--weights")
     pool = sub.add_parser("pooled")
     pool.add_argument("weights", nargs="+")
     args = parser.parse_args()
@@ -175,6 +265,8 @@ def main() -> None:
         report = extents_probe(args.out, not args.no_extents)
     elif args.probe == "errors":
         report = errors(args.scene, args.weights)
+    elif args.probe == "rollout":
+        report = rollout(args.k, args.scene, args.weights)
     elif args.probe == "pooled":
         report = pooled(args.weights)
     else:
