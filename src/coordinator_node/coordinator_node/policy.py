@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,6 +20,12 @@ PACKAGE = "coordinator_node"
 
 
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
+
+# The model keys that shape a network's weights. A weights file is built as its model card
+# says it was trained; a card written before a key existed was trained with that key's
+# default (its behaviour before the key).
+ARCHITECTURE_KEYS = ("hidden", "heads", "layers", "head_hidden", "conv", "edge_offset_scale_m",
+                     "edge_path_features", "goal_cross_edges", "action_head")
 
 
 def models_dir() -> Path:
@@ -70,32 +77,57 @@ def load_network(arch: str, state: dict, cfg: config.CoordinatorConfig) -> torch
     return Ensemble(members)
 
 
+def as_trained(cfg: config.CoordinatorConfig, card: dict
+               ) -> tuple[config.CoordinatorConfig, list[str]]:
+    """``cfg`` with the architecture its model card records (so that weights trained before a
+    change to ``coordinator.yaml model`` still load and run as trained), and the keys where
+    the configuration asks for another network. No card: ``cfg`` unchanged."""
+    trained = card.get("hyper_parameters", {}).get("model")
+    if trained is None:
+        return cfg, []
+    fields = {f.name: f for f in dataclasses.fields(config.CoordinatorModel)}
+    built, differ = {}, []
+    for key in ARCHITECTURE_KEYS:
+        value = trained.get(key, fields[key].default)
+        if value is dataclasses.MISSING:
+            raise ValueError(f"the model card records no model.{key}")
+        built[key] = value
+        if value != getattr(cfg.model, key):
+            differ.append(f"model.{key} {value!r} (coordinator.yaml: "
+                          f"{getattr(cfg.model, key)!r})")
+    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, **built)), differ
+
+
 class LearnedPolicy:
     """object = argmax p_o over the movable objects, push if p_a > threshold."""
 
     def __init__(self, arch: str, weights: str | Path | None = None,
                  cfg: config.CoordinatorConfig | None = None) -> None:
-        self.cfg = cfg or config.coordinator()
         self.arch = arch
-        self.cross_edges = reads_cross_edges((arch,), self.cfg)  # what its graphs must carry
         path = Path(weights) if weights else weights_path(arch)
         if not path.is_file():
             raise FileNotFoundError(f"no {arch} weights at {path}: train them with "
                                     f"`train_coordinator --arch {arch}`")
+        card = path.with_suffix(".json")
+        self.card = json.loads(card.read_text()) if card.is_file() else {}
+        self.cfg, differ = as_trained(cfg or config.coordinator(), self.card)
+        self.cross_edges = reads_cross_edges((arch,), self.cfg)  # what its graphs must carry
         state = torch.load(path, map_location="cpu", weights_only=True)
         self.model = load_network(arch, state, self.cfg)
         zero_dead_weights(self.model)
         self.model.eval()
-        card = path.with_suffix(".json")
-        self.card = json.loads(card.read_text()) if card.is_file() else {}
-        self.warning = ""
+        warnings = []
+        if differ:
+            warnings.append(f"{arch} runs as it was trained, with {', '.join(differ)}: "
+                            f"retrain it to apply the configuration")
         trained_on = self.card.get("encoder")
         if trained_on:
             from coordinator_node.graph_data import encoder_digest
 
             if encoder_digest() != trained_on:
-                self.warning = (f"{arch} was trained on shape codes of encoder {trained_on}, but "
-                                f"the shipped encoder is {encoder_digest()}: retrain it")
+                warnings.append(f"{arch} was trained on shape codes of encoder {trained_on}, "
+                                f"but the shipped encoder is {encoder_digest()}: retrain it")
+        self.warning = "; ".join(warnings)
 
     def choose(self, scene: Scene, goal: Scene, correspondence: np.ndarray,
                movable: np.ndarray) -> tuple[int, bool, float, float]:
