@@ -14,7 +14,9 @@ model:
                               # minus the destination's, in units of this (0: node features only)
   edge_path_features: false   # true: the object relations' attention also reads six push-path
                               # distances (edge_geometry); validation 0.927 / 0.923 but held out
-                              # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17): off
+                              # 0.861 / 0.894 against 0.883 / 0.910 without (2026-12-17); with features
+                              # as live, the factored head and mirror images, three networks
+                              # 0.936 / 0.963 against 0.937 / 0.964 (2026-12-25): off
   goal_cross_edges: false     # true: HetGNN also reads every current object -> every goal and back
                               # (graph.CROSS_EDGE_TYPES, beyond the paper's correspondence edges)
   action_head: factored       # HetGNN's action head. mlp: one push logit (paper). factored: push unless
