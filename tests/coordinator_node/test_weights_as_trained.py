@@ -51,18 +51,25 @@ def test_a_card_without_a_key_was_trained_with_its_default():
     cfg = _with_model(config.coordinator(), action_head="factored")
     card_model = {k: v for k, v in dataclasses.asdict(cfg.model).items()
                   if k != "action_head"}  # written before the key existed
-    built, differ = as_trained(cfg, {"hyper_parameters": {"model": card_model}})
+    built, differ = as_trained("hetgnn", cfg, {"hyper_parameters": {"model": card_model}})
     assert built.model.action_head == "mlp"
     assert differ == ["model.action_head 'mlp' (coordinator.yaml: 'factored')"]
     assert built.model.members == cfg.model.members  # not an architecture key
     assert built.loss == cfg.loss and built.decision == cfg.decision
+    for arch in ("gnn", "nerp"):  # they have no action head to build otherwise
+        assert as_trained(arch, cfg, {"hyper_parameters": {"model": card_model}}) == (cfg, [])
+
+
+def test_the_shipped_weights_match_the_configuration():
+    for arch in ("hetgnn", "gnn", "nerp"):
+        assert LearnedPolicy(arch).warning == "", arch
 
 
 def test_without_a_card_the_configuration_builds_the_network(tmp_path):
     cfg = config.coordinator()
-    assert as_trained(cfg, {}) == (cfg, [])
+    assert as_trained("hetgnn", cfg, {}) == (cfg, [])
     _save(tmp_path, "hetgnn", cfg, None)
     policy = LearnedPolicy("hetgnn", tmp_path / "hetgnn.pt", cfg)
     assert policy.cfg == cfg and policy.warning == ""
     matching = dataclasses.asdict(cfg.model)
-    assert as_trained(cfg, {"hyper_parameters": {"model": matching}}) == (cfg, [])
+    assert as_trained("hetgnn", cfg, {"hyper_parameters": {"model": matching}}) == (cfg, [])

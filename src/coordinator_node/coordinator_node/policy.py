@@ -21,11 +21,14 @@ PACKAGE = "coordinator_node"
 
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
 
-# The model keys that shape a network's weights. A weights file is built as its model card
-# says it was trained; a card written before a key existed was trained with that key's
-# default (its behaviour before the key).
-ARCHITECTURE_KEYS = ("hidden", "heads", "layers", "head_hidden", "conv", "edge_offset_scale_m",
-                     "edge_path_features", "goal_cross_edges", "action_head")
+# The model keys that shape each architecture's weights (models.py reads no others). A
+# weights file is built as its model card says it was trained; a card written before a key
+# existed was trained with that key's default (its behaviour before the key).
+_GRAPH_ATTENTION = ("hidden", "heads", "layers", "head_hidden", "conv", "edge_offset_scale_m",
+                    "edge_path_features")
+ARCHITECTURE_KEYS = {"hetgnn": (*_GRAPH_ATTENTION, "goal_cross_edges", "action_head"),
+                     "gnn": _GRAPH_ATTENTION,
+                     "nerp": ("hidden", "layers", "head_hidden")}
 
 
 def models_dir() -> Path:
@@ -77,17 +80,18 @@ def load_network(arch: str, state: dict, cfg: config.CoordinatorConfig) -> torch
     return Ensemble(members)
 
 
-def as_trained(cfg: config.CoordinatorConfig, card: dict
+def as_trained(arch: str, cfg: config.CoordinatorConfig, card: dict
                ) -> tuple[config.CoordinatorConfig, list[str]]:
-    """``cfg`` with the architecture its model card records (so that weights trained before a
-    change to ``coordinator.yaml model`` still load and run as trained), and the keys where
-    the configuration asks for another network. No card: ``cfg`` unchanged."""
+    """``cfg`` with the architecture the model card of an ``arch`` network records (so that
+    weights trained before a change to ``coordinator.yaml model`` still load and run as
+    trained), and the keys where the configuration asks for another network. No card:
+    ``cfg`` unchanged."""
     trained = card.get("hyper_parameters", {}).get("model")
     if trained is None:
         return cfg, []
     fields = {f.name: f for f in dataclasses.fields(config.CoordinatorModel)}
     built, differ = {}, []
-    for key in ARCHITECTURE_KEYS:
+    for key in ARCHITECTURE_KEYS[arch]:
         value = trained.get(key, fields[key].default)
         if value is dataclasses.MISSING:
             raise ValueError(f"the model card records no model.{key}")
@@ -110,7 +114,7 @@ class LearnedPolicy:
                                     f"`train_coordinator --arch {arch}`")
         card = path.with_suffix(".json")
         self.card = json.loads(card.read_text()) if card.is_file() else {}
-        self.cfg, differ = as_trained(cfg or config.coordinator(), self.card)
+        self.cfg, differ = as_trained(arch, cfg or config.coordinator(), self.card)
         self.cross_edges = reads_cross_edges((arch,), self.cfg)  # what its graphs must carry
         state = torch.load(path, map_location="cpu", weights_only=True)
         self.model = load_network(arch, state, self.cfg)
