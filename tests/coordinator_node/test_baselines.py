@@ -501,3 +501,30 @@ def test_benchmark_failures_lists_the_actions_that_tipped_an_object(tmp_path, ca
         [(9, "bottle", 89.9), (9, "sugar_box", 90.0)]
     assert "sugar_box (knocked) 90 deg, 19.0 cm" in capsys.readouterr().out
     assert bf.main([str(log), "--tilt-deg", "5"])["tipped"][0]["tilted"] == "mug"
+
+
+def test_benchmark_failures_counts_set_downs_that_left_the_object_over(tmp_path, capsys):
+    from coordinator_node import benchmark_failures as bf
+
+    def carry(name, tilt, turn, tilted_deg, success=True):
+        return {"step": 0, "truth_object": name, "action": "pick_place", "success": success,
+                "message": "placed", "details": {"tilt_deg": tilt, "place_turn_deg": turn},
+                "truth": {name: {"moved": 0.2, "error": 0.01, "tilted_deg": tilted_deg},
+                          "can": {"moved": 0.0, "error": 0.3, "tilted_deg": 90.0}}}
+
+    rec = {"scene": "bins", "method": "hetgnn", "trial": 0, "success": True, "errors": {},
+           "actions": [carry("mug", 35.0, 90.0, 90.0), carry("mug", 34.0, -90.0, 2.0),
+                       carry("mug", 3.0, 0.0, 0.0), carry("mug", 3.0, 0.0, 88.0, False),
+                       {"step": 1, "truth_object": "mug", "action": "pick_place", "success": True,
+                        "details": {}, "truth": {"mug": {"tilted_deg": 90.0}}},  # older
+                       carry("bottle", 0.0, 0.0, 45.0)]}
+    log = tmp_path / "b.episodes.jsonl"
+    log.write_text(json.dumps(rec) + "\n")
+    out = bf.main([str(log)])
+    assert out["carries_tipped"] == {"mug": {"tilted, turned": [2, 1],
+                                             "top-down, not turned": [1, 0]},
+                                     "bottle": {"top-down, not turned": [1, 1]}}
+    printed = capsys.readouterr().out
+    assert "Set-downs that left the carried object over" in printed and "1 / 2" in printed
+    assert bf.main([str(log), "--tilt-deg", "50"])["carries_tipped"]["bottle"] == {
+        "top-down, not turned": [1, 0]}

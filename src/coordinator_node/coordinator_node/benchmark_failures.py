@@ -6,7 +6,8 @@ refusals and failures, with counts), so a person can see which capability the fa
 point at (a goal that stays occupied, a push with no pusher pose, a drop in the carry).
 Ends with the reasons over all failed episodes, most frequent first, and the actions of
 every episode that turned an object's up axis by more than ``--tilt-deg`` (set down on its
-side, knocked over: the records' ``truth.<object>.tilted_deg``).
+side, knocked over: the records' ``truth.<object>.tilted_deg``), and per carried object how
+often a set-down left it over, by how it was carried (tilted grasp, turn at the place).
 """
 
 from __future__ import annotations
@@ -67,6 +68,29 @@ def tipped(rec: dict, min_deg: float) -> list[dict]:
     return out
 
 
+def carries_tipped(records: list[dict], min_deg: float, tilted_grasp_deg: float = 10.0
+                   ) -> dict[str, dict[str, list[int]]]:
+    """Per carried object, its set-downs ("placed") split by how it was carried (a grasp
+    tilted ``tilted_grasp_deg`` or more from vertical or not, turned about the vertical at
+    the place pose or not: the actor's ``tilt_deg`` and ``place_turn_deg``), each as
+    [set down, of those on its side or over: the object's up axis turned by more than
+    ``min_deg``]. Records without those details (older runs) are skipped."""
+    out: dict[str, dict[str, list[int]]] = {}
+    for rec in records:
+        for act in rec.get("actions", []):
+            d, name = act.get("details") or {}, act.get("truth_object")
+            truth = (act.get("truth") or {}).get(name)
+            if (act.get("action") != "pick_place" or not act.get("success") or truth is None
+                    or "tilt_deg" not in d or "place_turn_deg" not in d):
+                continue
+            kind = (f"{'tilted' if d['tilt_deg'] >= tilted_grasp_deg else 'top-down'}, "
+                    f"{'turned' if abs(d['place_turn_deg']) > 1e-6 else 'not turned'}")
+            cell = out.setdefault(name, {}).setdefault(kind, [0, 0])
+            cell[0] += 1
+            cell[1] += truth.get("tilted_deg", 0.0) > min_deg
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path, help="a benchmark's OUT.episodes.jsonl")
@@ -106,8 +130,19 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  {t['scene']} {t['method']} trial {t['trial']} step {t['step']} "
               f"{t['action']} {t['moved']}: {who} {t['tilted_deg']:.0f} deg, "
               f"{t['error_cm']} cm from its goal{'' if t['success'] else ' (episode failed)'}")
+    carried = carries_tipped(chosen, args.tilt_deg)
+    kinds = sorted({k for by in carried.values() for k in by})
+    if carried:
+        print(f"\nSet-downs that left the carried object over (up axis past {args.tilt_deg:g} "
+              "deg) / set-downs, by grasp (tilted: 10 deg or more) and turn at the place pose:")
+        print("  object            " + "".join(f"{k:>24}" for k in kinds))
+        for name in sorted(carried):
+            cells = [carried[name].get(k) for k in kinds]
+            print(f"  {name:<18}" + "".join(f"{f'{c[1]} / {c[0]}' if c else '':>24}"
+                                            for c in cells))
     out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
-           "episodes_failed": report, "answers": totals.most_common(), "tipped": tips}
+           "episodes_failed": report, "answers": totals.most_common(), "tipped": tips,
+           "carries_tipped": carried}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
