@@ -91,7 +91,7 @@ def as_trained(arch: str, cfg: config.CoordinatorConfig, card: dict
         return cfg, []
     fields = {f.name: f for f in dataclasses.fields(config.CoordinatorModel)}
     built, differ = {}, []
-    for key in ARCHITECTURE_KEYS[arch]:
+    for key in ARCHITECTURE_KEYS.get(arch, ()):  # an unknown arch: make_model says so
         value = trained.get(key, fields[key].default)
         if value is dataclasses.MISSING:
             raise ValueError(f"the model card records no model.{key}")
