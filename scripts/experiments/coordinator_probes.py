@@ -1,6 +1,6 @@
 """One-off probes of the HetGNN coordinator, kept so that the figures docs/coordinator.md
-reports for them can be rerun (session 36, "Compound training objects"). Not part of the
-shipped system.
+reports for them can be rerun (its "Results": "Compound training objects", session 36, and
+"Push-path features again, a rollout", session 37). Not part of the shipped system.
 
   extents DIR [--no-extents]: one network (run with REARRANGE_CONFIG_DIR set to a copy of
       config/ with ``model.members: 1``, and ``graph.shape_code_dim: 15`` for the extents)
