@@ -147,10 +147,8 @@ def errors(scene: str, weights: str | None) -> dict:
 
     with torch.no_grad():
         for g in graphs:
-            scores = model(g)[0].numpy().copy()
             cur = g[CURRENT]
-            scores[cur.at_goal.numpy()] = -np.inf
-            chosen = int(np.argmax(scores))
+            chosen = _ranked(model(g)[0], cur.at_goal, 1)[0]
             optimal = np.flatnonzero(cur.y_object.numpy() > 0.5)
             if chosen in optimal:
                 counts["right"] += 1
@@ -223,12 +221,12 @@ def rollout(k: int, scene: str | None, weights: str | None) -> dict:
             ranked = [_ranked(p_o[ptr[i]:ptr[i + 1]], g[CURRENT].at_goal, k)
                       for i, g in enumerate(chunk)]
             starts = [(i, c) for i, r in enumerate(ranked) for c in r]
-            costs = _rollout_costs(model, chunk, starts, threshold).tolist()
+            costs = _rollout_costs(model, chunk, starts, threshold).numpy()
+            first = 0  # starts hold each graph's candidates in turn, in the network's order
             for i, g in enumerate(chunk):
-                mine = [(cost, rank) for (gi, _), cost, rank in zip(
-                    starts, costs, [r for rr in ranked for r in range(len(rr))], strict=True)
-                    if gi == i]
-                best = ranked[i][min(mine)[1]]
+                mine = costs[first:first + len(ranked[i])]
+                first += len(ranked[i])
+                best = ranked[i][int(np.argmin(mine))]  # ties: the first, the network's order
                 y = g[CURRENT].y_object > 0.5
                 ok["network"].append(bool(y[ranked[i][0]]))
                 ok["rollout"].append(bool(y[best]))

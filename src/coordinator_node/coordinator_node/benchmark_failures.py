@@ -20,6 +20,7 @@ from pathlib import Path
 
 from rearrange_common import config
 
+TILTED_GRASP_DEG = 10.0  # carries_tipped: a grasp this far from vertical counts as tilted
 _NUMBERS = re.compile(r"-?\d+(\.\d+)?")
 _NAMED = re.compile(r" <[^<>]*>$")
 
@@ -68,7 +69,8 @@ def tipped(rec: dict, min_deg: float) -> list[dict]:
     return out
 
 
-def carries_tipped(records: list[dict], min_deg: float, tilted_grasp_deg: float = 10.0
+def carries_tipped(records: list[dict], min_deg: float,
+                   tilted_grasp_deg: float = TILTED_GRASP_DEG
                    ) -> dict[str, dict[str, list[int]]]:
     """Per carried object, its set-downs ("placed") split by how it was carried (a grasp
     tilted ``tilted_grasp_deg`` or more from vertical or not, turned about the vertical at
@@ -134,7 +136,8 @@ def main(argv: list[str] | None = None) -> dict:
     kinds = sorted({k for by in carried.values() for k in by})
     if carried:
         print(f"\nSet-downs that left the carried object over (up axis past {args.tilt_deg:g} "
-              "deg) / set-downs, by grasp (tilted: 10 deg or more) and turn at the place pose:")
+              f"deg) / set-downs, by grasp (tilted: {TILTED_GRASP_DEG:g} deg or more) and turn "
+              "at the place pose:")
         print("  object            " + "".join(f"{k:>24}" for k in kinds))
         for name in sorted(carried):
             cells = [carried[name].get(k) for k in kinds]
