@@ -274,6 +274,35 @@ def test_listwise_term_rewards_ranking_an_optimal_object_first():
     assert torch.isfinite(scores.grad).all()
 
 
+def test_pairwise_term_orders_objects_by_the_plan_cost_moving_each_first():
+    """loss.pairwise_weight: scores in the order of the excess cost (optimal 0, then 1, then
+    no plan) give a loss near zero, the reverse order a large one, equal scores log 2 per
+    pair; objects at their goal are in no pair; data without first_cost is a clear error."""
+    from torch_geometric.loader import DataLoader
+
+    from coordinator_node.training import pairwise_loss
+
+    rng = np.random.default_rng(3)
+    graphs = [_toy(rng, n=4) for _ in range(2)]
+    for g in graphs:
+        g[CURRENT].at_goal = torch.tensor([False, False, False, True])
+        g[CURRENT].y_object = torch.tensor([1.0, 0.0, 0.0, 0.0])
+        g[CURRENT].y_excess = torch.tensor([0.0, 1.0, float("nan"), 0.0])
+    batch = next(iter(DataLoader(graphs, batch_size=2)))
+    ordered = torch.tensor([3.0, 2.0, 1.0, 9.0] * 2)
+    assert float(pairwise_loss(ordered, batch, 0.1)) < 1e-3
+    assert float(pairwise_loss(-ordered, batch, 0.1)) > 5.0
+    even = torch.zeros(8, requires_grad=True)
+    loss = pairwise_loss(even, batch, 0.1)
+    loss.backward()
+    assert float(loss) == pytest.approx(np.log(2.0), abs=1e-5)
+    assert float(even.grad[3]) == 0.0 and float(even.grad[0]) < 0.0
+    for g in graphs:
+        g[CURRENT].y_excess = torch.full((4,), float("nan"))
+    with pytest.raises(ValueError, match="relabel_dataset"):
+        pairwise_loss(even, next(iter(DataLoader(graphs, batch_size=2))), 0.1)
+
+
 def test_graded_target_tells_near_optimal_first_objects_they_are_near():
     """loss.graded_temperature: the optimal first objects keep 1, one whose best plan costs
     1 more gets exp(-1 / T), one no plan moves first (NaN excess) or at its goal 0; without

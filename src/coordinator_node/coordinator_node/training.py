@@ -49,6 +49,8 @@ def loss_terms(arch: str, p_o: torch.Tensor, p_a: torch.Tensor, batch,
     loss = nn.functional.huber_loss(p_o, target, delta=cfg.huber_delta)
     if cfg.listwise_weight > 0:
         loss = loss + cfg.listwise_weight * listwise_loss(p_o, batch, cfg.listwise_temperature)
+    if cfg.pairwise_weight > 0:
+        loss = loss + cfg.pairwise_weight * pairwise_loss(p_o, batch, cfg.pairwise_temperature)
     if arch != "nerp":
         loss = loss + cfg.action_weight * nn.functional.binary_cross_entropy_with_logits(
             p_a, cur.y_action)
@@ -88,6 +90,32 @@ def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
     if not bool(has.any()):
         return p_o.sum() * 0.0
     return -(torch.log(mass_best[has]) - torch.log(mass_all[has])).mean()
+
+
+def pairwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
+    """Mean over graphs of the mean logistic loss log(1 + exp(-(s_i - s_j) / temperature))
+    over the ordered pairs (i, j) of objects not yet at their goal where the expert's best
+    plan moving i first is cheaper than moving j first (``y_excess``; an object no plan moves
+    first counts as dearest). Unlike the listwise term it also orders the near-optimal
+    objects above the far ones, from the plan costs rather than the 0 / 1 labels."""
+    cur = batch[CURRENT]
+    excess = getattr(cur, "y_excess", None)
+    if excess is None or bool(torch.isnan(excess[cur.y_object > 0.5]).any()):
+        raise ValueError("loss.pairwise_weight > 0 needs the dataset's first_cost (planner "
+                         "revision 4: python -m sim_bridge.relabel_dataset --data DIR)")
+    g = _graph_index(batch)
+    cost = torch.nan_to_num(excess, nan=torch.inf, posinf=torch.inf)
+    movable = _movable(cur)
+    pair = (g[:, None] == g[None, :]) & movable[:, None] & movable[None, :] \
+        & (cost[:, None] < cost[None, :])
+    if not bool(pair.any()):
+        return p_o.sum() * 0.0
+    i, j = pair.nonzero(as_tuple=True)
+    per_pair = nn.functional.softplus(-(p_o[i] - p_o[j]) / temperature)
+    n_graphs = int(g.max()) + 1
+    per_graph = scatter(per_pair, g[i], dim=0, dim_size=n_graphs, reduce="mean")
+    has = scatter(torch.ones_like(per_pair), g[i], dim=0, dim_size=n_graphs, reduce="sum") > 0
+    return per_graph[has].mean()
 
 
 def aux_loss(aux: torch.Tensor, batch, cfg: config.CoordinatorLoss) -> torch.Tensor:

@@ -59,6 +59,8 @@ class CoordinatorLoss:
     listwise_temperature: float = bounded(0.0, 10.0, lo_open=True, default=0.1)
     factor_weight: float = bounded(0.0, 100.0, default=0.0)
     graded_temperature: float = bounded(0.0, 100.0, default=0.0)
+    pairwise_weight: float = bounded(0.0, 100.0, default=0.0)
+    pairwise_temperature: float = bounded(0.0, 10.0, lo_open=True, default=0.1)
 
 
 @dataclass(frozen=True)
