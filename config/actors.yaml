@@ -87,6 +87,9 @@ grasp:
   rank_tilt_penalty: 0.1    # GSP ranking: score minus this x tilt / max_tilt ... (grasp data: lifted and
   rank_centre_penalty: 0.05 # ... held 98 % top-down vs 71 % at 35 deg; 93 % within 5 mm of the centre vs 67 %
                             # beyond 5 cm) minus this x the grasp's horizontal offset / the footprint's half-diagonal
+  rank_lever_penalty: 0.0   # ... minus this x gravity's horizontal lever about the closing line (the distance from it of the
+                            # completed points' voxel centroid) / the half-diagonal: a mug held off its centre of mass swings
+                            # about the fingers like a pendulum and is set down on its side (scripts/experiments/carry_stages.py)
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer

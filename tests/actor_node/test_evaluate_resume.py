@@ -47,3 +47,35 @@ def test_the_checkpoint_key_follows_the_seed_the_weights_and_the_config(tmp_path
     assert changed != actors.read_text()
     actors.write_text(changed)
     assert ea.run_key(0, 3, gsp, "egl") != base
+
+
+def test_the_key_follows_the_objects_and_keeps_old_checkpoints_without_them():
+    gsp = str(model_path())
+    base = ea.run_key(0, 3, gsp, "egl")
+    assert ea.run_key(0, 3, gsp, "egl", []) == base
+    assert ea.run_key(0, 3, gsp, "egl", ["mug"]) != base
+    assert ea.run_key(0, 3, gsp, "egl", ["mug", "bowl"]) == ea.run_key(0, 3, gsp, "egl",
+                                                                        ["bowl", "mug"])
+
+
+def test_the_summary_counts_upright_set_downs_per_object():
+    """A pick-place within tau that left the object on its side is a success by position and
+    not upright; trials recorded before the tilt was measured are left out of the share."""
+
+    def pick(obj: str, success: bool, tilt: float | None) -> dict:
+        run = {"success": success, "actor_success": success, "planning_s": 1.0,
+               "execution_wall_s": 1.0, "execution_sim_s": 2.0, "limit_violations": 0,
+               "constraint_contact_steps": 0}
+        if tilt is not None:
+            run.update(tilt_deg=tilt, upright=tilt <= ea.UPRIGHT_DEG)
+        return {"scene": "tabletop", "object": obj, "gsp": run, "random": dict(run)}
+
+    picks = [pick("mug", True, 90.0), pick("mug", True, 2.0), pick("can", True, 1.0),
+             pick("can", False, None)]
+    s = ea.summarise(picks, [], [], [], {})
+    assert s["pick_place_success"] == 0.75
+    assert s["pick_place_upright"] == round(2 / 3, 4)
+    assert s["per_object"]["mug"] == {"trials": 2, "success": 1.0, "upright": 0.5,
+                                      "tilt_deg_max": 90.0}
+    assert s["per_object"]["can"]["upright"] == 1.0 and s["per_object"]["can"]["trials"] == 2
+    assert s["per_scene"]["tabletop"]["pick_place_upright"] == round(2 / 3, 4)

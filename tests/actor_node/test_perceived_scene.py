@@ -96,6 +96,53 @@ def test_equal_gsp_scores_rank_the_upright_centred_grasp_first():
     assert pp.rank_value(up, est) > pp.rank_value(tilted, est)
 
 
+def test_the_lever_about_the_closing_line_is_the_offset_across_it():
+    """Gravity's lever about the pads' line: a point along the closing axis has none, one
+    beside it has its whole distance across, whatever the approach's tilt."""
+    from actor_node.grasping import lever_about_closing
+
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # top-down, closing along -y
+    T[:3, 3] = [0.5, 0.0, 0.06]
+    assert lever_about_closing(T, [0.5, 0.03, 0.0]) == pytest.approx(0.0)
+    assert lever_about_closing(T, [0.52, -0.01, 0.3]) == pytest.approx(0.02)
+    tilted = T.copy()
+    c, s = math.cos(math.radians(30.0)), math.sin(math.radians(30.0))
+    tilted[:3, :3] = T[:3, :3] @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    assert lever_about_closing(tilted, [0.52, 0.04, 0.0]) == pytest.approx(0.02)
+
+
+def test_the_lever_penalty_prefers_the_grasp_over_the_centre_of_mass():
+    """A handle on one side moves the solid's centre of mass off the footprint's centre:
+    with ``rank_lever_penalty`` the grasp line over it wins at equal GSP scores; without,
+    the one over the rectangle's centre (the penalty is off by default)."""
+    import dataclasses
+
+    from actor_node.pick_place import solid_centre
+
+    def solid(x0, x1, y0, y1, z0, z1, step=0.004):
+        g = np.mgrid[x0:x1:step, y0:y1:step, z0:z1:step]
+        return g.reshape(3, -1).T
+
+    body = solid(0.47, 0.53, -0.03, 0.03, 0.0, 0.08)
+    handle = solid(0.53, 0.56, -0.006, 0.006, 0.02, 0.06)
+    points = np.concatenate([body, handle])
+    est = pc.estimate(points)
+    centre = solid_centre(points)
+    assert est.xy[0] - 0.5 > centre[0] - 0.5 > 0.002  # the handle shifts both, the box more
+    pp = PickPlace(Motion())
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    over_mass, over_box = T.copy(), T.copy()
+    over_mass[:3, 3] = [centre[0], 0.0, 0.07]
+    over_box[:3, 3] = [est.xy[0], 0.0, 0.07]
+    a = GraspCandidate(over_mass, 0.06, 0.02, 0.0, 0.99)
+    b = GraspCandidate(over_box, 0.06, 0.02, 0.0, 0.99)
+    assert pp.rank_value(b, est, centre) > pp.rank_value(a, est, centre)
+    pp.cfg = dataclasses.replace(pp.cfg, rank_lever_penalty=0.2)
+    assert pp.rank_value(a, est, centre) > pp.rank_value(b, est, centre)
+
+
 def test_the_support_beside_a_bowl_with_a_hidden_foot_is_the_table():
     # A round bowl on the table next to a bin floor 1 cm up, its lowest seen point 7 mm up:
     # the footprint rectangle's corners would reach over the bin floor, its outline does not.

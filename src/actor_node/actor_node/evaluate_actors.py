@@ -27,6 +27,7 @@ import hashlib
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,7 @@ import numpy as np
 from actor_node.sim_observe import OBSERVATION_NOTE
 
 SCENE_ORDER = ("tabletop", "shelf", "bins", "pantry", "novel")
+UPRIGHT_DEG = 30.0  # a pick-place whose object's up axis ends further from its goal's is "over"
 
 
 class CheckedRobot:
@@ -85,14 +87,20 @@ class CheckedRobot:
         return self.inner.sim_seconds
 
 
-def collect_tasks(scene: str, k: int, seed: int, push_filter) -> tuple[list, list, int]:
-    """K graspable (pick-place) and K direct-path (push) one-object test tasks."""
+def collect_tasks(scene: str, k: int, seed: int, push_filter,
+                  objects: Sequence[str] = ()) -> tuple[list, list, int]:
+    """K graspable (pick-place) and K direct-path (push) one-object test tasks; with
+    ``objects``, only tasks whose object is one of these test objects (an actor change
+    aimed at one object is measured on that object, not on a tenth of the trials);
+    ``push_filter`` None: pick-place tasks only."""
     from sim_bridge import objects as ob
     from sim_bridge.sampler import SamplingError, sample_task
 
     picks, pushes, tried = [], [], 0
     s = seed
-    while (len(picks) < k or len(pushes) < k) and tried < 40 * k:
+    limit = 40 * k * (1 if not objects else 20)
+    want_pushes = k if push_filter is not None else 0
+    while (len(picks) < k or len(pushes) < want_pushes) and tried < limit:
         tried += 1
         s += 1
         try:
@@ -100,9 +108,11 @@ def collect_tasks(scene: str, k: int, seed: int, push_filter) -> tuple[list, lis
         except SamplingError:
             continue
         o = task.objects[0]
+        if objects and o.spec.name not in objects:
+            continue
         if len(picks) < k and ob.is_graspable(o.spec, o.start[3:]):
             picks.append(task)
-        elif len(pushes) < k and push_filter(task):
+        elif len(pushes) < want_pushes and push_filter(task):
             pushes.append(task)
     return picks, pushes, tried
 
@@ -160,6 +170,13 @@ class Evaluator:
         pos = self.world.body_pose(body)[0]
         return float(np.linalg.norm(pos - np.asarray(task.objects[0].goal[:3])))
 
+    def _tilt(self, task, body) -> float:
+        """Degrees between the object's up axis now and in its goal pose (the success
+        test reads positions only: a mug set down on its side within tau counts)."""
+        from sim_bridge.tasks import up_turn_deg
+
+        return up_turn_deg(task.objects[0].goal[3:], self.world.body_pose(body)[1])
+
     def pick_trial(self, task, rng_seed: list[int]) -> dict:
         import pybullet as p
 
@@ -182,7 +199,9 @@ class Evaluator:
             wall = time.perf_counter() - t0
             w.settle([body], max_seconds=1.0)
             err = self._error(task, body)
+            tilt = self._tilt(task, body)
             out[policy] = {"success": err <= self.tau, "error_m": round(err, 4),
+                           "tilt_deg": round(tilt, 1), "upright": tilt <= UPRIGHT_DEG,
                            "actor_success": res.success, "message": res.message,
                            "phase": res.phase, "planning_s": res.planning_seconds,
                            "execution_wall_s": res.execution_seconds,
@@ -230,6 +249,24 @@ def _rate(xs: list[bool]) -> float | None:
     return round(float(np.mean(xs)), 4) if xs else None
 
 
+def _upright(runs) -> float | None:
+    """The share of pick-places that left the object upright (trials recorded before the
+    tilt was measured are left out)."""
+    return _rate([r["upright"] for r in runs if "upright" in r])
+
+
+def per_object(picks: list[dict]) -> dict[str, dict]:
+    """GSP pick-place trials, success and upright share per test object."""
+    out = {}
+    for name in sorted({t["object"] for t in picks}):
+        runs = [t["gsp"] for t in picks if t["object"] == name]
+        tilts = [r["tilt_deg"] for r in runs if "tilt_deg" in r]
+        out[name] = {"trials": len(runs), "success": _rate([r["success"] for r in runs]),
+                     "upright": _upright(runs),
+                     "tilt_deg_max": max(tilts) if tilts else None}
+    return out
+
+
 def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
               traj_times: list[float], meta: dict) -> dict:
     gsp = [t["gsp"] for t in picks]
@@ -242,6 +279,7 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
             "pick_place_trials": len(sp),
             "pick_place_success": _rate([t["gsp"]["success"] for t in sp]),
             "random_candidate_pick_place_success": _rate([t["random"]["success"] for t in sp]),
+            "pick_place_upright": _upright(t["gsp"] for t in sp),
             "push_trials": sum(1 for t in su if t["pusher_fits"]),
             "push_success": _rate([t["success"] for t in su if t["pusher_fits"]]),
             "push_trials_direct_path": len(su),
@@ -254,6 +292,10 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
         "pick_place_trials": len(picks),
         "pick_place_success": _rate([r["success"] for r in gsp]),
         "random_candidate_pick_place_success": _rate([r["success"] for r in rnd]),
+        "pick_place_upright": _upright(gsp),
+        "upright_note": f"GSP pick-places whose object's up axis ends within {UPRIGHT_DEG:g} "
+                        "degrees of its goal's (not counted by success, which reads positions)",
+        "per_object": per_object(picks),
         "gsp_minus_random_points": None if not picks else round(
             100 * (np.mean([r["success"] for r in gsp]) - np.mean([r["success"] for r in rnd])),
             1),
@@ -287,27 +329,35 @@ def summarise(picks: list[dict], pushes: list[dict], ik_times: list[float],
 
 
 def print_table(summary: dict) -> None:
-    rows = [("scene", "pick-place (GSP)", "pick-place (random)", "push", "push (direct path)")]
+    rows = [("scene", "pick-place (GSP)", "upright (GSP)", "pick-place (random)", "push",
+             "push (direct path)")]
 
     def f(v, n):
         return "-" if v is None else f"{100 * v:.0f}% of {n}"
 
     for scene, s in summary["per_scene"].items():
         rows.append((scene, f(s["pick_place_success"], s["pick_place_trials"]),
+                     f(s.get("pick_place_upright"), s["pick_place_trials"]),
                      f(s["random_candidate_pick_place_success"], s["pick_place_trials"]),
                      f(s["push_success"], s["push_trials"]),
                      f(s["push_success_direct_path"], s["push_trials_direct_path"])))
     n = summary["pick_place_trials"]
     rows.append(("all", f(summary["pick_place_success"], n),
+                 f(summary.get("pick_place_upright"), n),
                  f(summary["random_candidate_pick_place_success"], n),
                  f(summary["push_success"], summary["push_trials"]),
                  f(summary["push_success_direct_path"], summary["push_trials_direct_path"])))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
     print(f"limit violations {summary['limit_violations']}, constraint collisions "
           f"{summary['constraint_collisions']}, IK median {summary['ik_ms_median']} ms, "
           f"trajectory median {summary['trajectory_ms_median']} ms")
+    objects = summary.get("per_object", {})
+    if objects:
+        print("pick-place (GSP) per object: " + ", ".join(
+            f"{k} {f(v['success'], v['trials'])} placed, {f(v['upright'], v['trials'])} "
+            "upright" for k, v in objects.items()))
     if summary["pick_place_time"]:
         t = summary["pick_place_time"]
         print(f"pick-place: planning {t['planning_wall_s_median']} s wall, execution "
@@ -339,13 +389,15 @@ def _pusher_fits(task) -> tuple[bool, str]:
     return mode is not None, why
 
 
-def run_key(seed: int, trials: int, gsp_file: str, renderer: str) -> str:
+def run_key(seed: int, trials: int, gsp_file: str, renderer: str,
+            objects: Sequence[str] = ()) -> str:
     """What a finished trial depends on: the seed, the trial count (the task sampler draws
-    per scene from it), the GSP weights, the renderer and every config file. Checkpointed
-    trials are reused only under the same key."""
+    per scene from it), the objects the tasks are restricted to, the GSP weights, the
+    renderer and every config file. Checkpointed trials are reused only under the same key."""
     from rearrange_common import config
 
-    h = hashlib.sha1(json.dumps([seed, trials, renderer]).encode())
+    h = hashlib.sha1(json.dumps([seed, trials, renderer, *([sorted(objects)] if objects
+                                                            else [])]).encode())
     h.update(Path(gsp_file).read_bytes())
     for f in sorted(config.config_dir().glob("*.yaml")):
         h.update(f.name.encode() + f.read_bytes())
@@ -363,14 +415,15 @@ def _save_part(path: Path, record: dict) -> None:
 
 
 def run_scene(scene: str, index: int, trials: int, seed: int, gsp: str | None,
-              renderer: str, kind: str, parts: str, position: int = 0) -> dict:
+              renderer: str, kind: str, parts: str, objects: Sequence[str] = (),
+              position: int = 0) -> dict:
     """One scene's trials of one kind ("pick" or "push") in this process (a worker when
     --workers > 1); each finished trial is saved under ``parts`` and reused on a rerun."""
     from tqdm import tqdm
 
     parts_dir = Path(parts)
     picks, pushes, tried = collect_tasks(scene, trials, seed * 100000 + index * 10000,
-                                         _pushable)
+                                         _pushable, objects)
     tasks = picks if kind == "pick" else pushes
     records = [None] * len(tasks)
     for j in range(len(tasks)):
@@ -418,12 +471,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="egl is ~3x faster than tiny for the closed-loop views")
     ap.add_argument("--workers", type=int, default=1,
                     help="scene x kind jobs run in parallel processes")
+    ap.add_argument("--objects", nargs="+", default=[], metavar="NAME",
+                    help="only tasks with these test objects (e.g. mug)")
     args = ap.parse_args(argv)
     if args.trials < 1 or args.workers < 1:
         ap.error("--trials and --workers must be >= 1")
+    from sim_bridge import objects as ob
+
+    names = sorted(o.name for o in ob.test_objects())
+    unknown = sorted(set(args.objects) - set(names))
+    if unknown:
+        ap.error(f"--objects: {', '.join(unknown)} not among the test objects "
+                 f"({', '.join(names)})")
     t0 = time.time()
     gsp_file = str(args.gsp or model_path())
-    key = run_key(args.seed, args.trials, gsp_file, args.renderer)
+    key = run_key(args.seed, args.trials, gsp_file, args.renderer, args.objects)
     out = Path(args.json)
     parts = out.with_suffix(".parts") / key
     parts.mkdir(parents=True, exist_ok=True)
@@ -433,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
     # Pick-place trials take about twice as long as pushes: they go first, so that the
     # pushes fill in the end of the run on both workers.
     jobs = [(scene, SCENE_ORDER.index(scene), args.trials, args.seed, gsp_file,
-             args.renderer, kind, str(parts))
+             args.renderer, kind, str(parts), args.objects)
             for kind in ("pick", "push") for scene in args.scenes]
     if args.workers == 1:
         results = [run_scene(*job) for job in jobs]
@@ -450,6 +512,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"command": " ".join(["evaluate_actors", *(argv if argv is not None
                                                         else sys.argv[1:])]),
             "seed": args.seed, "trials_per_scene": args.trials, "scenes": args.scenes,
+            "objects": args.objects or "all test objects",
             "tasks_sampled": {r["scene"]: r["sampled"] for r in results},
             "gsp": gsp_file, "renderer": args.renderer, "run_key": key,
             "wall_seconds": round(time.time() - t0, 1),

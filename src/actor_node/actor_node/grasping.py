@@ -181,6 +181,19 @@ def _centre_on_slice(T: np.ndarray, points: np.ndarray, max_width: float, grasp_
     return shifted, width
 
 
+def lever_about_closing(pose: np.ndarray, point: np.ndarray) -> float:
+    """The horizontal distance (m) of ``point`` from the grasp's closing line (through the
+    grasp frame's origin along its y): gravity's lever about the axis the two pads can only
+    hold by friction."""
+    y = np.array([pose[0, 1], pose[1, 1]])
+    norm = float(np.linalg.norm(y))
+    d = np.asarray(point, dtype=float)[:2] - pose[:2, 3]
+    if norm < 1e-9:  # a vertical closing line: the lever is the whole horizontal offset
+        return float(np.linalg.norm(d))
+    y /= norm
+    return float(abs(d[0] * y[1] - d[1] * y[0]))
+
+
 def gsp_input(candidate_pose: np.ndarray, observed: np.ndarray, completed: np.ndarray,
               grid: int, extent: float) -> np.ndarray:
     """(2, grid, grid, grid) float32: occupancy of the observed and of the completed points

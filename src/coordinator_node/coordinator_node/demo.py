@@ -125,7 +125,7 @@ def tilt_from_goal(task, truth) -> dict[str, float]:
     """Per object of the ground-truth answer, the angle (degrees) between its up axis now and
     in its goal pose: the paper's success reads positions only, and an object knocked onto
     its side within tau of its goal counts as placed."""
-    from coordinator_node.sim_episode import up_turn_deg
+    from sim_bridge.tasks import up_turn_deg
 
     goals = {o.id: o.goal for o in task.objects}
     out = {}

@@ -158,6 +158,8 @@ class InProcessCell:
         object that the action moved by more than 5 mm, with how far it moved and how far
         from its goal it ended (m), and how far its up axis turned (degrees: a tall box
         pushed over reads about 90), from the simulator."""
+        from sim_bridge.tasks import up_turn_deg
+
         after, errors = self.true_poses(), self.true_errors()
         moved = {}
         for name, pose in after.items():
@@ -181,14 +183,6 @@ class InProcessCell:
         return {oid: tuple(float(v) for part in p.getBasePositionAndOrientation(
                     body, physicsClientId=self.world.client) for v in part)
                 for oid, body in self.loaded.items()}
-
-
-def up_turn_deg(q_before, q_after) -> float:
-    """The angle (degrees) between an object's up axis in two orientations (x, y, z, w)."""
-    from scipy.spatial.transform import Rotation
-
-    up = [Rotation.from_quat(q).apply([0.0, 0.0, 1.0]) for q in (q_before, q_after)]
-    return float(np.degrees(np.arccos(np.clip(np.dot(*up), -1.0, 1.0))))
 
 
 def true_object_of(points: np.ndarray, poses: dict[str, tuple[float, ...]]) -> str:

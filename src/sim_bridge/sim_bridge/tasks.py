@@ -352,6 +352,15 @@ def object_errors(world_or_client: Any, task: Task, bodies: dict[str, int]) -> d
     return out
 
 
+def up_turn_deg(q_before, q_after) -> float:
+    """The angle (degrees) between an object's up axis in two orientations (x, y, z, w): a
+    set-down on its side or a knock-over, which the paper's positional success ignores."""
+    from scipy.spatial.transform import Rotation
+
+    up = [Rotation.from_quat(q).apply([0.0, 0.0, 1.0]) for q in (q_before, q_after)]
+    return float(np.degrees(np.arccos(np.clip(np.dot(*up), -1.0, 1.0))))
+
+
 def task_success(world_or_errors: Any, task: Task | None = None,
                  bodies: dict[str, int] | None = None, tau: float | None = None) -> bool:
     """Paper Definition 1: every object within tau of its goal.
