@@ -4,6 +4,10 @@ orientation, degrees) and height logged after every robot command: the approach,
 grasp, the lift, the carry, the descent, the release, the retreat.
 
     python scripts/experiments/carry_stages.py --objects mug --scenes tabletop shelf --trials 10
+
+``--centres``: no arm motion; per object, how far each estimate of the centre of mass from
+the start view lies from the true one (the footprint rectangle's centre, the visible points'
+mean, the completed points' mean, ``pick_place.solid_centre``), horizontal, median and max.
 """
 
 from __future__ import annotations
@@ -47,6 +51,38 @@ class LoggingRobot:
         return out
 
 
+def jobs_for(args, collect_tasks, scene_order) -> list[tuple]:
+    return [(scene, name, j, task) for name in args.objects for scene in args.scenes
+            for j, task in enumerate(collect_tasks(scene, args.trials, args.seed * 100000
+                                                   + scene_order.index(scene) * 10000, None,
+                                                   [name])[0])]
+
+
+def centre_errors(ev, jobs: list[tuple]) -> int:
+    """Horizontal distance (mm) of each centre-of-mass estimate from the true one."""
+    from actor_node import pointcloud as pc
+    from actor_node.pick_place import solid_centre
+    from sim_bridge.tasks import unload_task
+
+    errors: dict[str, dict[str, list[float]]] = {}
+    for _scene, name, _j, task in jobs:
+        loaded, body, _target, _goal_pts, pts, _cscene = ev._prepare(task)
+        truth = np.asarray(ev.world.body_pose(body)[0], dtype=float)[:2]
+        est = pc.estimate(pts)
+        completed = pc.complete(est, ev.pick.cfg.completion)
+        for kind, c in (("rectangle", est.xy), ("visible points", pts.mean(axis=0)),
+                        ("completed points", completed.mean(axis=0)),
+                        ("solid_centre", solid_centre(completed))):
+            errors.setdefault(name, {}).setdefault(kind, []).append(
+                1000 * float(np.linalg.norm(np.asarray(c)[:2] - truth)))
+        unload_task(ev.world, loaded)
+    for name, kinds in errors.items():
+        print(f"{name} ({len(next(iter(kinds.values())))} tasks): " + ", ".join(
+            f"{k} {np.median(v):.1f} / {np.max(v):.1f} mm" for k, v in kinds.items()))
+    ev.world.close()
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--objects", nargs="+", default=["mug"])
@@ -54,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--centres", action="store_true",
+                    help="only compare the centre-of-mass estimates (no arm motion)")
     args = ap.parse_args(argv)
     from actor_node.evaluate_actors import SCENE_ORDER, CheckedRobot, Evaluator, collect_tasks
     from sim_bridge.tasks import unload_task, up_turn_deg
@@ -70,10 +108,9 @@ def main(argv: list[str] | None = None) -> int:
 
     ev.pick.plan = recording_plan
     rows = []
-    jobs = [(scene, name, j, task) for name in args.objects for scene in args.scenes
-            for j, task in enumerate(collect_tasks(scene, args.trials, args.seed * 100000
-                                                   + SCENE_ORDER.index(scene) * 10000, None,
-                                                   [name])[0])]
+    if args.centres:
+        return centre_errors(ev, jobs_for(args, collect_tasks, SCENE_ORDER))
+    jobs = jobs_for(args, collect_tasks, SCENE_ORDER)
     for scene, name, j, task in jobs:
         w = ev.world
         loaded, body, target, goal_pts, pts, cscene = ev._prepare(task)
