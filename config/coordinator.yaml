@@ -38,7 +38,8 @@ loss:
                               # 0.908 (T 1) and 0.910 (T 2) against 0.916 with 0 / 1 (2026-12-25): off
   pairwise_weight: 0.0        # > 0: + this x the logistic loss over each graph's object pairs ordered by the plan's
   pairwise_temperature: 0.1   # cost moving each first (first_cost; training.pairwise_loss), scores / this. One
-                              # network held out 0.927 / 0.949 against 0.916 / 0.954 without (2026-12-25): off
+                              # network held out 0.927 / 0.949 against 0.916 / 0.954 without, three 0.940 / 0.963
+                              # against 0.937 / 0.964 (2026-12-25): off
   aux_weight: 0.0             # > 0: + this x BCE of a training-only head on the current nodes that
   aux_targets: []             # predicts the expert's facts named here (direct, occupant, graspable:
                               # a free straight push, standing on another's goal, graspable)
