@@ -90,8 +90,8 @@ grasp:
   rank_lever_penalty: 0.0   # ... minus this x gravity's horizontal lever about the closing line (the distance from it of the
                             # completed points' voxel centroid) / the half-diagonal: a mug held off its centre of mass swings
                             # about the fingers like a pendulum and is set down on its side (scripts/experiments/carry_stages.py).
-                            # 0.2: upright 84 / 84 one-object pick-places against 82, but the benchmark's mugs 4 / 25 over
-                            # against 4 / 21 (docs/actors.md, 2026-12-25): off
+                            # 0.2: upright 84 / 84 one-object pick-places against 82; benchmark (HetGNN and expert, 70
+                            # episodes) success 40 against 41, mugs over 8 / 56 against 11 / 59 (docs/actors.md, 2026-12-25): off
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
