@@ -528,3 +528,23 @@ def test_benchmark_failures_counts_set_downs_that_left_the_object_over(tmp_path,
     assert "Set-downs that left the carried object over" in printed and "1 / 2" in printed
     assert bf.main([str(log), "--tilt-deg", "50"])["carries_tipped"]["bottle"] == {
         "top-down, not turned": [1, 0]}
+
+
+def test_benchmark_failures_counts_pick_places_by_the_gsp_score_of_their_grasp(tmp_path):
+    from coordinator_node import benchmark_failures as bf
+
+    def pick(score, success=True, tilted_deg=0.0, message="placed"):
+        return {"step": 0, "truth_object": "mug", "action": "pick_place", "success": success,
+                "message": message, "details": {"candidate_score": score},
+                "truth": {"mug": {"moved": 0.2, "error": 0.01, "tilted_deg": tilted_deg}}}
+
+    rec = {"scene": "bins", "method": "hetgnn", "trial": 0, "success": True, "errors": {},
+           "actions": [pick(0.02, tilted_deg=90.0), pick(0.05, False, message="grasp: failed"),
+                       pick(0.03), pick(0.97), pick(0.99, tilted_deg=40.0),
+                       pick(0.6, False, message="refused: no grasp candidate fits"),
+                       {"step": 1, "truth_object": "mug", "action": "push", "success": True,
+                        "details": {"candidate_score": 0.01}}]}
+    log = tmp_path / "b.episodes.jsonl"
+    log.write_text(json.dumps(rec) + "\n")
+    assert bf.main([str(log)])["carries_by_score"] == {"< 0.1": [3, 1, 1], ">= 0.9": [2, 0, 1]}
+

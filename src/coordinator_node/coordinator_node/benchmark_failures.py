@@ -18,7 +18,7 @@ import re
 from collections import Counter
 from pathlib import Path
 
-from rearrange_common import config
+from rearrange_common import config, refusals
 
 TILTED_GRASP_DEG = 10.0  # carries_tipped: a grasp this far from vertical counts as tilted
 _NUMBERS = re.compile(r"-?\d+(\.\d+)?")
@@ -93,6 +93,35 @@ def carries_tipped(records: list[dict], min_deg: float,
     return out
 
 
+SCORE_BANDS = (0.1, 0.5, 0.9)  # carries_by_score: the GSP score bands' lower edges
+
+
+def carries_by_score(records: list[dict], min_deg: float,
+                     bands: tuple[float, ...] = SCORE_BANDS) -> dict[str, list[int]]:
+    """Every pick-place the arm carried out (refusals left out), by the GSP score of the
+    candidate it used (the actor's ``candidate_score``; bands below ``bands[0]``, between
+    consecutive edges, and from the last one up), each as [pick-places, failed (the actor
+    answered a failure: the grasp closed on nothing, the object was lost), set down with its
+    up axis turned past ``min_deg``]: whether the grasps the GSP itself rates poorly, tried
+    when better ones do not plan, are worth trying. Records without scores are skipped."""
+    names = [f"< {bands[0]:g}"] + [f"{a:g}-{b:g}" for a, b in zip(bands[:-1], bands[1:], strict=True)] \
+        + [f">= {bands[-1]:g}"]
+    out = {n: [0, 0, 0] for n in names}
+    for rec in records:
+        for act in rec.get("actions", []):
+            d = act.get("details") or {}
+            if act.get("action") != "pick_place" or "candidate_score" not in d \
+                    or refusals.is_refusal(act.get("message", "")):
+                continue
+            band = names[sum(d["candidate_score"] >= b for b in bands)]
+            truth = (act.get("truth") or {}).get(act.get("truth_object")) or {}
+            cell = out[band]
+            cell[0] += 1
+            cell[1] += not act.get("success")
+            cell[2] += bool(act.get("success")) and truth.get("tilted_deg", 0.0) > min_deg
+    return {n: c for n, c in out.items() if c[0]}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path, help="a benchmark's OUT.episodes.jsonl")
@@ -143,9 +172,14 @@ def main(argv: list[str] | None = None) -> dict:
             cells = [carried[name].get(k) for k in kinds]
             print(f"  {name:<18}" + "".join(f"{f'{c[1]} / {c[0]}' if c else '':>24}"
                                             for c in cells))
+    by_score = carries_by_score(chosen, args.tilt_deg)
+    if by_score:
+        print("\nPick-places by the GSP score of the grasp used: failed / left over / carried out")
+        for band, (n, bad, over) in by_score.items():
+            print(f"  {band:>9}  {bad} / {over} / {n}")
     out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
            "episodes_failed": report, "answers": totals.most_common(), "tipped": tips,
-           "carries_tipped": carried}
+           "carries_tipped": carried, "carries_by_score": by_score}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
