@@ -104,8 +104,8 @@ def carries_by_score(records: list[dict], min_deg: float,
     answered a failure: the grasp closed on nothing, the object was lost), set down with its
     up axis turned past ``min_deg``]: whether the grasps the GSP itself rates poorly, tried
     when better ones do not plan, are worth trying. Records without scores are skipped."""
-    names = [f"< {bands[0]:g}"] + [f"{a:g}-{b:g}" for a, b in zip(bands[:-1], bands[1:], strict=True)] \
-        + [f">= {bands[-1]:g}"]
+    between = [f"{a:g}-{b:g}" for a, b in zip(bands[:-1], bands[1:], strict=True)]
+    names = [f"< {bands[0]:g}", *between, f">= {bands[-1]:g}"]
     out = {n: [0, 0, 0] for n in names}
     for rec in records:
         for act in rec.get("actions", []):
