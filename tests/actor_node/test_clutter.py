@@ -447,3 +447,26 @@ def test_the_place_takes_only_the_turns_whose_footprint_is_free():
     fits, _ = pp.free_turns(est, goal, 0.0, others, turns=lazy)
     assert any_turn(fits) and made == []
     assert [t[0] for t in fits] == [0.0] and made == [1]  # made when asked, and it hits
+
+
+def test_a_gsp_floor_refuses_grasps_the_gsp_rates_poorly_as_ungraspable_here():
+    """grasp.min_gsp_score: a box every candidate of which the GSP scores below the floor is
+    refused with the ungraspable answer (the loop pushes it instead) naming the best score;
+    with the floor at 0 (the default) the same candidates plan."""
+    import dataclasses
+
+    from actor_node.gsp import GraspStabilityPredictor, model_path
+    from rearrange_common.refusals import ungraspable_here
+
+    box = _dense_box((0.40, 0.20), (0.05, 0.04, 0.12))
+    arm, support, others = _scenes({})
+    pp = PickPlace(Motion(), GraspStabilityPredictor.load(str(model_path())))
+    pp.gsp.score = lambda grids: np.full(len(grids), 0.04)  # a GSP that rates every grasp low
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    goal = np.array([0.40, -0.10, 0.0])
+    assert pp.plan(box, goal, arm, q, np.random.default_rng(0), "gsp", support, others).steps
+    pp.cfg = dataclasses.replace(pp.cfg, min_gsp_score=0.1)
+    with pytest.raises(PlanningError, match=r"scores 0.1 or more \(best 0.040 of") as err:
+        pp.plan(box, goal, arm, q, np.random.default_rng(0), "gsp", support, others)
+    assert ungraspable_here(f"refused: {err.value}")
+    assert pp.plan(box, goal, arm, q, np.random.default_rng(0), "random", support, others).steps

@@ -213,6 +213,13 @@ class PickPlace(PlaceGoal):
             raise PlanningError(f"{NO_GRASP} fits the gripper (object too wide or "
                                 "too flat)")
         ranked = self.rank(cands, est, completed, policy, rng)
+        floor = self.cfg.min_gsp_score if policy == "gsp" else 0.0
+        if floor > 0:
+            kept = [c for c in ranked if c.score >= floor]
+            if not kept:
+                raise PlanningError(f"{NO_GRASP} the GSP scores {floor:g} or more (best "
+                                    f"{max(c.score for c in ranked):.3f} of {len(ranked)})")
+            ranked = kept
         reasons: dict[str, int] = {}
         examples: dict[str, str] = {}
         for k, cand in enumerate(ranked[: self.max_plan_tries]):

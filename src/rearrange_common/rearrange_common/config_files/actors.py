@@ -80,6 +80,7 @@ class ActorGrasp:
     rank_tilt_penalty: float = bounded(0.0, 1.0)
     rank_centre_penalty: float = bounded(0.0, 1.0)
     rank_lever_penalty: float = bounded(0.0, 1.0)
+    min_gsp_score: float = bounded(0.0, 1.0)
     goal_slack: tuple[float, ...] = bounded(0.0, 0.05, lo_open=True)
     match_goal_yaw: bool = bounded()
     place_reference: str = bounded(choices=("rectangle", "area"))
