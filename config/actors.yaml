@@ -93,7 +93,8 @@ grasp:
                             # 0.2: upright 84 / 84 one-object pick-places against 82; benchmark (HetGNN and expert, 70
                             # episodes) success 40 against 41, mugs over 8 / 56 against 11 / 59 (docs/actors.md, 2026-12-25): off
   min_gsp_score: 0.0         # > 0: candidates the GSP scores below this are not tried (a refusal names the best score); in
-                             # session 37's benchmark a grasp scored under 0.1 failed or left its object over in 37 of 111
+                             # session 37's benchmark a grasp scored under 0.1 failed or left its object over in 37 of 111;
+                             # 0.1: benchmark (HetGNN and expert, 70 episodes) success 39 against 41 (docs/actors.md): off
   match_goal_yaw: false      # turn the object to the goal's yaw when placing (pointcloud.matching_turns): off, since
                              # turned carries dropped or misplaced objects (evaluate_actors --trials 3: GSP 12/15 vs 13/15;
                              # a banana turned 175 deg landed 28 cm off, a mustard bottle 5 cm); the mugs did land closer
