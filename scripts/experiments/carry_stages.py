@@ -52,6 +52,8 @@ class LoggingRobot:
 
 
 def jobs_for(args, collect_tasks, scene_order) -> list[tuple]:
+    """(scene, object, trial, task) for every object and scene asked for: evaluate_actors'
+    pick-place tasks of that object, seeded as evaluate_actors seeds each scene."""
     return [(scene, name, j, task) for name in args.objects for scene in args.scenes
             for j, task in enumerate(collect_tasks(scene, args.trials, args.seed * 100000
                                                    + scene_order.index(scene) * 10000, None,
@@ -93,10 +95,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--centres", action="store_true",
                     help="only compare the centre-of-mass estimates (no arm motion)")
     args = ap.parse_args(argv)
-    from actor_node.evaluate_actors import SCENE_ORDER, CheckedRobot, Evaluator, collect_tasks
+    from actor_node.evaluate_actors import (
+        SCENE_ORDER,
+        UPRIGHT_DEG,
+        CheckedRobot,
+        Evaluator,
+        collect_tasks,
+    )
+    from actor_node.grasping import lever_about_closing
     from sim_bridge.tasks import unload_task, up_turn_deg
 
     ev = Evaluator(None, "egl")
+    jobs = jobs_for(args, collect_tasks, SCENE_ORDER)
+    if args.centres:
+        return centre_errors(ev, jobs)
     chosen = {}
     plan = ev.pick.plan
 
@@ -108,9 +120,6 @@ def main(argv: list[str] | None = None) -> int:
 
     ev.pick.plan = recording_plan
     rows = []
-    if args.centres:
-        return centre_errors(ev, jobs_for(args, collect_tasks, SCENE_ORDER))
-    jobs = jobs_for(args, collect_tasks, SCENE_ORDER)
     for scene, name, j, task in jobs:
         w = ev.world
         loaded, body, target, goal_pts, pts, cscene = ev._prepare(task)
@@ -126,16 +135,11 @@ def main(argv: list[str] | None = None) -> int:
         pose = chosen.pop("pose", None)
         est = chosen.pop("estimate", None)
         if pose is not None:
-            # the horizontal lever of gravity about the closing line: the object swings
-            # about it like a pendulum when the pads' friction cannot hold the torque
-            y = np.array([pose[0, 1], pose[1, 1], 0.0])
-            y /= np.linalg.norm(y)
-            across = np.array([-y[1], y[0], 0.0])
-            d["lever_true_mm"] = 1000 * abs(float((com0 - pose[:3, 3]) @ across))
-            centre = np.asarray(est.centre, dtype=float)
-            d["lever_seen_mm"] = 1000 * abs(float((centre - pose[:3, 3]) @ across))
-            d["lever_points_mm"] = 1000 * abs(float((est.points.mean(axis=0)
-                                                     - pose[:3, 3]) @ across))
+            # gravity's lever about the closing line: the object swings about it like a
+            # pendulum when the pads' friction cannot hold the torque
+            d["lever_true_mm"] = 1000 * lever_about_closing(pose, com0)
+            d["lever_seen_mm"] = 1000 * lever_about_closing(pose, est.centre)
+            d["lever_points_mm"] = 1000 * lever_about_closing(pose, est.points.mean(axis=0))
             d["grasp_above_com_mm"] = 1000 * float(pose[2, 3] - com0[2])
         d["closing_tilt_deg"] = float("nan") if pose is None else float(np.degrees(
             np.arcsin(abs(pose[2, 1]))))
@@ -156,13 +160,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{scene} {name} {j}: {res.message[:60]!r} grasp tilt {row['grasp_tilt_deg']} "
               f"closing {row['closing_tilt_deg']} lever {row['lever_true_mm']} / "
               f"{row['lever_seen_mm']} / {row['lever_points_mm']} mm above "
-                  f"{row['grasp_above_com_mm']} width {row['grasp_width']} turn "
-                  f"{row['place_turn_deg']} -> tilt "
-              f"{row['final_tilt_from_goal']} err {row['error_m']}", flush=True)
+              f"{row['grasp_above_com_mm']} width {row['grasp_width']} turn "
+              f"{row['place_turn_deg']} -> tilt {row['final_tilt_from_goal']} "
+              f"err {row['error_m']}", flush=True)
         print("    " + "  ".join(f"{a}:{t}@{z}" for a, t, z in robot.log), flush=True)
         unload_task(w, loaded)
-    over = sum(r["final_tilt_from_goal"] > 30 for r in rows)
-    print(f"{over} of {len(rows)} set down over (up axis > 30 deg from the goal's)")
+    over = sum(r["final_tilt_from_goal"] > UPRIGHT_DEG for r in rows)
+    print(f"{over} of {len(rows)} set down over (up axis > {UPRIGHT_DEG:g} deg from the "
+          "goal's)")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

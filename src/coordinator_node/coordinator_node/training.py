@@ -61,13 +61,20 @@ def graded_target(cur, temperature: float) -> torch.Tensor:
     """exp(-excess / temperature) per current object, where excess is how much more the
     expert's best plan costs when that object moves first (0 for the optimal first objects,
     so they keep the target 1; an object no plan moves first, or at its goal, gets 0)."""
+    graded = torch.exp(-plan_excess(cur, "graded_temperature") / temperature)
+    return torch.where(cur.y_object > 0.5, torch.ones_like(graded), graded)
+
+
+def plan_excess(cur, key: str) -> torch.Tensor:
+    """Per current object, how much more the expert's best plan costs when it moves first
+    (inf where no plan moves it first); a ValueError naming ``loss.<key>`` and the
+    relabelling to run where the data predates the dataset's first_cost (planner revision
+    4: the optimal objects' excess, 0 by definition, reads NaN there)."""
     excess = getattr(cur, "y_excess", None)
-    optimal = cur.y_object > 0.5
-    if excess is None or bool(torch.isnan(excess[optimal]).any()):  # optimal: excess 0
-        raise ValueError("loss.graded_temperature > 0 needs the dataset's first_cost (planner "
+    if excess is None or bool(torch.isnan(excess[cur.y_object > 0.5]).any()):
+        raise ValueError(f"loss.{key} > 0 needs the dataset's first_cost (planner "
                          "revision 4: python -m sim_bridge.relabel_dataset --data DIR)")
-    graded = torch.exp(-torch.nan_to_num(excess, nan=torch.inf) / temperature)
-    return torch.where(optimal, torch.ones_like(graded), graded)
+    return torch.nan_to_num(excess, nan=torch.inf)
 
 
 def listwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
@@ -99,12 +106,8 @@ def pairwise_loss(p_o: torch.Tensor, batch, temperature: float) -> torch.Tensor:
     first counts as dearest). Unlike the listwise term it also orders the near-optimal
     objects above the far ones, from the plan costs rather than the 0 / 1 labels."""
     cur = batch[CURRENT]
-    excess = getattr(cur, "y_excess", None)
-    if excess is None or bool(torch.isnan(excess[cur.y_object > 0.5]).any()):
-        raise ValueError("loss.pairwise_weight > 0 needs the dataset's first_cost (planner "
-                         "revision 4: python -m sim_bridge.relabel_dataset --data DIR)")
+    cost = plan_excess(cur, "pairwise_weight")
     g = _graph_index(batch)
-    cost = torch.nan_to_num(excess, nan=torch.inf, posinf=torch.inf)
     movable = _movable(cur)
     pair = (g[:, None] == g[None, :]) & movable[:, None] & movable[None, :] \
         & (cost[:, None] < cost[None, :])
