@@ -121,6 +121,12 @@ grasp:
                              # support (the carry's 1.2 cm bottom gap let a soup can be set down on a tray's 8 mm floor,
                              # and both left the table when the tray was moved)
 
+occlusion:                   # space another object hides from the camera (actor_node.occlusion)
+  cell_px: 4                 # the shadows' depth image: cells this many camera pixels wide (6 mm at 1.5 m) ...
+  grow_cells: 0              # ... each shadow widened by this many cells (a subsampled cloud's gaps) ...
+  margin_m: 0.01             # ... a point this much farther from the camera than another object's surface is hidden
+  rank_hidden_fingers_last: false  # grasp candidates whose fingers come down in hidden space go after the others
+
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)
   extent: 0.10               # metres per side, centred on the grasp frame (covers the fingers)

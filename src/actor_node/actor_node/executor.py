@@ -35,6 +35,7 @@ from actor_node.action_result import ActionResult
 from actor_node.collision import Box, ConstraintScene
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, translate
+from actor_node.occlusion import Shadows
 from actor_node.pick_place import PickPlace
 from actor_node.pushing import Push
 from actor_node.robot import Observe, Robot
@@ -236,8 +237,11 @@ class Actor:
         target, goal_points = aim_at_goal(decision, self.motion.cfg.points)
         pts = np.asarray(decision.object_points, dtype=float)
         if decision.action == "pick_place":
+            shadows = None if object_points is None else Shadows(
+                (dict(object_points) if isinstance(object_points, Mapping)
+                 else dict(enumerate(object_points))).values())
             return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
-                                       should_cancel, support, others, goal_points)
+                                       should_cancel, support, others, goal_points, shadows)
         if observe is None:
             return ActionResult(False, "refused: a push needs a closed-loop observation",
                                 "validation")

@@ -37,6 +37,7 @@ from actor_node.collision import Box, ConstraintScene, box_corners, swept_box_hi
 from actor_node.footprints import goal_aims, support_under
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
+from actor_node.occlusion import Shadows, box_samples
 from actor_node.place_goal import PlaceGoal
 from actor_node.place_turns import UNMATCHED_TURNS, Turns, any_turn
 from actor_node.robot import Robot
@@ -57,6 +58,8 @@ class PickPlacePlan:
     tried: int  # candidates tried before this one planned
     ranked: int  # candidates ranked
     turn: float = 0.0  # rad about the vertical, from the start yaw to the placed one
+    hidden_fingers: float | None = None  # share of its finger volume other objects hide
+    target_hidden: float | None = None  # share of the object's own points they hide
 
 
 def solid_centre(completed: np.ndarray, voxel: float = 0.005) -> np.ndarray:
@@ -178,13 +181,18 @@ class PickPlace(PlaceGoal):
     def plan(self, points: np.ndarray, target: np.ndarray, scene: ConstraintScene,
              q_now: np.ndarray, rng: np.random.Generator, policy: str = "gsp",
              support: ConstraintScene | None = None, others: ConstraintScene | None = None,
-             goal_points: np.ndarray | None = None) -> PickPlacePlan:
+             goal_points: np.ndarray | None = None, shadows: Shadows | None = None
+             ) -> PickPlacePlan:
         """The best candidate that plans end to end, or PlanningError with the reasons.
 
         ``scene`` is everything the arm and the carried object must miss; ``support`` (the
         constraints alone, default ``scene``) gives the support heights; ``others`` (the
         other objects, when told apart) are checked against the goal footprint;
-        ``goal_points`` (the goal object's) give the turn to its yaw (``place_turns``)."""
+        ``goal_points`` (the goal object's) give the turn to its yaw (``place_turns``);
+        ``shadows``: the space the other objects hide from the camera (``occlusion``), where
+        the object may go on unseen: the plan reports how much of its fingers' volume lies
+        there, and with ``occlusion.rank_hidden_fingers_last`` the candidates whose fingers
+        enter it are tried after the others."""
         t0 = time.perf_counter()
         support = support if support is not None else scene
         strays = self.motion.cfg.points
@@ -220,6 +228,12 @@ class PickPlace(PlaceGoal):
                 raise PlanningError(f"{NO_GRASP} the GSP scores {floor:g} or more (best "
                                     f"{max(c.score for c in ranked):.3f} of {len(ranked)})")
             ranked = kept
+        hidden = self.hidden_fingers(ranked, shadows)
+        if hidden is not None and self.motion.cfg.occlusion.rank_hidden_fingers_last:
+            order = sorted(range(len(ranked)), key=lambda k: hidden[k] > 0)  # stable
+            ranked, hidden = [ranked[k] for k in order], hidden[order]
+        target_hidden = float(shadows.hidden(est.points).mean()) \
+            if shadows is not None and len(est.points) else None
         reasons: dict[str, int] = {}
         examples: dict[str, str] = {}
         for k, cand in enumerate(ranked[: self.max_plan_tries]):
@@ -232,12 +246,26 @@ class PickPlace(PlaceGoal):
                 examples.setdefault(key, str(err))
                 continue
             return PickPlacePlan(cand, steps, est, place_support, time.perf_counter() - t0,
-                                 k, len(ranked), turn)
+                                 k, len(ranked), turn,
+                                 None if hidden is None else float(hidden[k]), target_hidden)
         order = sorted(reasons.items(), key=lambda x: -x[1])
         summary = ", ".join(f"{n} x {r}" for r, n in order)
         raise PlanningError(f"no reachable collision-free grasp among the "
                             f"{min(len(ranked), self.max_plan_tries)} best candidates "
                             f"({summary}; first {examples[order[0][0]]})")
+
+    def hidden_fingers(self, cands: list[grasping.GraspCandidate],
+                       shadows: Shadows | None) -> np.ndarray | None:
+        """Per candidate, the share of its fingers' volume at the grasp (``box_samples``
+        of the open hand's finger boxes) that ``shadows`` hides; None without shadows."""
+        if shadows is None:
+            return None
+        out = np.zeros(len(cands))
+        for k, cand in enumerate(cands):
+            fingers = [b for b in self.motion.collision.hand_in_grasp_frame(
+                self.opening(cand.width)) if "finger" in b.name]
+            out[k] = float(shadows.hidden(box_samples(fingers, cand.pose)).mean())
+        return out
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,
@@ -423,15 +451,16 @@ class PickPlace(PlaceGoal):
             scene: ConstraintScene, rng: np.random.Generator, policy: str = "gsp",
             progress: Progress | None = None, should_cancel=None,
             support: ConstraintScene | None = None, others: ConstraintScene | None = None,
-            goal_points: np.ndarray | None = None) -> ActionResult:
+            goal_points: np.ndarray | None = None, shadows: Shadows | None = None
+            ) -> ActionResult:
         """Plan and execute one pick-place; a failed grasp or a lost object is reported.
-        ``support``, ``others`` and ``goal_points``: see ``plan``."""
+        ``support``, ``others``, ``goal_points`` and ``shadows``: see ``plan``."""
         if progress:
             progress("planning", 0.0)
         t0 = time.perf_counter()
         try:
             plan = self.plan(points, target, scene, robot.joint_positions(), rng, policy,
-                             support, others, goal_points)
+                             support, others, goal_points, shadows)
         except (PlanningError, ValueError) as err:
             return ActionResult(False, f"refused: {err}", "planning",
                                 time.perf_counter() - t0)
@@ -441,7 +470,8 @@ class PickPlace(PlaceGoal):
                    "candidate_rank": plan.tried, "grasp_width": plan.candidate.width,
                    "tilt_deg": math.degrees(plan.candidate.tilt),
                    "place_support": plan.place_support, "held_width": res.held_width,
-                   "place_turn_deg": math.degrees(plan.turn)}
+                   "place_turn_deg": math.degrees(plan.turn),
+                   "hidden_fingers": plan.hidden_fingers, "target_hidden": plan.target_hidden}
         if not res.success:
             self.recover(robot, scene, rng)
             return ActionResult(False, res.message, res.phase, planning, res.wall_seconds,

@@ -21,6 +21,7 @@ from rearrange_common.config_files.actors import (  # noqa: F401 (re-exported)
     ActorGsp,
     ActorKinematics,
     ActorNodeSettings,
+    ActorOcclusion,
     ActorPoints,
     ActorPush,
     ActorsConfig,

@@ -93,6 +93,14 @@ class ActorGrasp:
 
 
 @dataclass(frozen=True)
+class ActorOcclusion:
+    cell_px: int = bounded(1, 64)
+    grow_cells: int = bounded(0, 8)
+    margin_m: float = bounded(0.0, 0.1)
+    rank_hidden_fingers_last: bool = bounded()
+
+
+@dataclass(frozen=True)
 class ActorGsp:
     grid: int = bounded(8, 64)
     extent: float = bounded(0.02, 0.5)
@@ -163,6 +171,7 @@ class ActorsConfig:
     collision: ActorCollision
     points: ActorPoints
     grasp: ActorGrasp
+    occlusion: ActorOcclusion
     gsp: ActorGsp
     push: ActorPush
     train: ActorTrain
