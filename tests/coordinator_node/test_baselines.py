@@ -548,3 +548,22 @@ def test_benchmark_failures_counts_pick_places_by_the_gsp_score_of_their_grasp(t
     log.write_text(json.dumps(rec) + "\n")
     assert bf.main([str(log)])["carries_by_score"] == {"< 0.1": [3, 1, 1], ">= 0.9": [2, 0, 1]}
 
+
+def test_benchmark_failures_counts_pick_places_by_their_hidden_finger_volume(tmp_path):
+    from coordinator_node import benchmark_failures as bf
+
+    def pick(hidden, success=True, message="placed"):
+        details = {"candidate_score": 0.9} if hidden is None else \
+            {"candidate_score": 0.9, "hidden_fingers": hidden}
+        return {"step": 0, "truth_object": "soup_can", "action": "pick_place",
+                "success": success, "message": message, "details": details, "truth": {}}
+
+    rec = {"scene": "tabletop-6", "method": "expert", "trial": 0, "success": False,
+           "errors": {}, "actions": [pick(0.0), pick(0.0), pick(0.47, False, "grasp: tracking"),
+                                     pick(0.2), pick(None),
+                                     pick(0.5, False, "refused: goal occupied")]}
+    log = tmp_path / "h.episodes.jsonl"
+    log.write_text(json.dumps(rec) + "\n")
+    assert bf.main([str(log)])["carries_by_hidden_fingers"] == {
+        "< 0.01": [2, 0, 0], "0.1-0.3": [1, 0, 0], ">= 0.3": [1, 1, 0]}
+

@@ -94,26 +94,30 @@ def carries_tipped(records: list[dict], min_deg: float,
 
 
 SCORE_BANDS = (0.1, 0.5, 0.9)  # carries_by_score: the GSP score bands' lower edges
+HIDDEN_BANDS = (0.01, 0.1, 0.3)  # ... and those of the finger volume hidden from the camera
 
 
 def carries_by_score(records: list[dict], min_deg: float,
-                     bands: tuple[float, ...] = SCORE_BANDS) -> dict[str, list[int]]:
+                     bands: tuple[float, ...] = SCORE_BANDS,
+                     key: str = "candidate_score") -> dict[str, list[int]]:
     """Every pick-place the arm carried out (refusals left out), by the GSP score of the
     candidate it used (the actor's ``candidate_score``; bands below ``bands[0]``, between
     consecutive edges, and from the last one up), each as [pick-places, failed (the actor
     answered a failure: the grasp closed on nothing, the object was lost), set down with its
     up axis turned past ``min_deg``]: whether the grasps the GSP itself rates poorly, tried
-    when better ones do not plan, are worth trying. Records without scores are skipped."""
+    when better ones do not plan, are worth trying. Records without scores are skipped.
+    ``key``: another of the actor's details instead (``hidden_fingers``: the share of the
+    grasp's finger volume that other objects hide from the camera, ``actor_node.occlusion``)."""
     between = [f"{a:g}-{b:g}" for a, b in zip(bands[:-1], bands[1:], strict=True)]
     names = [f"< {bands[0]:g}", *between, f">= {bands[-1]:g}"]
     out = {n: [0, 0, 0] for n in names}
     for rec in records:
         for act in rec.get("actions", []):
             d = act.get("details") or {}
-            if act.get("action") != "pick_place" or "candidate_score" not in d \
+            if act.get("action") != "pick_place" or d.get(key) is None \
                     or refusals.is_refusal(act.get("message", "")):
                 continue
-            band = names[sum(d["candidate_score"] >= b for b in bands)]
+            band = names[sum(d[key] >= b for b in bands)]
             truth = (act.get("truth") or {}).get(act.get("truth_object")) or {}
             cell = out[band]
             cell[0] += 1
@@ -177,9 +181,16 @@ def main(argv: list[str] | None = None) -> dict:
         print("\nPick-places by the GSP score of the grasp used: failed / left over / carried out")
         for band, (n, bad, over) in by_score.items():
             print(f"  {band:>9}  {bad} / {over} / {n}")
+    by_hidden = carries_by_score(chosen, args.tilt_deg, HIDDEN_BANDS, "hidden_fingers")
+    if by_hidden:
+        print("\nPick-places by the share of the grasp's finger volume other objects hide from "
+              "the camera: failed / left over / carried out")
+        for band, (n, bad, over) in by_hidden.items():
+            print(f"  {band:>9}  {bad} / {over} / {n}")
     out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
            "episodes_failed": report, "answers": totals.most_common(), "tipped": tips,
-           "carries_tipped": carried, "carries_by_score": by_score}
+           "carries_tipped": carried, "carries_by_score": by_score,
+           "carries_by_hidden_fingers": by_hidden}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
