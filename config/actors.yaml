@@ -126,6 +126,8 @@ occlusion:                   # space another object hides from the camera (actor
   grow_cells: 0              # ... each shadow widened by this many cells (a subsampled cloud's gaps) ...
   margin_m: 0.01             # ... a point this much farther from the camera than another object's surface is hidden
   rank_hidden_fingers_last: false  # grasp candidates whose fingers come down in hidden space go after the others
+  max_hidden_fingers: 1.0    # candidates with more of their finger volume hidden are not tried; none left: the pick-place
+                             # is refused, naming the objects in the camera's way (the coordinator moves them first). 1: off
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)

@@ -470,3 +470,36 @@ def test_a_gsp_floor_refuses_grasps_the_gsp_rates_poorly_as_ungraspable_here():
         pp.plan(box, goal, arm, q, np.random.default_rng(0), "gsp", support, others)
     assert ungraspable_here(f"refused: {err.value}")
     assert pp.plan(box, goal, arm, q, np.random.default_rng(0), "random", support, others).steps
+
+
+def test_a_grasp_whose_fingers_come_down_behind_another_object_is_refused_naming_it():
+    """occlusion.max_hidden_fingers: an object seen only in part over a nearer one (a soup can
+    behind a bottle, seen as a sliver) is refused with the hidden answer naming the object in
+    the camera's way, as no grasp keeps its fingers where the camera saw; with the cap at 1
+    (the default) the same candidates plan, and an object with nothing in front of it plans
+    with the cap on."""
+    import dataclasses
+
+    from actor_node.gsp import GraspStabilityPredictor, model_path
+    from actor_node.occlusion import Shadows
+    from rearrange_common.refusals import HIDDEN, named_objects
+
+    sliver = _dense_box((0.40, 0.20), (0.026, 0.06, 0.10))
+    bottle = _dense_box((0.475, 0.20), (0.05, 0.10, 0.16))  # nearer the camera (x 1.15)
+    arm, support, others = _scenes({"object_1": bottle})
+    pp = PickPlace(Motion(), GraspStabilityPredictor.load(str(model_path())))
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    goal = np.array([0.40, -0.10, 0.0])
+    shadows = Shadows({"object_1": bottle})
+    plan = pp.plan(sliver, goal, arm, q, np.random.default_rng(0), "gsp", support, others,
+                   shadows=shadows)
+    assert plan.hidden_fingers > 0.2
+    pp.motion.cfg = dataclasses.replace(pp.motion.cfg, occlusion=dataclasses.replace(
+        pp.motion.cfg.occlusion, max_hidden_fingers=0.2))
+    with pytest.raises(PlanningError, match=HIDDEN) as err:
+        pp.plan(sliver, goal, arm, q, np.random.default_rng(0), "gsp", support, others,
+                shadows=shadows)
+    assert named_objects(f"refused: {err.value}", ["object_1", "object_2"]) == ["object_1"]
+    alone = pp.plan(sliver, goal, *_scenes({})[:1], q, np.random.default_rng(0), "gsp",
+                    shadows=Shadows({}))
+    assert alone.hidden_fingers == 0.0 and alone.steps

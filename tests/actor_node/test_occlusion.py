@@ -31,6 +31,9 @@ def test_a_point_behind_another_object_is_hidden_and_one_in_front_or_beside_is_n
     beside = np.array([0.40, 0.15, 0.05])  # 11 cm to the side of the occluder's edge
     hidden = shadows.hidden(np.array([behind, in_front, beside, face]))
     assert hidden.tolist() == [True, False, False, False]
+    named = Shadows({"bottle": occluder, "far_box": occluder + [-0.3, 0.5, 0.0]})
+    assert named.casters(np.array([behind, in_front, behind])) == ["bottle"]
+    assert named.casters(np.array([in_front, beside])) == []
 
 
 def test_no_occluders_hide_nothing_and_points_behind_the_camera_are_not_hidden():

@@ -237,9 +237,7 @@ class Actor:
         target, goal_points = aim_at_goal(decision, self.motion.cfg.points)
         pts = np.asarray(decision.object_points, dtype=float)
         if decision.action == "pick_place":
-            shadows = None if object_points is None else Shadows(
-                (dict(object_points) if isinstance(object_points, Mapping)
-                 else dict(enumerate(object_points))).values())
+            shadows = None if object_points is None else Shadows(object_points)
             return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
                                        should_cancel, support, others, goal_points, shadows)
         if observe is None:

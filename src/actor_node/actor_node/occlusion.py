@@ -17,7 +17,7 @@ shadow, for clouds subsampled so far that they leave gaps).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 from scipy.ndimage import minimum_filter
@@ -29,9 +29,11 @@ from rearrange_common import config
 class Shadows:
     """Where the other objects hide space from the camera (see the module doc)."""
 
-    def __init__(self, occluders: Iterable[np.ndarray],
+    def __init__(self, occluders: Mapping[str, np.ndarray] | Iterable[np.ndarray],
                  settings: config.ActorOcclusion | None = None,
                  camera: config.Camera | None = None) -> None:
+        """``occluders``: the other objects' points (base frame), by name where given as a
+        mapping (``casters`` answers with those names)."""
         self.cfg = settings if settings is not None else config.actors().occlusion
         cam = camera if camera is not None else config.cell().camera
         self.R = Rotation.from_quat(cam.rotation_xyzw).as_matrix()  # camera -> base
@@ -39,16 +41,23 @@ class Shadows:
         self.fx, self.fy, self.cx, self.cy = cam.fx, cam.fy, cam.cx, cam.cy
         self.cell = int(self.cfg.cell_px)
         self.shape = (int(np.ceil(cam.height / self.cell)), int(np.ceil(cam.width / self.cell)))
-        depth = np.full(self.shape, np.inf)
-        pts = [np.asarray(o, dtype=float).reshape(-1, 3) for o in occluders]
-        pts = np.concatenate(pts) if pts else np.zeros((0, 3))
-        if len(pts):
-            r, c, z = self._pixels(pts)
-            ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-            np.minimum.at(depth, (r[ok], c[ok]), z[ok])
+        named = dict(occluders) if isinstance(occluders, Mapping) else \
+            {f"object {k}": o for k, o in enumerate(occluders)}
+        self.names = list(named)
         grow = int(self.cfg.grow_cells)
-        self.depth = minimum_filter(depth, size=2 * grow + 1, mode="constant", cval=np.inf) \
-            if grow else depth
+        layers = [np.full(self.shape, np.inf)]
+        for pts in named.values():
+            depth = np.full(self.shape, np.inf)
+            pts = np.asarray(pts, dtype=float).reshape(-1, 3)
+            if len(pts):
+                r, c, z = self._pixels(pts)
+                ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+                np.minimum.at(depth, (r[ok], c[ok]), z[ok])
+            layers.append(minimum_filter(depth, size=2 * grow + 1, mode="constant",
+                                         cval=np.inf) if grow else depth)
+        stack = np.stack(layers)
+        self.owner = stack.argmin(axis=0) - 1  # -1: no occluder in the cell
+        self.depth = stack.min(axis=0)
 
     def _pixels(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(row, column, depth along the optical axis) of base-frame points in the coarse
@@ -66,12 +75,23 @@ class Shadows:
     def hidden(self, points: np.ndarray) -> np.ndarray:
         """Per point (N, 3, base frame): whether another object's surface stands in front of
         it, nearer to the camera by more than ``occlusion.margin_m``."""
+        return self._owners(points) >= 0
+
+    def casters(self, points: np.ndarray) -> list[str]:
+        """The names of the objects that hide any of ``points``, the most points first."""
+        owners = self._owners(points)
+        counts = np.bincount(owners[owners >= 0], minlength=len(self.names))
+        return [self.names[k] for k in np.argsort(-counts, kind="stable") if counts[k]]
+
+    def _owners(self, points: np.ndarray) -> np.ndarray:
+        """Per point, the index of the object that hides it, or -1."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         r, c, z = self._pixels(points)
         inside = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-        out = np.zeros(len(points), dtype=bool)
+        out = np.full(len(points), -1)
         k = np.flatnonzero(inside)
-        out[k] = z[k] > self.depth[r[k], c[k]] + self.cfg.margin_m
+        behind = z[k] > self.depth[r[k], c[k]] + self.cfg.margin_m
+        out[k[behind]] = self.owner[r[k[behind]], c[k[behind]]]
         return out
 
 

@@ -43,7 +43,7 @@ from actor_node.place_turns import UNMATCHED_TURNS, Turns, any_turn
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
 from rearrange_common import config, rotations
-from rearrange_common.refusals import NO_GRASP
+from rearrange_common.refusals import HIDDEN, NO_GRASP
 
 _BACK = np.array([0.0, 0.0, -1.0])
 """The way in, seen from the grasp frame: the hand comes down its z from the pre-grasp."""
@@ -229,9 +229,20 @@ class PickPlace(PlaceGoal):
                                     f"{max(c.score for c in ranked):.3f} of {len(ranked)})")
             ranked = kept
         hidden = self.hidden_fingers(ranked, shadows)
-        if hidden is not None and self.motion.cfg.occlusion.rank_hidden_fingers_last:
+        occl = self.motion.cfg.occlusion
+        if hidden is not None and occl.rank_hidden_fingers_last:
             order = sorted(range(len(ranked)), key=lambda k: hidden[k] > 0)  # stable
             ranked, hidden = [ranked[k] for k in order], hidden[order]
+        if hidden is not None and occl.max_hidden_fingers < 1.0:
+            seen = [k for k in range(len(ranked)) if hidden[k] <= occl.max_hidden_fingers]
+            if not seen:
+                casters = shadows.casters(self.finger_points(ranked[0]))
+                raise PlanningError(
+                    f"{HIDDEN}: every grasp candidate puts more than "
+                    f"{occl.max_hidden_fingers:g} of its fingers where the camera's view "
+                    f"hits {', '.join(casters) or 'another object'} first (least hidden "
+                    f"{hidden.min():.2f} of {len(ranked)})")
+            ranked, hidden = [ranked[k] for k in seen], hidden[seen]
         target_hidden = float(shadows.hidden(est.points).mean()) \
             if shadows is not None and len(est.points) else None
         reasons: dict[str, int] = {}
@@ -260,12 +271,12 @@ class PickPlace(PlaceGoal):
         of the open hand's finger boxes) that ``shadows`` hides; None without shadows."""
         if shadows is None:
             return None
-        out = np.zeros(len(cands))
-        for k, cand in enumerate(cands):
-            fingers = [b for b in self.motion.collision.hand_in_grasp_frame(
-                self.opening(cand.width)) if "finger" in b.name]
-            out[k] = float(shadows.hidden(box_samples(fingers, cand.pose)).mean())
-        return out
+        return np.array([float(shadows.hidden(self.finger_points(c)).mean()) for c in cands])
+
+    def finger_points(self, cand: grasping.GraspCandidate) -> np.ndarray:
+        """Points through the open fingers' boxes at the grasp (``box_samples``)."""
+        return box_samples([b for b in self.motion.collision.hand_in_grasp_frame(
+            self.opening(cand.width)) if "finger" in b.name], cand.pose)
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,

@@ -18,6 +18,11 @@ NO_GRASP = "no grasp candidate"
 """No grasp of the object fits where it stands (too wide or flat for the gripper, or no open
 hand clears its neighbours): a pick-place of it to any other target is refused the same way."""
 
+HIDDEN = "partly hidden from the camera"
+"""Every grasp of the object would put a finger down where another object blocks the
+camera's view (``actor_node.occlusion``): the object may go on there unseen. The refusal
+names the objects in the way ("... hits object_2"), which the coordinator moves first."""
+
 
 def is_refusal(message: str) -> bool:
     return message.startswith(REFUSED)

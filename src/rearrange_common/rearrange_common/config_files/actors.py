@@ -98,6 +98,7 @@ class ActorOcclusion:
     grow_cells: int = bounded(0, 8)
     margin_m: float = bounded(0.0, 0.1)
     rank_hidden_fingers_last: bool = bounded()
+    max_hidden_fingers: float = bounded(0.0, 1.0)
 
 
 @dataclass(frozen=True)
