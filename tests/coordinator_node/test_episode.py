@@ -1271,3 +1271,33 @@ def test_an_occupant_set_aside_keeps_off_the_goal_of_the_object_on_its_own_goal(
     assert kept and len(kept[0]) == 2
     assert any(np.allclose(o, goal.objects[0].outline) for o in kept[0])  # o0 waits for o1
     assert any(np.allclose(o, goal.objects[2].outline) for o in kept[0])  # o2 is on o1's goal
+
+
+class FirstMovablePicked(FirstMovable):
+    """Picks and places the first movable object."""
+
+    def choose(self, scene, goal, corr, movable):
+        i = int(np.flatnonzero(movable)[0])
+        return i, False, 1.0, 0.1
+
+
+def test_an_object_refused_as_hidden_behind_a_placed_one_is_not_pushed_and_that_one_moves():
+    # o1 stands on its goal, between the camera and o0: every grasp of o0 would put a finger
+    # where o1 hides it (refusals.HIDDEN). o0 is not pushed (the pusher would come down
+    # there too); o1 goes aside, off o0's corridor, o0 is picked, o1 comes back.
+    goal, start = _o1_placed_on_o0s_path()
+
+    def refuse(d, done):
+        o1 = cell.objects["o1"].z
+        if d.object_id == "o0" and d.action == PICK_PLACE and np.allclose(o1, [0.45, 0.0, 0.02]):
+            return ("refused: partly hidden from the camera: every grasp candidate puts more "
+                    "than 0.2 of its fingers where the camera's view hits o1 first")
+        return None
+
+    cell = OutlineCell(start, refuse)
+    result = run_episode(goal, cell, FirstMovablePicked())
+    assert result.success, result.message
+    moves = _moves(result)
+    assert (0, "o0", "push") not in moves
+    assert moves[:2] == [(0, "o0", "pick_place"), (0, "o1", "push")]
+    assert moves[2:] == [(1, "o0", "pick_place"), (2, "o1", "pick_place")]

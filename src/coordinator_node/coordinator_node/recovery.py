@@ -71,8 +71,11 @@ def act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
     any reason but an occupied goal (which a push, never turning the object, finds too) is
     followed by a push (bins task 2: a flat box the policy called a pick-place, no grasp
     fitting it, was refused the same pick-place in six steps); ``push`` False: not (a spot
-    carried to, on another level). Returns the last answer and the cost of what the arm
-    did."""
+    carried to, on another level). Nor after a pick-place refused as partly hidden
+    (``refusals.HIDDEN``): the pusher comes down beside the object as the fingers would, and
+    a soup can seen as a sliver behind a bottle stopped the arm in the push's approach as
+    in the grasp (tabletop-6, seed 2); ``carry_out`` moves the object named in the camera's
+    way instead. Returns the last answer and the cost of what the arm did."""
     decisions, outcomes, on_decision = log
     cost = 0.0
     order = ((PICK_PLACE, PUSH) if pick_first else (PUSH, PICK_PLACE)) \
@@ -81,7 +84,8 @@ def act(cell: Cell, chosen: StepDecision, scene: Scene, target: SceneObject,
         order = (PUSH,)
     for action in order:
         if action == PUSH and chosen.action == PICK_PLACE and outcomes \
-                and refusals.goal_occupied(outcomes[-1].message):
+                and (refusals.goal_occupied(outcomes[-1].message)
+                     or refusals.partly_hidden(outcomes[-1].message)):
             break
         decision = replace(chosen, action=action)
         decisions.append(decision)

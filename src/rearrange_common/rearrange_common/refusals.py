@@ -55,6 +55,12 @@ def named_objects(message: str, ids) -> list[str]:
     return list(dict.fromkeys(m for m in _hit(message) if m in known))
 
 
+def partly_hidden(message: str) -> bool:
+    """A pick-place refused because another object hides where its fingers would go
+    (``HIDDEN``)."""
+    return is_refusal(message) and HIDDEN in message
+
+
 def ungraspable_here(message: str) -> bool:
     """A pick-place refusal that holds for every target (``NO_GRASP``)."""
     return is_refusal(message) and NO_GRASP in message
