@@ -455,3 +455,37 @@ def test_a_push_past_its_time_budget_ends_as_a_failed_push_not_a_hang():
     assert res.message.startswith("time budget of 3 s spent"), res.message
     assert "mm from the goal" in res.message
     assert 1 <= res.details["pushes"] < 1000 and res.details["segments"] >= 1
+
+
+def test_a_push_start_whose_fingers_come_down_where_another_object_hides_is_not_taken():
+    """occlusion.max_hidden_fingers: pushed towards the robot, the box's pusher comes down
+    between it and a tall box nearer the camera, in space that box hides (the rest of the
+    pushed object may be there, unseen): the start moves back out of the shadow, and where
+    ``push.max_start_back`` leaves none outside it, the push start is refused, naming the
+    box; with the cap at 1 (the default) the first start is taken."""
+    import dataclasses
+
+    from actor_node.motion import Motion
+    from actor_node.occlusion import Shadows
+    from actor_node.trajectories import PlanningError
+    from rearrange_common import config
+    from rearrange_common.refusals import HIDDEN
+
+    push = Push(Motion())
+    box = _perceived_box((0.5, 0.0), (0.05, 0.05, 0.06))
+    tall = _perceived_box((0.62, 0.0), (0.04, 0.12, 0.25))
+    est = push.estimate(box, ConstraintScene.from_scene_boxes(
+        scenes.scene_layout("tabletop").boxes))
+    towards_robot, park = np.array([-1.0, 0.0]), config.sim().arm.park
+    push.shadows = Shadows({"object_4": tall})
+    start, _ = push.start_pose(est, towards_robot, q_seed=park)
+    assert start[0] > 0.5
+    push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
+        push.motion.cfg.occlusion, max_hidden_fingers=0.2))
+    farther, _ = push.start_pose(est, towards_robot, q_seed=park)
+    assert farther[0] > 0.64  # past the tall box's camera side: seen
+    push.cfg = dataclasses.replace(push.cfg, max_start_back=0.05)
+    with pytest.raises(PlanningError, match=f"{HIDDEN}.*hits object_4 first"):
+        push.start_pose(est, towards_robot, q_seed=park)
+    push.shadows = None
+    assert np.allclose(push.start_pose(est, towards_robot, q_seed=park)[0], start)

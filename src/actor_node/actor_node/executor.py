@@ -236,8 +236,8 @@ class Actor:
         scene, support, others = scenes_for(constraint_points, object_points)
         target, goal_points = aim_at_goal(decision, self.motion.cfg.points)
         pts = np.asarray(decision.object_points, dtype=float)
+        shadows = None if object_points is None else Shadows(object_points)
         if decision.action == "pick_place":
-            shadows = None if object_points is None else Shadows(object_points)
             return self.pick_place.run(robot, pts, target, scene, rng, policy, progress,
                                        should_cancel, support, others, goal_points, shadows)
         if observe is None:
@@ -245,7 +245,7 @@ class Actor:
                                 "validation")
         return self.push.run(robot, observe, target, scene, rng, goal_points,
                              progress, should_cancel, points=pts, support=support,
-                             others=others)
+                             others=others, shadows=shadows)
 
 
 def return_to(motion: Motion, robot: Robot, q_goal: np.ndarray, constraint_points: np.ndarray,

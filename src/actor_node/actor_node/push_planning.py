@@ -26,10 +26,11 @@ from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene
 from actor_node.footprints import footprint_grid, goal_aims
 from actor_node.motion import Motion, se3
+from actor_node.occlusion import Shadows, box_samples
 from actor_node.robot_collision import link_boxes
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
-from rearrange_common.refusals import GOAL_OCCUPIED, PATH_BLOCKED_BY_OBJECT
+from rearrange_common.refusals import GOAL_OCCUPIED, HIDDEN, PATH_BLOCKED_BY_OBJECT
 
 MODES = ((False, False), (True, False), (False, True), (True, True))
 """Pusher modes (flip, turn) in order of preference: the closed fingers' wide face forward
@@ -83,6 +84,10 @@ class PushPlanner:
         self.grasp_cfg = self.motion.cfg.grasp
         self.step_tol = self.motion.cfg.collision.support_step
         self._object_scene: tuple[pc.ObjectEstimate, ConstraintScene] | None = None
+        # The space the other objects hide from the camera, for the push being planned
+        # (``Push.run`` sets it): a start whose fingers come down there may land on a part
+        # of the object the camera did not see, as a grasp's may (``occlusion``).
+        self.shadows: Shadows | None = None
 
     # ---- checks -----------------------------------------------------------------------------
     def path_problem(self, est: pc.ObjectEstimate, target: np.ndarray,
@@ -382,10 +387,31 @@ class PushPlanner:
                 continue
             hit = self.motion.collision.collision(obj, res.q, 0.0)
             if hit is None:
-                return xy, res.q
+                hidden = self.hidden_start(pusher_pose(xy, z, d, *mode))
+                if hidden is None:
+                    return xy, res.q
+                why = hidden
+                continue
             why = f"{hit} at the push start"
         raise PlanningError(f"no push start within {c.max_start_back} m behind the object "
                             f"({why})")
+
+    def hidden_start(self, pose: np.ndarray) -> str | None:
+        """Why the closed fingers at a push start (grasp-frame ``pose``) come down where
+        other objects hide the space from the camera, more of their volume than
+        ``occlusion.max_hidden_fingers`` (``refusals.HIDDEN``, naming them), or None."""
+        cap = self.motion.cfg.occlusion.max_hidden_fingers
+        if self.shadows is None or cap >= 1.0:
+            return None
+        fingers = [b for b in self.motion.collision.hand_in_grasp_frame(0.0)
+                   if "finger" in b.name]
+        points = box_samples(fingers, pose)
+        share = float(self.shadows.hidden(points).mean())
+        if share <= cap:
+            return None
+        casters = ", ".join(self.shadows.casters(points)) or "another object"
+        return (f"{HIDDEN}: {share:.2f} of the fingers at the push start lie where the "
+                f"camera's view hits {casters} first")
 
     def object_scene(self, est: pc.ObjectEstimate) -> ConstraintScene:
         """The pushed object's points as small cubes: the descent must miss it (its points

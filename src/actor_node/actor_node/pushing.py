@@ -30,6 +30,7 @@ from actor_node.action_result import ActionResult
 from actor_node.collision import ConstraintScene
 from actor_node.footprints import support_under
 from actor_node.motion import Motion, Progress, Step, translate
+from actor_node.occlusion import Shadows
 from actor_node.push_planning import PushPlanner, pusher_pose, unit_2d
 from actor_node.robot import Observe, Robot
 from actor_node.trajectories import PlanningError
@@ -56,7 +57,22 @@ class Push(PushPlanner):
             rng: np.random.Generator, goal_points: np.ndarray | None = None,
             progress: Progress | None = None, should_cancel=None,
             points: np.ndarray | None = None, support: ConstraintScene | None = None,
-            others: ConstraintScene | None = None) -> ActionResult:
+            others: ConstraintScene | None = None, shadows: Shadows | None = None
+            ) -> ActionResult:
+        """``_run`` with ``shadows`` (the space the other objects hide from the camera,
+        ``occlusion``) kept for its pusher starts (``PushPlanner.hidden_start``)."""
+        self.shadows = shadows
+        try:
+            return self._run(robot, observe, target, scene, rng, goal_points, progress,
+                             should_cancel, points, support, others)
+        finally:
+            self.shadows = None
+
+    def _run(self, robot: Robot, observe: Observe, target: np.ndarray, scene: ConstraintScene,
+             rng: np.random.Generator, goal_points: np.ndarray | None = None,
+             progress: Progress | None = None, should_cancel=None,
+             points: np.ndarray | None = None, support: ConstraintScene | None = None,
+             others: ConstraintScene | None = None) -> ActionResult:
         """Push the observed object to ``target`` (x, y[, z]); closed loop on ``observe``.
 
         ``points`` is the decision's view of the object (else a first ``observe()``);
