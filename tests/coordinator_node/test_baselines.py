@@ -564,6 +564,8 @@ def test_benchmark_failures_counts_pick_places_by_their_hidden_finger_volume(tmp
                                      pick(0.5, False, "refused: goal occupied")]}
     log = tmp_path / "h.episodes.jsonl"
     log.write_text(json.dumps(rec) + "\n")
-    assert bf.main([str(log)])["carries_by_hidden_fingers"] == {
+    out = bf.main([str(log)])
+    assert out["carries_by_hidden_fingers"] == {
         "< 0.01": [2, 0, 0], "0.1-0.3": [1, 0, 0], ">= 0.3": [1, 1, 0]}
+    assert out["failures_by_phase"] == {"pick_place": {"done": 5, "?": 1}}
 

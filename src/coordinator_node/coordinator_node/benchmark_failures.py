@@ -126,6 +126,23 @@ def carries_by_score(records: list[dict], min_deg: float,
     return {n: c for n, c in out.items() if c[0]}
 
 
+def failures_by_phase(records: list[dict]) -> dict[str, dict[str, int]]:
+    """Per action, the ones the arm carried out ("done") and those that failed, by the phase
+    they failed in (the actor's ``phase``: a grasp that stopped on the way down or closed on
+    nothing, an object lost in the lift or the carry, a push's approach); refusals left out
+    (nothing moved)."""
+    out: dict[str, Counter] = {}
+    for rec in records:
+        for act in rec.get("actions", []):
+            if refusals.is_refusal(act.get("message", "")):
+                continue
+            row = out.setdefault(act.get("action", "?"), Counter())
+            row["done"] += 1
+            if not act.get("success"):
+                row[act.get("phase") or "?"] += 1
+    return {a: dict(c.most_common()) for a, c in sorted(out.items())}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", type=Path, help="a benchmark's OUT.episodes.jsonl")
@@ -181,6 +198,11 @@ def main(argv: list[str] | None = None) -> dict:
         print("\nPick-places by the GSP score of the grasp used: failed / left over / carried out")
         for band, (n, bad, over) in by_score.items():
             print(f"  {band:>9}  {bad} / {over} / {n}")
+    phases = failures_by_phase(chosen)
+    print("\nActions carried out, and those that failed by phase:")
+    for action, row in phases.items():
+        how = ", ".join(f"{k} {n}" for k, n in row.items() if k != "done") or "none"
+        print(f"  {action}: {row['done']} carried out; failed: {how}")
     by_hidden = carries_by_score(chosen, args.tilt_deg, HIDDEN_BANDS, "hidden_fingers")
     if by_hidden:
         print("\nPick-places by the share of the grasp's finger volume other objects hide from "
@@ -190,7 +212,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"log": str(args.log), "failed": len(failed), "episodes": len(records),
            "episodes_failed": report, "answers": totals.most_common(), "tipped": tips,
            "carries_tipped": carried, "carries_by_score": by_score,
-           "carries_by_hidden_fingers": by_hidden}
+           "carries_by_hidden_fingers": by_hidden, "failures_by_phase": phases}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
