@@ -128,6 +128,8 @@ occlusion:                   # space another object hides from the camera (actor
   rank_hidden_fingers_last: false  # grasp candidates whose fingers come down in hidden space go after the others
   max_hidden_fingers: 1.0    # candidates with more of their finger volume hidden are not tried; none left: the pick-place
                              # is refused, naming the objects in the camera's way (the coordinator moves them first). 1: off
+  push_starts: false         # the same cap on the closed fingers at a push start: a start with more hidden moves back, and
+                             # where none within push.max_start_back is seen the push is refused as partly hidden
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)

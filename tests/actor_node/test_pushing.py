@@ -458,11 +458,12 @@ def test_a_push_past_its_time_budget_ends_as_a_failed_push_not_a_hang():
 
 
 def test_a_push_start_whose_fingers_come_down_where_another_object_hides_is_not_taken():
-    """occlusion.max_hidden_fingers: pushed towards the robot, the box's pusher comes down
-    between it and a tall box nearer the camera, in space that box hides (the rest of the
-    pushed object may be there, unseen): the start moves back out of the shadow, and where
+    """occlusion.push_starts with max_hidden_fingers: pushed towards the robot, the box's
+    pusher comes down between it and a tall box nearer the camera, in space that box hides
+    (the rest of the pushed object may be there, unseen): the start moves back out of the
+    shadow, and where
     ``push.max_start_back`` leaves none outside it, the push start is refused, naming the
-    box; with the cap at 1 (the default) the first start is taken."""
+    box; with the cap at 1 (the default), or push_starts off, the first start is taken."""
     import dataclasses
 
     from actor_node.motion import Motion
@@ -482,6 +483,9 @@ def test_a_push_start_whose_fingers_come_down_where_another_object_hides_is_not_
     assert start[0] > 0.5
     push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
         push.motion.cfg.occlusion, max_hidden_fingers=0.2))
+    assert np.allclose(push.start_pose(est, towards_robot, q_seed=park)[0], start)
+    push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
+        push.motion.cfg.occlusion, push_starts=True))
     farther, _ = push.start_pose(est, towards_robot, q_seed=park)
     assert farther[0] > 0.64  # past the tall box's camera side: seen
     push.cfg = dataclasses.replace(push.cfg, max_start_back=0.05)

@@ -399,9 +399,11 @@ class PushPlanner:
     def hidden_start(self, pose: np.ndarray) -> str | None:
         """Why the closed fingers at a push start (grasp-frame ``pose``) come down where
         other objects hide the space from the camera, more of their volume than
-        ``occlusion.max_hidden_fingers`` (``refusals.HIDDEN``, naming them), or None."""
-        cap = self.motion.cfg.occlusion.max_hidden_fingers
-        if self.shadows is None or cap >= 1.0:
+        ``occlusion.max_hidden_fingers`` (``refusals.HIDDEN``, naming them), or None; always
+        None unless ``occlusion.push_starts``."""
+        occl = self.motion.cfg.occlusion
+        cap = occl.max_hidden_fingers
+        if self.shadows is None or cap >= 1.0 or not occl.push_starts:
             return None
         fingers = [b for b in self.motion.collision.hand_in_grasp_frame(0.0)
                    if "finger" in b.name]

@@ -99,6 +99,7 @@ class ActorOcclusion:
     margin_m: float = bounded(0.0, 0.1)
     rank_hidden_fingers_last: bool = bounded()
     max_hidden_fingers: float = bounded(0.0, 1.0)
+    push_starts: bool = bounded()
 
 
 @dataclass(frozen=True)
