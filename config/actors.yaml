@@ -126,10 +126,14 @@ occlusion:                   # space another object hides from the camera (actor
   grow_cells: 0              # ... each shadow widened by this many cells (a subsampled cloud's gaps) ...
   margin_m: 0.01             # ... a point this much farther from the camera than another object's surface is hidden
   rank_hidden_fingers_last: false  # grasp candidates whose fingers come down in hidden space go after the others
-  max_hidden_fingers: 1.0    # candidates with more of their finger volume hidden are not tried; none left: the pick-place
-                             # is refused, naming the objects in the camera's way (the coordinator moves them first). 1: off
+  max_hidden_fingers: 0.2    # candidates with more of their finger volume hidden are not tried; none left: the pick-place
+                             # is refused, naming the objects in the camera's way (the coordinator moves them first). 1: off.
+                             # Benchmark, HetGNN + expert, 70 episodes: grasp-phase failures 8 against 16, success 42
+                             # against 41 (docs/actors.md, 2026-12-25)
   push_starts: false         # the same cap on the closed fingers at a push start: a start with more hidden moves back, and
-                             # where none within push.max_start_back is seen the push is refused as partly hidden
+                             # where none within push.max_start_back is seen the push is refused as partly hidden (on:
+                             # success 44 against 42 with the grasp cap alone, HetGNN 20 against 21, pushes failed 27 / 223
+                             # against 23 / 232: off)
 
 gsp:
   grid: 16                   # voxels per side of the GSP input (6.25 mm voxels)

@@ -476,8 +476,8 @@ def test_a_grasp_whose_fingers_come_down_behind_another_object_is_refused_naming
     """occlusion.max_hidden_fingers: an object seen only in part over a nearer one (a soup can
     behind a bottle, seen as a sliver) is refused with the hidden answer naming the object in
     the camera's way, as no grasp keeps its fingers where the camera saw; with the cap at 1
-    (the default) the same candidates plan, and an object with nothing in front of it plans
-    with the cap on."""
+    (off) the same candidates plan, and an object with nothing in front of it plans with the
+    cap on."""
     import dataclasses
 
     from actor_node.gsp import GraspStabilityPredictor, model_path
@@ -491,11 +491,16 @@ def test_a_grasp_whose_fingers_come_down_behind_another_object_is_refused_naming
     q = np.asarray(config.sim().arm.park, dtype=float)
     goal = np.array([0.40, -0.10, 0.0])
     shadows = Shadows({"object_1": bottle})
+
+    def cap(value):
+        pp.motion.cfg = dataclasses.replace(pp.motion.cfg, occlusion=dataclasses.replace(
+            pp.motion.cfg.occlusion, max_hidden_fingers=value))
+
+    cap(1.0)
     plan = pp.plan(sliver, goal, arm, q, np.random.default_rng(0), "gsp", support, others,
                    shadows=shadows)
     assert plan.hidden_fingers > 0.2
-    pp.motion.cfg = dataclasses.replace(pp.motion.cfg, occlusion=dataclasses.replace(
-        pp.motion.cfg.occlusion, max_hidden_fingers=0.2))
+    cap(0.2)
     with pytest.raises(PlanningError, match=HIDDEN) as err:
         pp.plan(sliver, goal, arm, q, np.random.default_rng(0), "gsp", support, others,
                 shadows=shadows)

@@ -463,7 +463,7 @@ def test_a_push_start_whose_fingers_come_down_where_another_object_hides_is_not_
     (the rest of the pushed object may be there, unseen): the start moves back out of the
     shadow, and where
     ``push.max_start_back`` leaves none outside it, the push start is refused, naming the
-    box; with the cap at 1 (the default), or push_starts off, the first start is taken."""
+    box; with the cap at 1, or push_starts off (the default), the first start is taken."""
     import dataclasses
 
     from actor_node.motion import Motion
@@ -479,10 +479,12 @@ def test_a_push_start_whose_fingers_come_down_where_another_object_hides_is_not_
         scenes.scene_layout("tabletop").boxes))
     towards_robot, park = np.array([-1.0, 0.0]), config.sim().arm.park
     push.shadows = Shadows({"object_4": tall})
+    push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
+        push.motion.cfg.occlusion, max_hidden_fingers=1.0, push_starts=True))
     start, _ = push.start_pose(est, towards_robot, q_seed=park)
     assert start[0] > 0.5
     push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
-        push.motion.cfg.occlusion, max_hidden_fingers=0.2))
+        push.motion.cfg.occlusion, max_hidden_fingers=0.2, push_starts=False))
     assert np.allclose(push.start_pose(est, towards_robot, q_seed=park)[0], start)
     push.motion.cfg = dataclasses.replace(push.motion.cfg, occlusion=dataclasses.replace(
         push.motion.cfg.occlusion, push_starts=True))
