@@ -38,7 +38,7 @@ from actor_node.footprints import goal_aims, support_under
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
 from actor_node.occlusion import Shadows, box_samples
-from actor_node.place_goal import PlaceGoal
+from actor_node.place_goal import PlaceGoal, with_owned_columns
 from actor_node.place_turns import UNMATCHED_TURNS, Turns, any_turn
 from actor_node.robot import Robot
 from actor_node.trajectories import PlanningError
@@ -202,6 +202,7 @@ class PickPlace(PlaceGoal):
         place_support = self.place_support(support, est, target)
         turns = self.referenced(self.place_turns(est, goal_points), est, goal_points)
         if others is not None:  # only turns whose footprint meets no other object
+            others = with_owned_columns(others, scene)  # as the descent will see them
             footprint = grasping.footprint_outline(est)
             fits, why = self.free_turns(est, target, place_support, others, footprint, turns)
             if not any_turn(fits):  # taken: a free spot within grasp.goal_slack of it

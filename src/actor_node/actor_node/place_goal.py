@@ -19,6 +19,20 @@ from rearrange_common import rotations
 from rearrange_common.refusals import GOAL_OCCUPIED
 
 
+def with_owned_columns(others: ConstraintScene, scene: ConstraintScene) -> ConstraintScene:
+    """``others`` (each other object's own height map) with the columns of the arm's
+    ``scene`` that another object's points top (``executor._owned_columns`` names them
+    "<object> column_i_j"). The descent is checked against ``scene``, whose map of the
+    merged cloud is up to a cell wider at an object's rim (a cell with one of its points over
+    the floor is a column there, and not in the object's own map, which needs
+    ``heightmap_min_points``): bins, seed 1, a soup can's goal 9 mm from a tuna can passed
+    the goal check 5 mm aside, and every candidate's descent then hit the can's rim, refused
+    as "no reachable grasp" for the last five steps instead of naming the can, or aiming
+    further aside, where the place planned."""
+    owned = [b for b in scene.boxes if " column_" in b.name]
+    return ConstraintScene([*others.boxes, *owned], others.table_height) if owned else others
+
+
 class PlaceGoal:
     """The goal-side checks of a pick-place; needs ``self.cfg`` (actors.yaml ``grasp``) and
     ``self.motion`` (for its ``cfg.points``)."""
