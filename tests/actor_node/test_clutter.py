@@ -508,3 +508,33 @@ def test_a_grasp_whose_fingers_come_down_behind_another_object_is_refused_naming
     alone = pp.plan(sliver, goal, *_scenes({})[:1], q, np.random.default_rng(0), "gsp",
                     shadows=Shadows({}))
     assert alone.hidden_fingers == 0.0 and alone.steps
+
+
+def test_the_goal_check_sees_a_neighbour_as_the_descent_does():
+    """The descent is checked against the arm's map of the merged cloud, which can be up to
+    a cell wider at an object's rim than the object's own map (bins, seed 1: a soup can's
+    goal beside a tuna can). Here the arm scene's can is 6 mm wider than ``others``' can,
+    and ``others``' can is 4 mm from the goal: the goal check must test the arm scene's
+    columns the can's points top, so that the place is aimed where the descent clears the
+    can (before: aimed 5 mm aside, where only ``others`` was free, and every candidate's
+    descent hit the can: "no reachable grasp")."""
+    from actor_node.place_goal import with_owned_columns
+
+    soup = _dense_cylinder((0.42, 0.18), 0.033, 0.10)
+    goal = np.array([0.50, -0.12, 0.0])
+    towards = np.array([0.4, 0.9]) / np.linalg.norm([0.4, 0.9])
+    can_at = goal[:2] + towards * (0.033 + 0.043 + 0.004)
+    arm, support, _ = _scenes({"tuna_can": _dense_cylinder(can_at, 0.049, 0.033)})
+    _, _, others = _scenes({"tuna_can": _dense_cylinder(can_at, 0.043, 0.033)})
+    seen = with_owned_columns(others, arm)
+    assert len(seen.boxes) > len(others.boxes)
+    assert all(b.name.startswith("tuna_can") for b in seen.boxes)
+    pp = PickPlace(Motion())
+    est = pc.estimate(soup)
+    why = pp.goal_problem(est, goal, 0.0, others)
+    assert why is not None and "hits tuna_can" in why  # the pad reaches the can
+    assert pp.goal_problem(est, goal - [*towards * 0.005, 0.0], 0.0, others) is None
+    assert pp.goal_problem(est, goal - [*towards * 0.005, 0.0], 0.0, seen) is not None
+    q = np.asarray(config.sim().arm.park, dtype=float)
+    plan = pp.plan(soup, goal, arm, q, np.random.default_rng(0), "random", support, others)
+    assert plan.steps
