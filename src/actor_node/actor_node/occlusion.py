@@ -77,6 +77,10 @@ class Shadows:
         it, nearer to the camera by more than ``occlusion.margin_m``."""
         return self._owners(points) >= 0
 
+    def share_hidden(self, points: np.ndarray) -> float:
+        """The share of ``points`` (a volume's samples) that ``hidden`` marks; 0 for none."""
+        return float(self.hidden(points).mean()) if len(points) else 0.0
+
     def casters(self, points: np.ndarray) -> list[str]:
         """The names of the objects that hide any of ``points``, the most points first."""
         owners = self._owners(points)
@@ -106,3 +110,11 @@ def box_samples(boxes, pose: np.ndarray, per_axis: tuple[int, int, int] = (3, 3,
         T = pose @ b.pose
         out.append(local @ T[:3, :3].T + T[:3, 3])
     return np.concatenate(out)
+
+
+def finger_samples(collision, width: float, pose: np.ndarray) -> np.ndarray:
+    """``box_samples`` of the fingers' boxes (``RobotCollision.hand_in_grasp_frame``, the
+    hand opened to ``width``) at the grasp-frame ``pose``: where a grasp's or a push start's
+    fingers come down."""
+    return box_samples([b for b in collision.hand_in_grasp_frame(width) if "finger" in b.name],
+                       pose)

@@ -37,7 +37,7 @@ from actor_node.collision import Box, ConstraintScene, box_corners, swept_box_hi
 from actor_node.footprints import goal_aims, support_under
 from actor_node.gsp import GraspStabilityPredictor
 from actor_node.motion import Motion, Progress, Step, translate
-from actor_node.occlusion import Shadows, box_samples
+from actor_node.occlusion import Shadows, finger_samples
 from actor_node.place_goal import PlaceGoal, with_owned_columns
 from actor_node.place_turns import UNMATCHED_TURNS, Turns, any_turn
 from actor_node.robot import Robot
@@ -244,7 +244,7 @@ class PickPlace(PlaceGoal):
                     f"hits {', '.join(casters) or 'another object'} first (least hidden "
                     f"{hidden.min():.2f} of {len(ranked)})")
             ranked, hidden = [ranked[k] for k in seen], hidden[seen]
-        target_hidden = float(shadows.hidden(est.points).mean()) \
+        target_hidden = shadows.share_hidden(est.points) \
             if shadows is not None and len(est.points) else None
         reasons: dict[str, int] = {}
         examples: dict[str, str] = {}
@@ -268,16 +268,15 @@ class PickPlace(PlaceGoal):
 
     def hidden_fingers(self, cands: list[grasping.GraspCandidate],
                        shadows: Shadows | None) -> np.ndarray | None:
-        """Per candidate, the share of its fingers' volume at the grasp (``box_samples``
-        of the open hand's finger boxes) that ``shadows`` hides; None without shadows."""
+        """Per candidate, the share of its fingers' volume at the grasp (``finger_points``)
+        that ``shadows`` hides; None without shadows."""
         if shadows is None:
             return None
-        return np.array([float(shadows.hidden(self.finger_points(c)).mean()) for c in cands])
+        return np.array([shadows.share_hidden(self.finger_points(c)) for c in cands])
 
     def finger_points(self, cand: grasping.GraspCandidate) -> np.ndarray:
-        """Points through the open fingers' boxes at the grasp (``box_samples``)."""
-        return box_samples([b for b in self.motion.collision.hand_in_grasp_frame(
-            self.opening(cand.width)) if "finger" in b.name], cand.pose)
+        """Points through the open fingers at the grasp (``occlusion.finger_samples``)."""
+        return finger_samples(self.motion.collision, self.opening(cand.width), cand.pose)
 
     def plan_candidate(self, cand: grasping.GraspCandidate, est: pc.ObjectEstimate,
                        target: np.ndarray, place_support: float, scene: ConstraintScene,

@@ -26,7 +26,7 @@ from actor_node import pointcloud as pc
 from actor_node.collision import ConstraintScene
 from actor_node.footprints import footprint_grid, goal_aims
 from actor_node.motion import Motion, se3
-from actor_node.occlusion import Shadows, box_samples
+from actor_node.occlusion import Shadows, finger_samples
 from actor_node.robot_collision import link_boxes
 from actor_node.trajectories import PlanningError
 from rearrange_common import config
@@ -405,10 +405,8 @@ class PushPlanner:
         cap = occl.max_hidden_fingers
         if self.shadows is None or cap >= 1.0 or not occl.push_starts:
             return None
-        fingers = [b for b in self.motion.collision.hand_in_grasp_frame(0.0)
-                   if "finger" in b.name]
-        points = box_samples(fingers, pose)
-        share = float(self.shadows.hidden(points).mean())
+        points = finger_samples(self.motion.collision, 0.0, pose)  # closed, as it pushes
+        share = self.shadows.share_hidden(points)
         if share <= cap:
             return None
         casters = ", ".join(self.shadows.casters(points)) or "another object"
